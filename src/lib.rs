@@ -1,0 +1,19 @@
+//! cpmem: an episodic team memory for human-robot teams.
+//!
+//! Collaboration patterns (CPs) that humans and robots discover in the MATRX
+//! search-and-rescue task are stored as knowledge graphs, an RGCN learns which are
+//! representative and effective, and a robot fetches them at episode start and asks
+//! on every tick which of them hold.
+//!
+//! Dependencies point down only: `domain` ← `store` ← `api` ← `startup`, `cli`.
+//! `domain` does no I/O; `store` knows nothing of HTTP; `api` never sees SQL or Gremlin.
+
+pub mod api;
+pub mod auth;
+pub mod cli;
+pub mod config;
+pub mod domain;
+pub mod importer;
+pub mod startup;
+pub mod store;
+pub mod telemetry;

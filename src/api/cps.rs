@@ -1,0 +1,269 @@
+//! CP review and editing: create, list, read, patch, disable/enable, delete.
+
+use axum::Json;
+use axum::extract::{Extension, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use serde::Deserialize;
+use utoipa::{IntoParams, ToSchema};
+
+use super::error::{ApiError, ApiResult, ErrorBody};
+use super::extract::{IfMatch, JsonBody, PathId, PatternBody, QueryParams};
+use super::state::AppState;
+use crate::auth::Principal;
+use crate::domain::{Pattern, PatternInput, PatternPatch, Status, StudyPattern, Text};
+use crate::store::{Cursor, Page, PageRequest, PatternFilter, StoreError, page};
+
+/// A CP in the service's model or in the study/MATRX box format.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub enum PatternInputShape {
+    Model(PatternInput),
+    Study(StudyPattern),
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct ListQuery {
+    /// `active` or `disabled`.
+    pub status: Option<Status>,
+    pub participant: Option<String>,
+    pub round: Option<u32>,
+    pub cp_num: Option<u32>,
+    /// Substring of the name, situation or actions (case and `<>` ignored).
+    pub q: Option<String>,
+    /// `next_cursor` of the previous page.
+    pub cursor: Option<String>,
+    /// Page size, 1..=500 (default 50).
+    pub limit: Option<usize>,
+}
+
+/// Turns `cursor`/`limit` query values into a page request (422 when malformed).
+pub fn page_request(cursor: Option<&str>, limit: Option<usize>) -> ApiResult<PageRequest> {
+    let limit = limit.unwrap_or(page::DEFAULT_PAGE);
+    if limit == 0 || limit > page::MAX_PAGE {
+        return Err(ApiError::invalid(
+            "limit",
+            format!("must be 1..={}", page::MAX_PAGE),
+        ));
+    }
+    let after = cursor.map(Cursor::decode).transpose()?;
+    Ok(PageRequest { after, limit })
+}
+
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StatusChange {
+    /// Why; kept on the CP and in the audit log.
+    #[schema(value_type = String)]
+    pub reason: Text,
+}
+
+fn not_found(e: StoreError) -> ApiError {
+    match e {
+        StoreError::NotFound => ApiError::NotFound("CP"),
+        other => other.into(),
+    }
+}
+
+fn with_etag(pattern: Pattern) -> (HeaderMap, Json<Pattern>) {
+    let mut headers = HeaderMap::new();
+    if let Ok(v) = HeaderValue::from_str(&format!("\"{}\"", pattern.version)) {
+        headers.insert(header::ETAG, v);
+    }
+    (headers, Json(pattern))
+}
+
+/// Store a CP (either input shape).
+#[utoipa::path(post, path = "/v1/cps", tag = "cps",
+    request_body(content = PatternInputShape, content_type = "application/json"),
+    responses(
+        (status = 201, description = "Stored", body = Pattern),
+        (status = 400, description = "Not JSON", body = ErrorBody),
+        (status = 409, description = "cp_num already stored", body = ErrorBody),
+        (status = 413, description = "Body over 1 MiB", body = ErrorBody),
+        (status = 415, description = "Not application/json", body = ErrorBody),
+        (status = 422, description = "Invalid CP; `field` names the culprit", body = ErrorBody),
+    ),
+    security(("api_key" = ["robot"])))]
+pub async fn create_cp(
+    State(state): State<AppState>,
+    Extension(principal): Extension<Principal>,
+    PatternBody(content): PatternBody,
+) -> ApiResult<(StatusCode, HeaderMap, Json<Pattern>)> {
+    let pattern = state
+        .store
+        .create_pattern(content, None, &principal.actor())
+        .await?;
+    let (mut headers, body) = with_etag(pattern);
+    if let Ok(v) = HeaderValue::from_str(&format!("/v1/cps/{}", body.id)) {
+        headers.insert(header::LOCATION, v);
+    }
+    Ok((StatusCode::CREATED, headers, body))
+}
+
+/// List CPs, oldest first, with filters and cursor pagination.
+#[utoipa::path(get, path = "/v1/cps", tag = "cps", params(ListQuery),
+    responses(
+        (status = 200, description = "A page of CPs", body = PatternPage),
+        (status = 422, description = "Bad filter or cursor", body = ErrorBody),
+    ),
+    security(("api_key" = ["operator"])))]
+pub async fn list_cps(
+    State(state): State<AppState>,
+    QueryParams(query): QueryParams<ListQuery>,
+) -> ApiResult<Json<Page<Pattern>>> {
+    let page = page_request(query.cursor.as_deref(), query.limit)?;
+    let filter = PatternFilter {
+        status: query.status,
+        participant: query.participant,
+        round: query.round,
+        cp_num: query.cp_num,
+        episode_id: None,
+        text: query.q.filter(|q| !q.trim().is_empty()),
+    };
+    Ok(Json(state.store.list_patterns(&filter, page).await?))
+}
+
+/// `Page<Pattern>` as OpenAPI sees it.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct PatternPage {
+    items: Vec<Pattern>,
+    next_cursor: Option<String>,
+}
+
+/// Read one CP; `ETag` carries its version.
+#[utoipa::path(get, path = "/v1/cps/{id}", tag = "cps", params(("id" = uuid::Uuid, Path)),
+    responses(
+        (status = 200, description = "The CP", body = Pattern),
+        (status = 404, description = "No such CP", body = ErrorBody),
+        (status = 422, description = "Not a UUID", body = ErrorBody),
+    ),
+    security(("api_key" = ["operator"])))]
+pub async fn get_cp(
+    State(state): State<AppState>,
+    PathId(id): PathId,
+) -> ApiResult<(HeaderMap, Json<Pattern>)> {
+    let pattern = state
+        .store
+        .get_pattern(id)
+        .await?
+        .ok_or(ApiError::NotFound("CP"))?;
+    Ok(with_etag(pattern))
+}
+
+/// Change fields of a CP; needs `If-Match: <version>`.
+#[utoipa::path(patch, path = "/v1/cps/{id}", tag = "cps",
+    params(("id" = uuid::Uuid, Path), ("If-Match" = String, Header, description = "The version last read")),
+    request_body = PatternPatch,
+    responses(
+        (status = 200, description = "Updated", body = Pattern),
+        (status = 404, description = "No such CP", body = ErrorBody),
+        (status = 412, description = "Stale version", body = ErrorBody),
+        (status = 422, description = "Invalid change", body = ErrorBody),
+        (status = 428, description = "If-Match missing", body = ErrorBody),
+    ),
+    security(("api_key" = ["operator"])))]
+pub async fn patch_cp(
+    State(state): State<AppState>,
+    Extension(principal): Extension<Principal>,
+    PathId(id): PathId,
+    IfMatch(expected): IfMatch,
+    JsonBody(patch): JsonBody<PatternPatch>,
+) -> ApiResult<(HeaderMap, Json<Pattern>)> {
+    let current = state
+        .store
+        .get_pattern(id)
+        .await?
+        .ok_or(ApiError::NotFound("CP"))?;
+    if current.version != expected {
+        return Err(ApiError::VersionMismatch {
+            expected,
+            current: current.version,
+        });
+    }
+    if patch.is_empty() {
+        return Err(ApiError::invalid("", "the patch changes nothing"));
+    }
+    let content = patch.apply(current.content)?;
+    // The store checks the version again inside its transaction, so two racing
+    // patches cannot both win.
+    let updated = state
+        .store
+        .update_pattern(id, expected, content, &principal.actor())
+        .await
+        .map_err(not_found)?;
+    Ok(with_etag(updated))
+}
+
+/// Disable a CP: robots stop getting it; it stays listed with the reason.
+#[utoipa::path(post, path = "/v1/cps/{id}/disable", tag = "cps", params(("id" = uuid::Uuid, Path)),
+    request_body = StatusChange,
+    responses(
+        (status = 200, description = "Disabled", body = Pattern),
+        (status = 404, description = "No such CP", body = ErrorBody),
+        (status = 422, description = "Reason missing", body = ErrorBody),
+    ),
+    security(("api_key" = ["operator"])))]
+pub async fn disable_cp(
+    state: State<AppState>,
+    principal: Extension<Principal>,
+    id: PathId,
+    body: JsonBody<StatusChange>,
+) -> ApiResult<(HeaderMap, Json<Pattern>)> {
+    set_status(state, principal, id, body, Status::Disabled).await
+}
+
+/// Enable a disabled CP again.
+#[utoipa::path(post, path = "/v1/cps/{id}/enable", tag = "cps", params(("id" = uuid::Uuid, Path)),
+    request_body = StatusChange,
+    responses(
+        (status = 200, description = "Enabled", body = Pattern),
+        (status = 404, description = "No such CP", body = ErrorBody),
+        (status = 422, description = "Reason missing", body = ErrorBody),
+    ),
+    security(("api_key" = ["operator"])))]
+pub async fn enable_cp(
+    state: State<AppState>,
+    principal: Extension<Principal>,
+    id: PathId,
+    body: JsonBody<StatusChange>,
+) -> ApiResult<(HeaderMap, Json<Pattern>)> {
+    set_status(state, principal, id, body, Status::Active).await
+}
+
+async fn set_status(
+    State(state): State<AppState>,
+    Extension(principal): Extension<Principal>,
+    PathId(id): PathId,
+    JsonBody(change): JsonBody<StatusChange>,
+    status: Status,
+) -> ApiResult<(HeaderMap, Json<Pattern>)> {
+    let pattern = state
+        .store
+        .set_status(id, status, change.reason.as_str(), &principal.actor())
+        .await
+        .map_err(not_found)?;
+    Ok(with_etag(pattern))
+}
+
+/// Delete a CP for good (the audit log keeps that it existed).
+#[utoipa::path(delete, path = "/v1/cps/{id}", tag = "cps", params(("id" = uuid::Uuid, Path)),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 404, description = "No such CP", body = ErrorBody),
+    ),
+    security(("api_key" = ["admin"])))]
+pub async fn delete_cp(
+    State(state): State<AppState>,
+    Extension(principal): Extension<Principal>,
+    PathId(id): PathId,
+) -> ApiResult<StatusCode> {
+    state
+        .store
+        .delete_pattern(id, &principal.actor())
+        .await
+        .map_err(not_found)?;
+    Ok(StatusCode::NO_CONTENT)
+}

@@ -1,0 +1,145 @@
+//! Extractors that answer bad input in the API's own error shape.
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{FromRequest, FromRequestParts, Request};
+use axum::http::{StatusCode, header, request::Parts};
+use serde::de::DeserializeOwned;
+use uuid::Uuid;
+
+use super::error::ApiError;
+use crate::domain::PatternContent;
+use crate::domain::{ValidationError, parse_pattern_json};
+
+/// Largest request body accepted anywhere.
+pub const BODY_LIMIT: usize = 1024 * 1024;
+
+/// A JSON body of `T`: syntax errors are 400, a wrong type, unknown or missing field
+/// is 422 naming the field.
+pub struct JsonBody<T>(pub T);
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        let value = json_value(req, state).await?;
+        crate::domain::from_json_value(value)
+            .map(JsonBody)
+            .map_err(ApiError::Invalid)
+    }
+}
+
+/// A CP in either accepted input shape.
+pub struct PatternBody(pub PatternContent);
+
+impl<S: Send + Sync> FromRequest<S> for PatternBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        let value = json_value(req, state).await?;
+        parse_pattern_json(value)
+            .map(PatternBody)
+            .map_err(ApiError::Invalid)
+    }
+}
+
+/// The raw bytes of a body of the given media type (e.g. `text/csv`).
+pub async fn body_bytes<S: Send + Sync>(req: Request, state: &S) -> Result<Bytes, ApiError> {
+    Bytes::from_request(req, state)
+        .await
+        .map_err(|rejection: BytesRejection| {
+            if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                ApiError::PayloadTooLarge(BODY_LIMIT)
+            } else {
+                ApiError::MalformedBody(rejection.body_text())
+            }
+        })
+}
+
+async fn json_value<S: Send + Sync>(
+    req: Request,
+    state: &S,
+) -> Result<serde_json::Value, ApiError> {
+    let is_json = req
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split(';').next())
+        .is_some_and(|mime| {
+            let mime = mime.trim();
+            mime.eq_ignore_ascii_case("application/json") || mime.ends_with("+json")
+        });
+    if !is_json {
+        return Err(ApiError::UnsupportedMediaType);
+    }
+    let bytes = body_bytes(req, state).await?;
+    serde_json::from_slice(&bytes)
+        .map_err(|e| ApiError::MalformedBody(format!("body is not valid JSON: {e}")))
+}
+
+/// A UUID path parameter, 422 naming `id` when malformed.
+pub struct PathId(pub Uuid);
+
+impl<S: Send + Sync> FromRequestParts<S> for PathId {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        let axum::extract::Path(raw): axum::extract::Path<String> =
+            axum::extract::Path::from_request_parts(parts, state)
+                .await
+                .map_err(|e| ApiError::invalid("id", e.body_text()))?;
+        Uuid::parse_str(&raw).map(PathId).map_err(|_| {
+            ApiError::Invalid(ValidationError::new("id", format!("not a UUID: {raw:?}")))
+        })
+    }
+}
+
+/// Query parameters of `T`, 422 naming the parameter when wrong.
+pub struct QueryParams<T>(pub T);
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequestParts<S> for QueryParams<T> {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, _state: &S) -> Result<Self, Self::Rejection> {
+        let query = parts.uri.query().unwrap_or("");
+        let deserializer =
+            serde_urlencoded::Deserializer::new(form_urlencoded::parse(query.as_bytes()));
+        serde_path_to_error::deserialize(deserializer)
+            .map(QueryParams)
+            .map_err(|e| {
+                let path = e.path().to_string();
+                let reason = e.into_inner().to_string();
+                let field = reason
+                    .strip_prefix("unknown field `")
+                    .or_else(|| reason.strip_prefix("missing field `"))
+                    .and_then(|rest| rest.split('`').next())
+                    .map(str::to_owned)
+                    .unwrap_or(if path == "." { String::new() } else { path });
+                // Query strings are flat, so the field's name is the whole path.
+                ApiError::invalid(field, reason)
+            })
+    }
+}
+
+/// The version in `If-Match` (`3` or `"3"`), required for updates.
+pub struct IfMatch(pub u64);
+
+impl<S: Send + Sync> FromRequestParts<S> for IfMatch {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, _state: &S) -> Result<Self, Self::Rejection> {
+        let raw = parts
+            .headers
+            .get(header::IF_MATCH)
+            .ok_or(ApiError::PreconditionRequired)?
+            .to_str()
+            .map_err(|_| ApiError::invalid("If-Match", "must be a version number"))?;
+        let trimmed = raw.trim().trim_start_matches("W/").trim_matches('"');
+        trimmed.parse().map(IfMatch).map_err(|_| {
+            ApiError::invalid(
+                "If-Match",
+                format!("must be a version number (got {raw:?})"),
+            )
+        })
+    }
+}

@@ -1,0 +1,191 @@
+//! The `cpmem` command line: serve, import, keys, openapi.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+
+use crate::config::Settings;
+use crate::domain::{Actor, Role};
+use crate::startup::{Application, open_store};
+use crate::{api, auth, importer, telemetry};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "cpmem",
+    version,
+    about = "Episodic team memory for human-robot teams"
+)]
+pub struct Cli {
+    #[command(flatten)]
+    pub global: GlobalArgs,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Flags that override the file and the environment.
+#[derive(Debug, Args)]
+pub struct GlobalArgs {
+    /// A TOML configuration file (see src/config/default.toml for every setting).
+    #[arg(long, global = true)]
+    pub config: Option<PathBuf>,
+    /// Data directory [env: CPMEM_DATA_DIR].
+    #[arg(long, global = true)]
+    pub data_dir: Option<PathBuf>,
+    /// `embedded` or `janusgraph` [env: CPMEM_STORE].
+    #[arg(long, global = true)]
+    pub store: Option<String>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the HTTP service.
+    Serve {
+        /// Address to listen on [env: CPMEM_BIND].
+        #[arg(long)]
+        bind: Option<String>,
+    },
+    /// Import CPs from a study file (raw-data.json); safe to repeat.
+    Import { file: PathBuf },
+    /// Manage API keys.
+    #[command(subcommand)]
+    Keys(KeysCommand),
+    /// Print the OpenAPI document (YAML).
+    Openapi {
+        /// Write to this file instead of stdout.
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum KeysCommand {
+    /// Create a key and print its secret once.
+    Create {
+        #[arg(long, value_parser = parse_role)]
+        role: Role,
+        #[arg(long, default_value = "unnamed")]
+        name: String,
+    },
+    /// List keys (never their secrets).
+    List,
+    /// Revoke a key by id.
+    Revoke { id: uuid::Uuid },
+}
+
+fn parse_role(raw: &str) -> Result<Role, String> {
+    Role::parse(raw).ok_or_else(|| format!("unknown role {raw:?}; one of robot, operator, admin"))
+}
+
+impl Cli {
+    fn settings(&self, extra: &[(&str, String)]) -> anyhow::Result<Settings> {
+        let mut overrides: Vec<(&str, String)> = Vec::new();
+        if let Some(dir) = &self.global.data_dir {
+            overrides.push(("data_dir", dir.display().to_string()));
+        }
+        if let Some(store) = &self.global.store {
+            overrides.push(("store", store.clone()));
+        }
+        overrides.extend(extra.iter().cloned());
+        Ok(Settings::load(self.global.config.as_deref(), &overrides)?)
+    }
+}
+
+pub async fn run(cli: Cli) -> anyhow::Result<()> {
+    match &cli.command {
+        Command::Serve { bind } => {
+            let extra: Vec<(&str, String)> = bind.iter().map(|b| ("bind", b.clone())).collect();
+            let settings = cli.settings(&extra)?;
+            telemetry::init(&settings.log, settings.log_format);
+            Application::build(settings)
+                .await?
+                .run_until_stopped()
+                .await
+        }
+        Command::Import { file } => {
+            let settings = cli.settings(&[])?;
+            telemetry::init(&settings.log, settings.log_format);
+            import(&settings, file).await
+        }
+        Command::Keys(command) => {
+            let settings = cli.settings(&[])?;
+            telemetry::init("warn", settings.log_format);
+            keys(&settings, command).await
+        }
+        Command::Openapi { output } => {
+            let yaml = api::openapi::yaml();
+            match output {
+                Some(path) => std::fs::write(path, yaml)
+                    .with_context(|| format!("writing {}", path.display())),
+                None => {
+                    print!("{yaml}");
+                    Ok(())
+                }
+            }
+        }
+    }
+}
+
+async fn import(settings: &Settings, file: &std::path::Path) -> anyhow::Result<()> {
+    let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+    let parsed = importer::parse_study(&bytes)?;
+    let store = open_store(settings).await?;
+    let bar = indicatif::ProgressBar::new(parsed.patterns.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("importing {bar:40} {pos}/{len} CPs {elapsed}")
+            .expect("the progress template is valid"),
+    );
+    let summary = importer::store_parsed(store.as_ref(), parsed, &Actor::cli(), |done| {
+        bar.set_position(done as u64)
+    })
+    .await?;
+    bar.finish_and_clear();
+    println!(
+        "imported {} CPs ({} already present) of {} valid in {}",
+        summary.created,
+        summary.already_present,
+        summary.read,
+        file.display()
+    );
+    for skipped in &summary.skipped {
+        let cp = skipped
+            .cp_num
+            .map_or_else(|| "?".to_owned(), |n| n.to_string());
+        println!(
+            "skipped cp_num {cp} (element {}): {}: {}",
+            skipped.index, skipped.field, skipped.reason
+        );
+    }
+    Ok(())
+}
+
+async fn keys(settings: &Settings, command: &KeysCommand) -> anyhow::Result<()> {
+    let store = open_store(settings).await?;
+    match command {
+        KeysCommand::Create { role, name } => {
+            let (key, secret) =
+                auth::create_key(store.as_ref(), name, *role, &Actor::cli()).await?;
+            eprintln!(
+                "created {} key {:?} ({}); the secret is shown only now:",
+                key.role, key.name, key.id
+            );
+            println!("{secret}");
+        }
+        KeysCommand::List => {
+            for key in store.list_keys().await? {
+                let state = key
+                    .revoked_at
+                    .map_or_else(|| "live".to_owned(), |t| format!("revoked {t}"));
+                println!(
+                    "{}  {:8}  {:12}  {}…  {}",
+                    key.id, key.role, key.name, key.prefix, state
+                );
+            }
+        }
+        KeysCommand::Revoke { id } => {
+            let key = store.revoke_key(*id, &Actor::cli()).await?;
+            println!("revoked {} ({})", key.id, key.name);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,230 @@
+//! Settings: compiled-in defaults (`default.toml`, which doubles as the reference)
+//! < an optional TOML file < `CPMEM_*` environment variables < command-line flags.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use secrecy::SecretString;
+use serde::Deserialize;
+
+const DEFAULTS: &str = include_str!("default.toml");
+
+/// Environment variables and the setting each one sets (dotted for nested tables).
+pub const ENV_VARS: &[(&str, &str)] = &[
+    ("CPMEM_BIND", "bind"),
+    ("CPMEM_DATA_DIR", "data_dir"),
+    ("CPMEM_STORE", "store"),
+    ("CPMEM_ADMIN_KEY", "admin_key"),
+    ("CPMEM_LOG", "log"),
+    ("CPMEM_LOG_FORMAT", "log_format"),
+    ("CPMEM_MODEL_DIR", "model_dir"),
+    ("CPMEM_REQUEST_TIMEOUT_SECS", "request_timeout_secs"),
+    ("CPMEM_JANUSGRAPH_URL", "janusgraph.url"),
+    ("CPMEM_JANUSGRAPH_POOL", "janusgraph.pool_size"),
+];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StoreKind {
+    Embedded,
+    Janusgraph,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JanusGraphSettings {
+    pub url: String,
+    pub pool_size: u32,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Settings {
+    pub bind: SocketAddr,
+    pub data_dir: PathBuf,
+    pub store: StoreKind,
+    pub log: String,
+    pub log_format: LogFormat,
+    pub model_dir: PathBuf,
+    pub request_timeout_secs: u64,
+    /// `SecretString` keeps the key out of `Debug` output and logs.
+    #[serde(default)]
+    pub admin_key: Option<SecretString>,
+    pub janusgraph: JanusGraphSettings,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config file {path} is not valid TOML: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("invalid configuration: {0}")]
+    Invalid(String),
+}
+
+impl Settings {
+    /// Loads the layers; `overrides` are flag values as (setting, value) pairs.
+    pub fn load(file: Option<&Path>, overrides: &[(&str, String)]) -> Result<Self, ConfigError> {
+        let env: Vec<(&str, String)> = ENV_VARS
+            .iter()
+            .filter_map(|(var, key)| std::env::var(var).ok().map(|v| (*key, v)))
+            .collect();
+        Self::from_layers(file, &env, overrides)
+    }
+
+    /// Like [`Settings::load`] with the environment given explicitly (for tests).
+    pub fn from_layers(
+        file: Option<&Path>,
+        env: &[(&str, String)],
+        overrides: &[(&str, String)],
+    ) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = DEFAULTS
+            .parse()
+            .expect("compiled-in defaults are valid TOML");
+        if let Some(path) = file {
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                path: path.to_owned(),
+                source,
+            })?;
+            let file_table: toml::Table =
+                text.parse()
+                    .map_err(|e: toml::de::Error| ConfigError::Parse {
+                        path: path.to_owned(),
+                        message: e.message().to_owned(),
+                    })?;
+            merge(&mut table, file_table);
+        }
+        for (key, value) in env.iter().chain(overrides) {
+            set_dotted(&mut table, key, scalar(value));
+        }
+        let settings: Settings = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Invalid(e.message().to_owned()))?;
+        settings.validate()?;
+        Ok(settings)
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.request_timeout_secs == 0 {
+            return Err(ConfigError::Invalid(
+                "request_timeout_secs must be at least 1".into(),
+            ));
+        }
+        if self.janusgraph.pool_size == 0 {
+            return Err(ConfigError::Invalid(
+                "janusgraph.pool_size must be at least 1".into(),
+            ));
+        }
+        if !(self.janusgraph.url.starts_with("ws://") || self.janusgraph.url.starts_with("wss://"))
+        {
+            return Err(ConfigError::Invalid(format!(
+                "janusgraph.url must be a ws:// or wss:// URL (got {:?})",
+                self.janusgraph.url
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Environment and flag values are strings; numbers and booleans are read as such.
+fn scalar(raw: &str) -> toml::Value {
+    if let Ok(n) = raw.parse::<i64>() {
+        return toml::Value::Integer(n);
+    }
+    match raw {
+        "true" => toml::Value::Boolean(true),
+        "false" => toml::Value::Boolean(false),
+        _ => toml::Value::String(raw.to_owned()),
+    }
+}
+
+fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) {
+    match key.split_once('.') {
+        None => {
+            table.insert(key.to_owned(), value);
+        }
+        Some((head, rest)) => {
+            let entry = table
+                .entry(head.to_owned())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let toml::Value::Table(inner) = entry {
+                set_dotted(inner, rest, value);
+            }
+        }
+    }
+}
+
+fn merge(base: &mut toml::Table, overlay: toml::Table) {
+    for (key, value) in overlay {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(inner)), toml::Value::Table(over)) => merge(inner, over),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use secrecy::ExposeSecret;
+
+    #[test]
+    fn defaults_load() {
+        let s = Settings::from_layers(None, &[], &[]).unwrap();
+        assert_eq!(s.bind.to_string(), "127.0.0.1:8080");
+        assert_eq!(s.store, StoreKind::Embedded);
+        assert!(s.admin_key.is_none());
+    }
+
+    #[test]
+    fn layers_override_in_order() {
+        let dir = std::env::temp_dir().join(format!("cpmem-config-{}", uuid::Uuid::new_v4()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("c.toml");
+        std::fs::write(
+            &file,
+            "bind = \"0.0.0.0:1\"\ndata_dir = \"/from/file\"\n[janusgraph]\npool_size = 3\n",
+        )
+        .unwrap();
+        let env = [
+            ("data_dir", "/from/env".to_string()),
+            ("admin_key", "cpmem_secret".to_string()),
+        ];
+        let flags = [("bind", "127.0.0.1:9".to_string())];
+        let s = Settings::from_layers(Some(&file), &env, &flags).unwrap();
+        assert_eq!(s.bind.to_string(), "127.0.0.1:9");
+        assert_eq!(s.data_dir, PathBuf::from("/from/env"));
+        assert_eq!(s.janusgraph.pool_size, 3);
+        assert_eq!(s.janusgraph.url, "ws://127.0.0.1:8182/gremlin");
+        assert_eq!(
+            s.admin_key.as_ref().unwrap().expose_secret(),
+            "cpmem_secret"
+        );
+        assert!(
+            !format!("{s:?}").contains("cpmem_secret"),
+            "the key must not show in Debug"
+        );
+    }
+
+    #[test]
+    fn bad_values_are_reported() {
+        assert!(Settings::from_layers(None, &[("store", "mongo".into())], &[]).is_err());
+        assert!(Settings::from_layers(None, &[("bind", "nowhere".into())], &[]).is_err());
+        assert!(
+            Settings::from_layers(None, &[("janusgraph.url", "http://x".into())], &[]).is_err()
+        );
+    }
+}

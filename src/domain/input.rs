@@ -1,0 +1,256 @@
+//! The service's own input shape for a CP, the partial update, and the entry point
+//! that accepts either this shape or the study/MATRX box format.
+
+use chrono::{DateTime, Utc};
+use serde::Deserialize;
+use serde::de::DeserializeOwned;
+use utoipa::ToSchema;
+
+use super::text::text_or_number;
+use super::{Condition, Outcome, PatternContent, Step, StudyPattern, Text, ValidationError};
+
+/// A CP in the service's model (`POST /v1/cps`).
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PatternInput {
+    #[serde(default)]
+    pub cp_num: Option<u32>,
+    #[schema(value_type = String)]
+    pub name: Text,
+    #[serde(default, deserialize_with = "text_or_number")]
+    #[schema(value_type = Option<String>)]
+    pub participant: Option<Text>,
+    #[serde(default)]
+    pub round: Option<u32>,
+    #[serde(default)]
+    pub event_time: Option<DateTime<Utc>>,
+    pub situation: Vec<Condition>,
+    #[serde(default)]
+    pub end_conditions: Vec<Condition>,
+    pub steps: Vec<Step>,
+    #[serde(default)]
+    pub outcome: Option<Outcome>,
+}
+
+impl TryFrom<PatternInput> for PatternContent {
+    type Error = ValidationError;
+
+    fn try_from(input: PatternInput) -> Result<Self, Self::Error> {
+        PatternContent {
+            cp_num: input.cp_num,
+            name: input.name,
+            participant: input.participant,
+            round: input.round,
+            event_time: input.event_time,
+            situation_flat: Condition::flatten(&input.situation),
+            situation: input.situation,
+            end_conditions: input.end_conditions,
+            steps: input.steps,
+            outcome: input.outcome,
+        }
+        .validated()
+    }
+}
+
+/// `PATCH /v1/cps/{id}`: the fields present replace the stored ones; `null` clears
+/// an optional field. Status has its own endpoints.
+#[derive(Debug, Clone, Default, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PatternPatch {
+    #[serde(default)]
+    #[schema(value_type = Option<String>)]
+    pub name: Option<Text>,
+    #[serde(default, deserialize_with = "present_text_or_number")]
+    #[schema(value_type = Option<String>)]
+    pub participant: Option<Option<Text>>,
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Option<u32>)]
+    pub round: Option<Option<u32>>,
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Option<DateTime<Utc>>)]
+    pub event_time: Option<Option<DateTime<Utc>>>,
+    #[serde(default)]
+    pub situation: Option<Vec<Condition>>,
+    #[serde(default)]
+    pub end_conditions: Option<Vec<Condition>>,
+    #[serde(default)]
+    pub steps: Option<Vec<Step>>,
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Option<Outcome>)]
+    pub outcome: Option<Option<Outcome>>,
+}
+
+/// Tells a field that is present with `null` (`Some(None)`) from an absent one (`None`).
+fn present<'de, D, T>(deserializer: D) -> Result<Option<Option<T>>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    Option::<T>::deserialize(deserializer).map(Some)
+}
+
+fn present_text_or_number<'de, D>(deserializer: D) -> Result<Option<Option<Text>>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+{
+    text_or_number(deserializer).map(Some)
+}
+
+impl PatternPatch {
+    pub fn is_empty(&self) -> bool {
+        self.name.is_none()
+            && self.participant.is_none()
+            && self.round.is_none()
+            && self.event_time.is_none()
+            && self.situation.is_none()
+            && self.end_conditions.is_none()
+            && self.steps.is_none()
+            && self.outcome.is_none()
+    }
+
+    /// The content after this patch, validated as a whole.
+    pub fn apply(self, mut content: PatternContent) -> Result<PatternContent, ValidationError> {
+        if let Some(name) = self.name {
+            content.name = name;
+        }
+        if let Some(participant) = self.participant {
+            content.participant = participant;
+        }
+        if let Some(round) = self.round {
+            content.round = round;
+        }
+        if let Some(event_time) = self.event_time {
+            content.event_time = event_time;
+        }
+        if let Some(situation) = self.situation {
+            content.situation = situation;
+            content.reflatten();
+        }
+        if let Some(end_conditions) = self.end_conditions {
+            content.end_conditions = end_conditions;
+        }
+        if let Some(steps) = self.steps {
+            content.steps = steps;
+        }
+        if let Some(outcome) = self.outcome {
+            content.outcome = outcome;
+        }
+        content.validated()
+    }
+}
+
+/// Deserializes `T`, reporting the JSON path of the first offending field.
+pub fn from_json_value<T: DeserializeOwned>(
+    value: serde_json::Value,
+) -> Result<T, ValidationError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        let reason = e.into_inner().to_string();
+        // serde reports a missing field at its parent's path; name the field.
+        let named = reason
+            .strip_prefix("missing field `")
+            .and_then(|rest| rest.split('`').next());
+        let field = match (path.as_str(), named) {
+            (".", Some(name)) => name.to_owned(),
+            (".", None) => String::new(),
+            (parent, Some(name)) => format!("{parent}.{name}"),
+            (parent, None) => parent.to_owned(),
+        };
+        ValidationError::new(field, reason)
+    })
+}
+
+/// Reads a CP in either accepted shape. The study/MATRX form is recognised by its
+/// own keys (`cp_name`, `HumanAction`, `RobotAction`).
+pub fn parse_pattern_json(value: serde_json::Value) -> Result<PatternContent, ValidationError> {
+    let Some(object) = value.as_object() else {
+        return Err(ValidationError::new("", "a CP must be a JSON object"));
+    };
+    let is_study = ["cp_name", "HumanAction", "RobotAction"]
+        .iter()
+        .any(|key| object.contains_key(*key));
+    if is_study {
+        from_json_value::<StudyPattern>(value)?.into_content()
+    } else {
+        from_json_value::<PatternInput>(value)?.try_into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn valid() -> serde_json::Value {
+        json!({
+            "name": "Rock at the top",
+            "participant": 4081,
+            "round": 2,
+            "situation": [{"object": "Large rock", "location": "Top of rock pile"}],
+            "steps": [{"robot": {"action": "Pick up <object> in <location>", "object": "Large rock"}}],
+            "outcome": {"time_elapsed": 2553, "remaining_rocks": 10, "victim_harm": 300, "success": false}
+        })
+    }
+
+    #[test]
+    fn model_shape_is_accepted() {
+        let content = parse_pattern_json(valid()).unwrap();
+        assert_eq!(content.participant.unwrap().as_str(), "4081");
+        assert_eq!(
+            content.situation_flat.object.unwrap().as_str(),
+            "Large rock"
+        );
+        assert_eq!(content.steps.len(), 1);
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let cases: Vec<(serde_json::Value, &str)> = vec![
+            (json!({"name": 5}), "name"),
+            (
+                json!({"name": "x", "situation": [{"colour": "red"}], "steps": []}),
+                "situation[0].colour",
+            ),
+            (json!({"name": "  ", "situation": [], "steps": []}), "name"),
+            (
+                json!({"name": "x", "situation": [{"object": ""}], "steps": []}),
+                "situation[0].object",
+            ),
+            (
+                json!({"name": "x", "situation": [{"object": "a"}], "steps": [{"robot": {"action": 1}}]}),
+                "steps[0].robot.action",
+            ),
+            (
+                json!({"name": "x", "situation": [{"object": "a"}]}),
+                "steps",
+            ),
+            (
+                json!({"name": "x", "bogus": 1, "situation": [{"object": "a"}], "steps": []}),
+                "bogus",
+            ),
+            (json!([1]), ""),
+        ];
+        for (value, field) in cases {
+            let err = parse_pattern_json(value.clone()).unwrap_err();
+            assert_eq!(err.field, field, "{value} -> {err}");
+        }
+        let mut negative = valid();
+        negative["outcome"]["victim_harm"] = json!(-1);
+        assert_eq!(
+            parse_pattern_json(negative).unwrap_err().field,
+            "outcome.victim_harm"
+        );
+    }
+
+    #[test]
+    fn patch_keeps_absent_fields_and_clears_nulls() {
+        let content = parse_pattern_json(valid()).unwrap();
+        let patch: PatternPatch =
+            from_json_value(json!({"participant": null, "name": "New"})).unwrap();
+        let patched = patch.apply(content.clone()).unwrap();
+        assert_eq!(patched.name.as_str(), "New");
+        assert_eq!(patched.participant, None);
+        assert_eq!(patched.round, content.round);
+        assert_eq!(patched.outcome, content.outcome);
+    }
+}

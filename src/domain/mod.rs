@@ -1,0 +1,34 @@
+//! The domain of collaboration patterns (CPs): value types, their validation and the
+//! two input shapes (the service's own model and the study/MATRX box format).
+//! No I/O happens here.
+
+mod input;
+mod pattern;
+mod role;
+mod study;
+mod text;
+
+pub use input::{PatternInput, PatternPatch, from_json_value, parse_pattern_json};
+pub use pattern::{
+    Action, Condition, MAX_CONDITIONS, MAX_STEPS, Outcome, Pattern, PatternContent, Status, Step,
+};
+pub use role::{Actor, Role};
+pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
+pub use text::{MAX_TEXT_CHARS, Text, normalize};
+
+/// A client's mistake in a CP, with the JSON path of the offending field.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct ValidationError {
+    pub field: String,
+    pub reason: String,
+}
+
+impl ValidationError {
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}

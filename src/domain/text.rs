@@ -1,0 +1,140 @@
+//! Free strings of the MATRX vocabulary (`Large rock`, `<Left> side of field`).
+
+use serde::{Deserialize, Deserializer, Serialize};
+
+use super::ValidationError;
+
+/// Longest accepted string, in characters, after trimming.
+pub const MAX_TEXT_CHARS: usize = 200;
+
+/// A trimmed string of 1..=200 characters, kept as the user wrote it.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(transparent)]
+pub struct Text(String);
+
+/// Deserializing validates, so a bad string anywhere in a CP is reported with its
+/// JSON path (through `serde_path_to_error`).
+impl<'de> Deserialize<'de> for Text {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let raw = String::deserialize(deserializer)?;
+        Text::parse(&raw, "").map_err(|e| serde::de::Error::custom(e.reason))
+    }
+}
+
+/// Identifiers such as a participant number arrive as JSON numbers from the study
+/// files and as strings from other clients; both become text.
+pub fn text_or_number<'de, D: Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Option<Text>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Raw {
+        Text(String),
+        Number(u64),
+    }
+    match Option::<Raw>::deserialize(deserializer)? {
+        None => Ok(None),
+        Some(Raw::Number(n)) => Ok(Some(Text(n.to_string()))),
+        Some(Raw::Text(s)) => Text::parse(&s, "")
+            .map(Some)
+            .map_err(|e| serde::de::Error::custom(e.reason)),
+    }
+}
+
+impl Text {
+    pub fn parse(raw: &str, field: impl Into<String>) -> Result<Self, ValidationError> {
+        let trimmed = raw.trim();
+        let chars = trimmed.chars().count();
+        if chars == 0 {
+            return Err(ValidationError::new(field, "must not be empty"));
+        }
+        if chars > MAX_TEXT_CHARS {
+            return Err(ValidationError::new(
+                field,
+                format!("must be at most {MAX_TEXT_CHARS} characters (got {chars})"),
+            ));
+        }
+        if trimmed.chars().any(char::is_control) {
+            return Err(ValidationError::new(
+                field,
+                "must not contain control characters",
+            ));
+        }
+        Ok(Self(trimmed.to_owned()))
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// The form used for comparisons (see [`normalize`]).
+    pub fn normalized(&self) -> String {
+        normalize(&self.0)
+    }
+}
+
+impl AsRef<str> for Text {
+    fn as_ref(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for Text {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Comparison form of a MATRX string: `<` and `>` removed, whitespace collapsed,
+/// case folded. `<Left> side of field` equals `left  side of FIELD`; this is what the
+/// MATRX agent computes before comparing, since the editor already resolved the choice.
+pub fn normalize(raw: &str) -> String {
+    let mut out = String::with_capacity(raw.len());
+    for word in raw
+        .split(|c: char| c == '<' || c == '>')
+        .collect::<String>()
+        .split_whitespace()
+    {
+        if !out.is_empty() {
+            out.push(' ');
+        }
+        out.extend(word.chars().flat_map(char::to_lowercase));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn text_is_trimmed_and_bounded() {
+        assert_eq!(
+            Text::parse("  Large rock ", "f").unwrap().as_str(),
+            "Large rock"
+        );
+        assert_eq!(
+            Text::parse("   ", "f").unwrap_err().reason,
+            "must not be empty"
+        );
+        assert!(Text::parse(&"x".repeat(200), "f").is_ok());
+        assert!(Text::parse(&"x".repeat(201), "f").is_err());
+        assert!(Text::parse("a\u{0}b", "f").is_err());
+        // Characters, not bytes, are counted.
+        assert!(Text::parse(&"é".repeat(200), "f").is_ok());
+    }
+
+    #[test]
+    fn normalization_matches_the_matrx_agent() {
+        let cases = [
+            ("<Left> side of field", "left side of field"),
+            ("Left side of field", "left side of field"),
+            ("  TOP   of\trock pile ", "top of rock pile"),
+            ("On top of <Object>", "on top of object"),
+            ("", ""),
+        ];
+        for (raw, want) in cases {
+            assert_eq!(normalize(raw), want, "{raw:?}");
+        }
+    }
+}

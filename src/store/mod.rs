@@ -1,0 +1,222 @@
+//! Persistence behind one abstraction, with two implementations: `embedded`
+//! (SQLite, the zero-set-up default) and `janusgraph` (Gremlin over WebSocket).
+//! Both run the same conformance suite (`tests/integration/store_contract.rs`).
+//!
+//! Every write takes the [`Actor`] that makes it and records an audit entry in the
+//! same transaction, so the log never misses or invents a change.
+
+pub mod embedded;
+pub mod page;
+
+use async_trait::async_trait;
+use chrono::{DateTime, Utc};
+use serde::Serialize;
+use utoipa::ToSchema;
+use uuid::Uuid;
+
+use crate::domain::{Actor, Pattern, PatternContent, Role, Status};
+
+pub use page::{Cursor, CursorError, Page, PageRequest};
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("not found")]
+    NotFound,
+    /// The caller's `If-Match` version is stale.
+    #[error("version {expected} is stale; the current version is {current}")]
+    VersionConflict { expected: u64, current: u64 },
+    /// A uniqueness rule was hit (e.g. a `cp_num` already stored).
+    #[error("{0}")]
+    Conflict(String),
+    /// The backend cannot be reached right now; the client may retry.
+    #[error("store unavailable: {0}")]
+    Unavailable(String),
+    #[error("store failure: {0}")]
+    Internal(String),
+}
+
+pub type StoreResult<T> = Result<T, StoreError>;
+
+/// Which CPs a listing returns; all given filters must match.
+#[derive(Debug, Clone, Default)]
+pub struct PatternFilter {
+    pub status: Option<Status>,
+    pub participant: Option<String>,
+    pub round: Option<u32>,
+    pub cp_num: Option<u32>,
+    pub episode_id: Option<Uuid>,
+    /// Case- and bracket-insensitive substring of the name, situation or actions.
+    pub text: Option<String>,
+}
+
+/// What an import did: CPs whose `cp_num` was already stored are left alone.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, ToSchema)]
+pub struct ImportReport {
+    pub created: usize,
+    pub already_present: usize,
+}
+
+/// One entry of the change feed that keeps in-memory indexes current.
+#[derive(Debug, Clone)]
+pub struct Change {
+    pub seq: u64,
+    pub id: Uuid,
+    /// The CP as it is now; `None` once deleted.
+    pub pattern: Option<Pattern>,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct ChangeSet {
+    /// The highest sequence number the store has handed out.
+    pub latest: u64,
+    /// Changes after the requested sequence, oldest first, one per CP.
+    pub changes: Vec<Change>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct AuditEntry {
+    pub id: Uuid,
+    pub at: DateTime<Utc>,
+    pub actor: String,
+    pub role: Role,
+    /// What was done, e.g. `cp.create`, `cp.disable`, `key.revoke`.
+    pub action: String,
+    /// What it was done to (a CP id, a key id, ...).
+    pub target: String,
+    pub before_version: Option<u64>,
+    pub after_version: Option<u64>,
+    /// Action-specific facts, e.g. a disable reason.
+    #[schema(value_type = Object)]
+    pub detail: serde_json::Value,
+}
+
+impl AuditEntry {
+    pub fn new(actor: &Actor, action: &str, target: impl Into<String>) -> Self {
+        Self {
+            id: Uuid::new_v4(),
+            at: Utc::now(),
+            actor: actor.name.clone(),
+            role: actor.role,
+            action: action.to_owned(),
+            target: target.into(),
+            before_version: None,
+            after_version: None,
+            detail: serde_json::Value::Null,
+        }
+    }
+
+    pub fn versions(mut self, before: Option<u64>, after: Option<u64>) -> Self {
+        self.before_version = before;
+        self.after_version = after;
+        self
+    }
+
+    pub fn detail(mut self, detail: serde_json::Value) -> Self {
+        self.detail = detail;
+        self
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct AuditFilter {
+    pub target: Option<String>,
+    pub action: Option<String>,
+}
+
+/// An API key as stored: only the SHA-256 of the secret is kept.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, ToSchema)]
+pub struct ApiKey {
+    pub id: Uuid,
+    pub name: String,
+    pub role: Role,
+    /// The first characters of the key, to recognise it in listings.
+    pub prefix: String,
+    pub created_at: DateTime<Utc>,
+    pub revoked_at: Option<DateTime<Utc>>,
+}
+
+#[async_trait]
+pub trait PatternStore: Send + Sync {
+    async fn create_pattern(
+        &self,
+        content: PatternContent,
+        episode_id: Option<Uuid>,
+        actor: &Actor,
+    ) -> StoreResult<Pattern>;
+
+    /// Stores each CP whose `cp_num` is not stored yet; each CP is all-or-nothing.
+    async fn import_patterns(
+        &self,
+        contents: Vec<PatternContent>,
+        actor: &Actor,
+    ) -> StoreResult<ImportReport>;
+
+    async fn get_pattern(&self, id: Uuid) -> StoreResult<Option<Pattern>>;
+
+    /// Oldest first (by creation time, then id).
+    async fn list_patterns(
+        &self,
+        filter: &PatternFilter,
+        page: PageRequest,
+    ) -> StoreResult<Page<Pattern>>;
+
+    async fn count_patterns(&self, filter: &PatternFilter) -> StoreResult<u64>;
+
+    /// Replaces the content if the stored version is `expected_version`.
+    async fn update_pattern(
+        &self,
+        id: Uuid,
+        expected_version: u64,
+        content: PatternContent,
+        actor: &Actor,
+    ) -> StoreResult<Pattern>;
+
+    async fn set_status(
+        &self,
+        id: Uuid,
+        status: Status,
+        reason: &str,
+        actor: &Actor,
+    ) -> StoreResult<Pattern>;
+
+    async fn delete_pattern(&self, id: Uuid, actor: &Actor) -> StoreResult<()>;
+
+    /// The change feed: every CP created, changed or deleted after `after`.
+    async fn changes_since(&self, after: u64) -> StoreResult<ChangeSet>;
+}
+
+#[async_trait]
+pub trait AuditStore: Send + Sync {
+    /// For changes that are not a CP write (those record their own entry).
+    async fn append_audit(&self, entry: AuditEntry) -> StoreResult<()>;
+
+    /// Newest first.
+    async fn list_audit(
+        &self,
+        filter: &AuditFilter,
+        page: PageRequest,
+    ) -> StoreResult<Page<AuditEntry>>;
+}
+
+#[async_trait]
+pub trait KeyStore: Send + Sync {
+    async fn create_key(&self, key: &ApiKey, secret_hash: &str, actor: &Actor) -> StoreResult<()>;
+
+    /// The live (not revoked) key with this hash.
+    async fn find_key(&self, secret_hash: &str) -> StoreResult<Option<ApiKey>>;
+
+    async fn list_keys(&self) -> StoreResult<Vec<ApiKey>>;
+
+    /// Revokes a key; `NotFound` when there is no live key with this id.
+    async fn revoke_key(&self, id: Uuid, actor: &Actor) -> StoreResult<ApiKey>;
+}
+
+/// Everything the service keeps, in one backend.
+#[async_trait]
+pub trait Store: PatternStore + AuditStore + KeyStore {
+    /// Which backend this is (`embedded`, `janusgraph`), for `/ready` and logs.
+    fn backend(&self) -> &'static str;
+
+    /// Cheap round trip proving the backend answers.
+    async fn ping(&self) -> StoreResult<()>;
+}
