@@ -1,0 +1,31 @@
+//! What `cpmem embed` prints; kept here so the real CLI only has to call it.
+
+use std::io::Write;
+use std::path::Path;
+
+use super::SentenceEncoder;
+
+/// Embeds `sentences` with the model in `model_dir` and writes the vectors to stdout, in input
+/// order: one line of space-separated numbers per sentence, or with `json`
+/// `{"model": ..., "dim": ..., "vectors": [[...], ...]}`.
+pub fn run_embed(model_dir: &Path, sentences: &[String], json: bool) -> anyhow::Result<()> {
+    let encoder = SentenceEncoder::load(model_dir)?;
+    let refs: Vec<&str> = sentences.iter().map(String::as_str).collect();
+    let vectors = encoder.encode(&refs)?;
+    let mut out = std::io::stdout().lock();
+    if json {
+        let doc = serde_json::json!({
+            "model": encoder.model_name(),
+            "dim": encoder.dim(),
+            "vectors": vectors,
+        });
+        serde_json::to_writer(&mut out, &doc)?;
+        writeln!(out)?;
+    } else {
+        for v in &vectors {
+            let line: Vec<String> = v.iter().map(f32::to_string).collect();
+            writeln!(out, "{}", line.join(" "))?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,29 @@
+use std::path::PathBuf;
+
+/// The command that puts the model where [`super::SentenceEncoder::load`] looks for it.
+pub const FETCH_COMMAND: &str = "cpmem model fetch";
+
+#[derive(Debug, thiserror::Error)]
+pub enum EncoderError {
+    /// The one message for a model directory that is absent, incomplete or unreadable; the
+    /// service shows it in its 503 answers, so it says how to fix it.
+    #[error(
+        "sentence encoder model in {} is missing or unusable ({reason}); run `{FETCH_COMMAND}` \
+         (it downloads into $CPMEM_MODEL_DIR, default ./models/all-MiniLM-L6-v2)",
+        dir.display()
+    )]
+    ModelUnavailable { dir: PathBuf, reason: String },
+    #[error("tokenizing {sentence:?} failed: {reason}")]
+    Tokenize { sentence: String, reason: String },
+    #[error("reading the encoder output failed: {0}")]
+    Output(String),
+}
+
+impl EncoderError {
+    pub(crate) fn unavailable(dir: impl Into<PathBuf>, reason: impl std::fmt::Display) -> Self {
+        Self::ModelUnavailable {
+            dir: dir.into(),
+            reason: reason.to_string(),
+        }
+    }
+}

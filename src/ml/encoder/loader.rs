@@ -1,0 +1,169 @@
+//! Reading a sentence-transformers model directory: configs, tokenizer and safetensors weights.
+//! Local files only; `fetch` is what downloads them.
+
+use std::fs;
+use std::path::Path;
+
+use burn::store::{KeyRemapper, ModuleSnapshot, PyTorchToBurnAdapter, SafetensorsStore};
+use burn::tensor::Device;
+use serde::Deserialize;
+
+use super::error::EncoderError;
+use super::model::{BertConfig, BertModel};
+use super::tokenize::SentenceTokenizer;
+
+pub(crate) const CONFIG: &str = "config.json";
+pub(crate) const WEIGHTS: &str = "model.safetensors";
+pub(crate) const TOKENIZER: &str = "tokenizer.json";
+const SENTENCE_CONFIG: &str = "sentence_bert_config.json";
+const MODULES: &str = "modules.json";
+const POOLING: &str = "1_Pooling/config.json";
+
+/// Hugging Face BERT names → burn `TransformerEncoder` names, applied in this order. The
+/// adapter then transposes Linear weights and renames LayerNorm weight/bias to gamma/beta.
+const KEY_REMAPS: [(&str, &str); 9] = [
+    (r"^bert\.", ""),
+    (r"^encoder\.layer\.(\d+)\.", "encoder.layers.$1."),
+    (r"\.attention\.self\.(query|key|value)\.", ".mha.$1."),
+    (r"\.attention\.output\.dense\.", ".mha.output."),
+    (r"\.attention\.output\.LayerNorm\.", ".norm_1."),
+    (r"\.intermediate\.dense\.", ".pwff.linear_inner."),
+    (r"(layers\.\d+)\.output\.dense\.", "$1.pwff.linear_outer."),
+    (r"(layers\.\d+)\.output\.LayerNorm\.", "$1.norm_2."),
+    (r"^embeddings\.LayerNorm\.", "embeddings.layer_norm."),
+];
+
+/// Everything `SentenceEncoder` is made of.
+pub(crate) struct LoadedModel {
+    pub config: BertConfig,
+    pub model: BertModel,
+    pub tokenizer: SentenceTokenizer,
+}
+
+#[derive(Deserialize)]
+struct SentenceConfig {
+    max_seq_length: usize,
+}
+
+#[derive(Deserialize)]
+struct ModuleEntry {
+    #[serde(rename = "type")]
+    kind: String,
+}
+
+#[derive(Deserialize)]
+struct PoolingConfig {
+    #[serde(default)]
+    pooling_mode_mean_tokens: bool,
+    #[serde(default)]
+    pooling_mode_cls_token: bool,
+    #[serde(default)]
+    pooling_mode_max_tokens: bool,
+    #[serde(default)]
+    pooling_mode_mean_sqrt_len_tokens: bool,
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result<T, EncoderError> {
+    let path = dir.join(name);
+    let text = fs::read_to_string(&path)
+        .map_err(|e| EncoderError::unavailable(dir, format!("{name}: {e}")))?;
+    serde_json::from_str(&text).map_err(|e| EncoderError::unavailable(dir, format!("{name}: {e}")))
+}
+
+/// The pipeline this code implements is Transformer → mean pooling → Normalize; a model dir
+/// that asks for anything else is refused instead of being embedded differently.
+fn check_pipeline(dir: &Path) -> Result<(), EncoderError> {
+    if dir.join(MODULES).exists() {
+        let modules: Vec<ModuleEntry> = read_json(dir, MODULES)?;
+        let normalizes = modules.iter().any(|m| m.kind.ends_with(".Normalize"));
+        let unknown = modules.iter().find(|m| {
+            !(m.kind.ends_with(".Transformer")
+                || m.kind.ends_with(".Pooling")
+                || m.kind.ends_with(".Normalize"))
+        });
+        if let Some(m) = unknown {
+            return Err(EncoderError::unavailable(
+                dir,
+                format!("unsupported module {}", m.kind),
+            ));
+        }
+        if !normalizes {
+            return Err(EncoderError::unavailable(
+                dir,
+                "modules.json has no Normalize step",
+            ));
+        }
+    }
+    if dir.join(POOLING).exists() {
+        let p: PoolingConfig = read_json(dir, POOLING)?;
+        if !p.pooling_mode_mean_tokens
+            || p.pooling_mode_cls_token
+            || p.pooling_mode_max_tokens
+            || p.pooling_mode_mean_sqrt_len_tokens
+        {
+            return Err(EncoderError::unavailable(
+                dir,
+                "pooling is not plain mean pooling",
+            ));
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderError> {
+    if !dir.is_dir() {
+        return Err(EncoderError::unavailable(dir, "no such directory"));
+    }
+    for name in [CONFIG, WEIGHTS, TOKENIZER] {
+        if !dir.join(name).is_file() {
+            return Err(EncoderError::unavailable(dir, format!("{name} is missing")));
+        }
+    }
+    let config: BertConfig = read_json(dir, CONFIG)?;
+    config
+        .validate()
+        .map_err(|e| EncoderError::unavailable(dir, format!("{CONFIG}: {e}")))?;
+    check_pipeline(dir)?;
+
+    // sentence-transformers truncates at max_seq_length (256 here), not at the 128 that the
+    // packaged tokenizer.json carries; never beyond the position table.
+    let max_len = if dir.join(SENTENCE_CONFIG).exists() {
+        read_json::<SentenceConfig>(dir, SENTENCE_CONFIG)?.max_seq_length
+    } else {
+        config.max_position_embeddings
+    }
+    .min(config.max_position_embeddings);
+    let tokenizer = SentenceTokenizer::from_file(&dir.join(TOKENIZER), max_len)
+        .map_err(|e| EncoderError::unavailable(dir, format!("{TOKENIZER}: {e}")))?;
+
+    let mut model = config.init(device);
+    let remapper = KeyRemapper::from_patterns(KEY_REMAPS.to_vec())
+        .expect("the key remap patterns are valid regexes");
+    // Partial: the file also holds `embeddings.position_ids` and the unused pooler; that every
+    // parameter of the model was found is checked below instead.
+    let mut store = SafetensorsStore::from_file(dir.join(WEIGHTS))
+        .with_from_adapter(PyTorchToBurnAdapter)
+        .remap(remapper)
+        .allow_partial(true);
+    let result = model
+        .load_from(&mut store)
+        .map_err(|e| EncoderError::unavailable(dir, format!("{WEIGHTS}: {e}")))?;
+    if !result.errors.is_empty() || !result.missing.is_empty() {
+        let missing: Vec<&str> = result.missing.iter().map(|(k, _)| k.as_str()).collect();
+        return Err(EncoderError::unavailable(
+            dir,
+            format!(
+                "{WEIGHTS} does not fit config.json: {} errors ({:?}), missing {:?}",
+                result.errors.len(),
+                result.errors.first(),
+                missing
+            ),
+        ));
+    }
+    tracing::debug!(applied = result.applied.len(), unused = ?result.unused, "encoder weights loaded");
+    Ok(LoadedModel {
+        config,
+        model,
+        tokenizer,
+    })
+}
