@@ -10,7 +10,6 @@ use std::time::{Duration, Instant};
 
 use base64::Engine;
 use base64::engine::general_purpose::URL_SAFE_NO_PAD;
-use chrono::Utc;
 use rand::RngCore;
 use sha2::{Digest, Sha256};
 use subtle::ConstantTimeEq;
@@ -69,7 +68,7 @@ pub fn new_key(name: &str, role: Role, secret: &str) -> ApiKey {
         name: name.to_owned(),
         role,
         prefix: secret.chars().take(KEY_PREFIX.len() + 4).collect(),
-        created_at: Utc::now(),
+        created_at: crate::store::now(),
         revoked_at: None,
     }
 }

@@ -7,8 +7,8 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::config::Settings;
 use crate::domain::{Actor, Role};
-use crate::startup::{Application, open_store};
 use crate::ml::encoder;
+use crate::startup::{Application, open_store};
 use crate::{api, auth, importer, telemetry};
 
 #[derive(Debug, Parser)]

@@ -1,6 +1,6 @@
 //! Persistence behind one abstraction, with two implementations: `embedded`
 //! (SQLite, the zero-set-up default) and `janusgraph` (Gremlin over WebSocket).
-//! Both run the same conformance suite (`tests/integration/store_contract.rs`).
+//! Both run the same conformance suite (`tests/store_contract.rs`).
 //!
 //! Every write takes the [`Actor`] that makes it and records an audit entry in the
 //! same transaction, so the log never misses or invents a change.
@@ -9,12 +9,18 @@ pub mod embedded;
 pub mod page;
 
 use async_trait::async_trait;
-use chrono::{DateTime, Utc};
+use chrono::{DateTime, SubsecRound, Utc};
 use serde::Serialize;
 use utoipa::ToSchema;
 use uuid::Uuid;
 
 use crate::domain::{Actor, Pattern, PatternContent, Role, Status};
+
+/// The current time at the precision every store keeps (microseconds), so that what a
+/// write returns equals what a later read gives.
+pub fn now() -> DateTime<Utc> {
+    Utc::now().trunc_subsecs(6)
+}
 
 pub use page::{Cursor, CursorError, Page, PageRequest};
 
@@ -94,7 +100,7 @@ impl AuditEntry {
     pub fn new(actor: &Actor, action: &str, target: impl Into<String>) -> Self {
         Self {
             id: Uuid::new_v4(),
-            at: Utc::now(),
+            at: now(),
             actor: actor.name.clone(),
             role: actor.role,
             action: action.to_owned(),

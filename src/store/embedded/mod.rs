@@ -276,7 +276,7 @@ fn insert_pattern(
             )));
         }
     }
-    let now = Utc::now();
+    let now = crate::store::now();
     let pattern = Pattern {
         id: Uuid::new_v4(),
         status: Status::Active,
@@ -473,7 +473,7 @@ impl PatternStore for EmbeddedStore {
             }
             let before = pattern.version;
             pattern.version += 1;
-            pattern.updated_at = Utc::now();
+            pattern.updated_at = crate::store::now();
             pattern.content = content;
             let seq = next_seq(tx)?;
             let c = &pattern.content;
@@ -515,7 +515,7 @@ impl PatternStore for EmbeddedStore {
             let mut pattern = load_pattern(tx, id)?.ok_or(StoreError::NotFound)?;
             let before = pattern.version;
             pattern.version += 1;
-            pattern.updated_at = Utc::now();
+            pattern.updated_at = crate::store::now();
             pattern.status = status;
             pattern.status_reason = Some(reason.clone());
             let seq = next_seq(tx)?;
@@ -784,7 +784,7 @@ impl KeyStore for EmbeddedStore {
     async fn revoke_key(&self, id: Uuid, actor: &Actor) -> StoreResult<ApiKey> {
         let actor = actor.clone();
         self.write(move |tx| {
-            let now = micros(Utc::now());
+            let now = micros(crate::store::now());
             let changed = tx
                 .execute(
                     "UPDATE api_keys SET revoked_us = ?2 WHERE id = ?1 AND revoked_us IS NULL",

@@ -1,0 +1,178 @@
+//! `spawn_app()`: the service on a random port with a fresh store and one key per role.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use cpmem::config::Settings;
+use cpmem::domain::{Actor, Role};
+use cpmem::startup::{Application, open_store};
+use reqwest::{Method, RequestBuilder, Response};
+use serde_json::Value;
+
+pub const STUDY_FILE: &str = "../shared/data/co-learning/raw-data.json";
+
+pub struct Keys {
+    pub robot: String,
+    pub operator: String,
+    pub admin: String,
+}
+
+impl Keys {
+    pub fn for_role(&self, role: Role) -> &str {
+        match role {
+            Role::Robot => &self.robot,
+            Role::Operator => &self.operator,
+            Role::Admin => &self.admin,
+        }
+    }
+}
+
+pub struct TestApp {
+    pub base: String,
+    pub client: reqwest::Client,
+    pub keys: Keys,
+    pub store: Arc<dyn cpmem::store::Store>,
+    pub data_dir: PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+/// Settings for a test instance: the store named by `CPMEM_STORE` (embedded by default).
+pub fn test_settings(data_dir: &std::path::Path) -> Settings {
+    let mut env: Vec<(&str, String)> = vec![
+        ("bind", "127.0.0.1:0".into()),
+        ("data_dir", data_dir.display().to_string()),
+        (
+            "log",
+            std::env::var("TEST_LOG").unwrap_or_else(|_| "off".into()),
+        ),
+    ];
+    for (var, key) in [
+        ("CPMEM_STORE", "store"),
+        ("CPMEM_JANUSGRAPH_URL", "janusgraph.url"),
+    ] {
+        if let Ok(value) = std::env::var(var) {
+            env.push((key, value));
+        }
+    }
+    Settings::from_layers(None, &env, &[]).expect("test settings are valid")
+}
+
+pub async fn spawn_app() -> TestApp {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let settings = test_settings(dir.path());
+    if std::env::var_os("TEST_LOG").is_some() {
+        cpmem::telemetry::init(&settings.log, settings.log_format);
+    }
+    let store = open_store(&settings).await.expect("store opens");
+    let app = Application::with_store(settings, store.clone())
+        .await
+        .expect("app builds");
+    let port = app.port();
+    let mut keys = Vec::new();
+    for role in [Role::Robot, Role::Operator, Role::Admin] {
+        let (_, secret) =
+            cpmem::auth::create_key(store.as_ref(), &format!("test-{role}"), role, &Actor::cli())
+                .await
+                .expect("key created");
+        keys.push(secret);
+    }
+    tokio::spawn(app.run_until_stopped());
+    let [robot, operator, admin]: [String; 3] = keys.try_into().expect("three keys");
+    TestApp {
+        base: format!("http://127.0.0.1:{port}"),
+        client: reqwest::Client::new(),
+        keys: Keys {
+            robot,
+            operator,
+            admin,
+        },
+        store,
+        data_dir: dir.path().to_owned(),
+        _dir: dir,
+    }
+}
+
+impl TestApp {
+    pub fn request(&self, method: Method, path: &str, role: Option<Role>) -> RequestBuilder {
+        let builder = self.client.request(method, format!("{}{path}", self.base));
+        match role {
+            Some(role) => builder.bearer_auth(self.keys.for_role(role)),
+            None => builder,
+        }
+    }
+
+    pub async fn post_json(&self, path: &str, role: Role, body: &Value) -> Response {
+        self.request(Method::POST, path, Some(role))
+            .json(body)
+            .send()
+            .await
+            .expect("request sent")
+    }
+
+    pub async fn get(&self, path: &str, role: Role) -> Response {
+        self.request(Method::GET, path, Some(role))
+            .send()
+            .await
+            .expect("request sent")
+    }
+
+    /// Stores a CP and returns its JSON.
+    pub async fn create_cp(&self, body: &Value) -> Value {
+        let response = self.post_json("/v1/cps", Role::Robot, body).await;
+        assert_eq!(
+            response.status(),
+            201,
+            "create failed: {}",
+            response.text().await.unwrap_or_default()
+        );
+        response.json().await.expect("CP JSON")
+    }
+
+    pub async fn import_study(&self) -> Value {
+        let body = std::fs::read(STUDY_FILE).expect("study file next to the repository");
+        let response = self
+            .request(Method::POST, "/v1/import", Some(Role::Admin))
+            .header("content-type", "application/json")
+            .body(body)
+            .send()
+            .await
+            .expect("request sent");
+        assert_eq!(response.status(), 200);
+        response.json().await.expect("summary JSON")
+    }
+
+    pub async fn cp_count(&self) -> u64 {
+        self.store
+            .count_patterns(&Default::default())
+            .await
+            .expect("count")
+    }
+}
+
+/// A small valid CP in the service's model.
+pub fn sample_cp() -> Value {
+    serde_json::json!({
+        "name": "Clear the top",
+        "participant": "4081",
+        "round": 3,
+        "situation": [{"object": "Large rock", "location": "Top of rock pile"}],
+        "steps": [
+            {"human": null, "robot": {"action": "Pick up <object> in <location>", "object": "Large rock", "location": "Top of rock pile"}},
+            {"robot": {"action": "Drop <object> in <location>", "object": "Large rock", "location": "<Right> side of field"}}
+        ],
+        "outcome": {"time_elapsed": 2553, "ticks_lasted": 183, "remaining_rocks": 10, "victim_harm": 300, "success": false}
+    })
+}
+
+/// Asserts the API's error shape and returns `(code, field)`.
+pub async fn error_of(response: Response) -> (u16, String, Option<String>) {
+    let status = response.status().as_u16();
+    let body: Value = response.json().await.expect("error bodies are JSON");
+    let error = &body["error"];
+    let code = error["code"].as_str().expect("error.code").to_owned();
+    assert!(
+        error["message"].as_str().is_some_and(|m| !m.is_empty()),
+        "error.message in {body}"
+    );
+    (status, code, error["field"].as_str().map(str::to_owned))
+}

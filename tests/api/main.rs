@@ -1,0 +1,5 @@
+//! Black-box tests of the HTTP API: each test starts the service on a random port
+//! with a fresh store and talks HTTP. One binary keeps linking time down.
+
+mod cps;
+mod helpers;
