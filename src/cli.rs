@@ -48,6 +48,8 @@ pub enum Command {
     },
     /// Import CPs from a study file (raw-data.json); safe to repeat.
     Import { file: PathBuf },
+    /// Import the earlier study's round outcomes (data_aggregate_complete.csv); safe to repeat.
+    ImportOutcomes { file: PathBuf },
     /// Manage API keys.
     #[command(subcommand)]
     Keys(KeysCommand),
@@ -128,6 +130,24 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
             let settings = cli.settings(&[])?;
             telemetry::init(&settings.log, settings.log_format);
             import(&settings, file).await
+        }
+        Command::ImportOutcomes { file } => {
+            let settings = cli.settings(&[])?;
+            telemetry::init(&settings.log, settings.log_format);
+            let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+            let store = open_store(&settings).await?;
+            let report = api::study::import_outcomes_bytes(store.as_ref(), &bytes, &Actor::cli())
+                .await
+                .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+            println!(
+                "imported {} rounds ({} already present) of {} read, {} NA values, from {}",
+                report.created,
+                report.already_present,
+                report.read,
+                report.missing_values,
+                file.display()
+            );
+            Ok(())
         }
         Command::Keys(command) => {
             let settings = cli.settings(&[])?;

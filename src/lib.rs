@@ -14,6 +14,8 @@ pub mod cli;
 pub mod config;
 pub mod domain;
 pub mod importer;
+pub mod matching;
+pub mod outcomes;
 pub mod ml;
 pub mod startup;
 pub mod store;

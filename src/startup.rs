@@ -10,6 +10,7 @@ use tokio::net::TcpListener;
 use crate::api::{self, AppState};
 use crate::auth::{self, Authenticator};
 use crate::config::{Settings, StoreKind};
+use crate::matching::LiveMemory;
 use crate::store::Store;
 use crate::store::embedded::EmbeddedStore;
 
@@ -67,7 +68,15 @@ impl Application {
         let listener = TcpListener::bind(settings.bind)
             .await
             .with_context(|| format!("cannot listen on {}", settings.bind))?;
+        let memory = Arc::new(LiveMemory::default());
+        // The first load is awaited so the first tick already sees every CP.
+        memory
+            .refresh(store.as_ref())
+            .await
+            .context("loading the match index")?;
+        memory.spawn_refresher(store.clone());
         let state = AppState {
+            memory,
             auth: Arc::new(Authenticator::new(store.clone())),
             store,
             settings: Arc::new(settings),

@@ -18,6 +18,9 @@ pub enum ApiError {
     MalformedBody(String),
     #[error("request body must be application/json")]
     UnsupportedMediaType,
+    /// A body of another media type than the route reads (e.g. `text/csv`).
+    #[error("request body must be {0}")]
+    MediaTypeExpected(&'static str),
     #[error("request body is larger than the limit of {0} bytes")]
     PayloadTooLarge(usize),
     /// Well-formed input that breaks a rule; names the field.
@@ -70,7 +73,7 @@ impl ApiError {
     fn status_and_code(&self) -> (StatusCode, &'static str) {
         match self {
             ApiError::MalformedBody(_) => (StatusCode::BAD_REQUEST, "invalid_json"),
-            ApiError::UnsupportedMediaType => {
+            ApiError::UnsupportedMediaType | ApiError::MediaTypeExpected(_) => {
                 (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
             }
             ApiError::PayloadTooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large"),

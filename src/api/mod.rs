@@ -8,7 +8,9 @@ pub mod error;
 pub mod extract;
 pub mod health;
 pub mod openapi;
+pub mod robot;
 pub mod state;
+pub mod study;
 
 use std::time::{Duration, Instant};
 
@@ -30,6 +32,12 @@ const REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 pub fn router(state: AppState) -> Router {
     let robot = Router::new()
         .route("/v1/cps", post(cps::create_cp))
+        .route("/v1/episodes", post(robot::open_episode))
+        .route("/v1/episodes/{id}/match", post(robot::episode_match))
+        .route("/v1/match", post(robot::stateless_match))
+        .route("/v1/episodes/{id}/reward", post(robot::report_reward))
+        .route("/v1/episodes/{id}/cps", post(robot::add_episode_cp))
+        .route("/v1/episodes/{id}/outcome", post(robot::report_outcome))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_robot,
@@ -40,6 +48,8 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/cps/{id}/disable", post(cps::disable_cp))
         .route("/v1/cps/{id}/enable", post(cps::enable_cp))
         .route("/v1/audit", get(admin::list_audit))
+        .route("/v1/preload", get(robot::get_preload).put(robot::put_preload))
+        .route("/v1/study/rounds", get(study::study_rounds))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_operator,
@@ -49,6 +59,7 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/keys", get(admin::list_keys).post(admin::create_key))
         .route("/v1/keys/{id}", axum::routing::delete(admin::revoke_key))
         .route("/v1/import", post(admin::import))
+        .route("/v1/import-outcomes", post(study::import_outcomes))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_admin,

@@ -4,7 +4,7 @@
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
-use super::{admin, cps, health};
+use super::{admin, cps, health, robot, study};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -18,11 +18,16 @@ use super::{admin, cps, health};
         health::health, health::ready, health::metrics,
         cps::create_cp, cps::list_cps, cps::get_cp, cps::patch_cp, cps::disable_cp, cps::enable_cp, cps::delete_cp,
         admin::list_audit, admin::create_key, admin::list_keys, admin::revoke_key, admin::import,
+        robot::open_episode, robot::episode_match, robot::stateless_match, robot::report_reward,
+        robot::add_episode_cp, robot::report_outcome, robot::put_preload, robot::get_preload,
+        study::study_rounds, study::import_outcomes,
     ),
     modifiers(&BearerKeys),
     tags(
         (name = "cps", description = "Collaboration patterns"),
         (name = "admin", description = "Audit log, keys, import"),
+        (name = "robot", description = "Episodes, tick match, rewards, outcomes, preload pins"),
+        (name = "study", description = "Per-round comparison of study conditions"),
         (name = "health", description = "Liveness, readiness, metrics"),
     )
 )]

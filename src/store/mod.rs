@@ -6,6 +6,7 @@
 //! same transaction, so the log never misses or invents a change.
 
 pub mod embedded;
+pub mod episodes;
 pub mod page;
 
 use async_trait::async_trait;
@@ -219,7 +220,7 @@ pub trait KeyStore: Send + Sync {
 
 /// Everything the service keeps, in one backend.
 #[async_trait]
-pub trait Store: PatternStore + AuditStore + KeyStore {
+pub trait Store: PatternStore + AuditStore + KeyStore + episodes::EpisodeStore {
     /// Which backend this is (`embedded`, `janusgraph`), for `/ready` and logs.
     fn backend(&self) -> &'static str;
 

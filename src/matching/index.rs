@@ -1,0 +1,438 @@
+//! The in-memory index the tick path reads: every active CP, its conditions as
+//! interned symbols, and an inverted list so a tick looks only at CPs that can hold.
+//!
+//! A CP holds when each of its conditions is satisfied by one fact (DESIGN.md, "Every
+//! tick"). Each CP is filed under one `(key, value)` that some condition of it names
+//! (the rarest one): any fact set that makes the CP hold contains a fact carrying that
+//! value, so looking up the facts' values finds every CP that can hold.
+
+use std::collections::{HashMap, HashSet};
+use std::sync::{Arc, RwLock};
+
+use serde_json::value::RawValue;
+use uuid::Uuid;
+
+use super::facts::NormFact;
+use crate::domain::{Condition, Pattern, Status};
+
+type Sym = u32;
+/// A string the index has never seen: no condition names it.
+const UNKNOWN: Sym = Sym::MAX;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Key {
+    Object,
+    Location,
+    Actor,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct SymCondition {
+    object: Option<Sym>,
+    location: Option<Sym>,
+    actor: Option<Sym>,
+}
+
+/// A tick's fact with its strings replaced by symbols.
+#[derive(Debug, Default)]
+struct SymFact {
+    object: Option<Sym>,
+    locations: Option<Vec<Sym>>,
+    actor: Option<Sym>,
+}
+
+impl SymCondition {
+    /// The fact carries every key the condition names, with an equal value (a list
+    /// location: the condition's location is one of the names).
+    fn held_by(&self, fact: &SymFact) -> bool {
+        self.object.is_none_or(|o| fact.object == Some(o))
+            && self
+                .location
+                .is_none_or(|l| fact.locations.as_ref().is_some_and(|ls| ls.contains(&l)))
+            && self.actor.is_none_or(|a| fact.actor == Some(a))
+    }
+
+    fn keys(&self) -> impl Iterator<Item = (Key, Sym)> {
+        [
+            self.object.map(|s| (Key::Object, s)),
+            self.location.map(|s| (Key::Location, s)),
+            self.actor.map(|s| (Key::Actor, s)),
+        ]
+        .into_iter()
+        .flatten()
+    }
+}
+
+/// One active CP as the tick path sees it.
+pub struct Entry {
+    pub pattern: Arc<Pattern>,
+    /// The CP's JSON, serialised once when the index is built.
+    pub json: Arc<RawValue>,
+    conditions: Vec<SymCondition>,
+    end_conditions: Vec<SymCondition>,
+}
+
+impl Entry {
+    /// `(success, remaining rocks)` of the CP's outcome; CPs without one rank last.
+    fn outcome_rank(&self) -> (u8, u32) {
+        match &self.pattern.content.outcome {
+            Some(o) => (1 + u8::from(o.success), o.remaining_rocks),
+            None => (0, u32::MAX),
+        }
+    }
+
+    /// Ordering key, higher first: preloaded/pinned, then success, then fewer remaining
+    /// rocks, then more conditions. Returned to clients as `score`.
+    fn score(&self, preferred: bool) -> f64 {
+        let (class, rocks) = self.outcome_rank();
+        let rocks_part = if class == 0 {
+            0.0
+        } else {
+            f64::from(9_999 - rocks.min(9_999)) + 1.0
+        };
+        f64::from(u8::from(preferred)) * 1e9
+            + f64::from(class) * 1e7
+            + rocks_part * 100.0
+            + self.conditions.len() as f64
+    }
+}
+
+/// Which fact satisfied each condition of a CP (`None`: no fact did).
+pub type TruthTable = Vec<Option<usize>>;
+
+pub struct Hit<'a> {
+    pub entry: &'a Entry,
+    pub score: f64,
+    pub preferred: bool,
+    pub end_conditions_hold: bool,
+    pub truth: Option<TruthTable>,
+}
+
+/// The answer of one query against a snapshot.
+pub struct Matches<'a> {
+    /// Every CP that holds, best first (not cut by the limit).
+    pub hits: Vec<Hit<'a>>,
+    /// With `explain`: CPs of which some but not all conditions hold.
+    pub near_misses: Vec<(&'a Entry, TruthTable)>,
+}
+
+/// An immutable view of the active CPs; swapped whole when the store changes.
+#[derive(Default)]
+pub struct Snapshot {
+    /// The store's change counter this snapshot reflects.
+    pub seq: u64,
+    entries: Vec<Entry>,
+    by_id: HashMap<Uuid, usize>,
+    symbols: HashMap<String, Sym>,
+    postings: HashMap<(Key, Sym), Vec<u32>>,
+}
+
+fn intern(symbols: &mut HashMap<String, Sym>, raw: &str) -> Sym {
+    let next = symbols.len() as Sym;
+    *symbols.entry(crate::domain::normalize(raw)).or_insert(next)
+}
+
+fn sym_conditions(symbols: &mut HashMap<String, Sym>, conditions: &[Condition]) -> Vec<SymCondition> {
+    conditions
+        .iter()
+        .map(|c| SymCondition {
+            object: c.object.as_ref().map(|t| intern(symbols, t.as_str())),
+            location: c.location.as_ref().map(|t| intern(symbols, t.as_str())),
+            actor: c.actor.as_ref().map(|t| intern(symbols, t.as_str())),
+        })
+        .collect()
+}
+
+impl Snapshot {
+    /// Indexes the active CPs among `patterns` (disabled ones never match).
+    pub fn build<'a>(seq: u64, patterns: impl IntoIterator<Item = &'a Arc<Pattern>>) -> Self {
+        let mut symbols = HashMap::new();
+        let mut entries = Vec::new();
+        for pattern in patterns {
+            if pattern.status != Status::Active || pattern.content.situation.is_empty() {
+                continue;
+            }
+            let Ok(json) = serde_json::value::to_raw_value(pattern.as_ref()) else {
+                continue;
+            };
+            entries.push(Entry {
+                conditions: sym_conditions(&mut symbols, &pattern.content.situation),
+                end_conditions: sym_conditions(&mut symbols, &pattern.content.end_conditions),
+                pattern: pattern.clone(),
+                json: Arc::from(json),
+            });
+        }
+        // Stable answers regardless of map order: sort by creation, then id.
+        entries.sort_by(|a, b| {
+            (a.pattern.created_at, a.pattern.id).cmp(&(b.pattern.created_at, b.pattern.id))
+        });
+        let mut frequency: HashMap<(Key, Sym), usize> = HashMap::new();
+        for entry in &entries {
+            let keys: HashSet<(Key, Sym)> = entry.conditions.iter().flat_map(SymCondition::keys).collect();
+            for key in keys {
+                *frequency.entry(key).or_default() += 1;
+            }
+        }
+        let mut postings: HashMap<(Key, Sym), Vec<u32>> = HashMap::new();
+        for (i, entry) in entries.iter().enumerate() {
+            let anchor = entry
+                .conditions
+                .iter()
+                .flat_map(SymCondition::keys)
+                .min_by_key(|k| frequency.get(k).copied().unwrap_or(0));
+            if let Some(anchor) = anchor {
+                postings.entry(anchor).or_default().push(i as u32);
+            }
+        }
+        let by_id = entries.iter().enumerate().map(|(i, e)| (e.pattern.id, i)).collect();
+        Self {
+            seq,
+            entries,
+            by_id,
+            symbols,
+            postings,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    pub fn get(&self, id: &Uuid) -> Option<&Entry> {
+        self.by_id.get(id).map(|&i| &self.entries[i])
+    }
+
+    fn sym(&self, norm: &str) -> Sym {
+        self.symbols.get(norm).copied().unwrap_or(UNKNOWN)
+    }
+
+    fn sym_facts(&self, facts: &[NormFact]) -> Vec<SymFact> {
+        facts
+            .iter()
+            .map(|f| SymFact {
+                object: f.object.as_deref().map(|s| self.sym(s)),
+                locations: f
+                    .locations
+                    .as_ref()
+                    .map(|ls| ls.iter().map(|s| self.sym(s)).collect()),
+                actor: f.actor.as_deref().map(|s| self.sym(s)),
+            })
+            .collect()
+    }
+
+    fn all_hold(conditions: &[SymCondition], facts: &[SymFact]) -> bool {
+        !conditions.is_empty() && conditions.iter().all(|c| facts.iter().any(|f| c.held_by(f)))
+    }
+
+    fn truth(conditions: &[SymCondition], facts: &[SymFact]) -> TruthTable {
+        conditions
+            .iter()
+            .map(|c| facts.iter().position(|f| c.held_by(f)))
+            .collect()
+    }
+
+    /// Whether the CP's end conditions all hold for these facts (false without any).
+    pub fn end_conditions_hold(&self, entry: &Entry, facts: &[NormFact]) -> bool {
+        Self::all_hold(&entry.end_conditions, &self.sym_facts(facts))
+    }
+
+    /// Every active CP that holds for `facts`, best first; `preferred` CPs (the
+    /// episode's preload or the operator's pins) rank before all others.
+    pub fn query(&self, facts: &[NormFact], preferred: &HashSet<Uuid>, explain: bool) -> Matches<'_> {
+        let facts = self.sym_facts(facts);
+        let mut candidates: Vec<u32> = Vec::new();
+        let mut lookup = |key: Key, sym: Sym| {
+            if sym != UNKNOWN {
+                if let Some(list) = self.postings.get(&(key, sym)) {
+                    candidates.extend_from_slice(list);
+                }
+            }
+        };
+        for fact in &facts {
+            if let Some(o) = fact.object {
+                lookup(Key::Object, o);
+            }
+            for &l in fact.locations.iter().flatten() {
+                lookup(Key::Location, l);
+            }
+            if let Some(a) = fact.actor {
+                lookup(Key::Actor, a);
+            }
+        }
+        candidates.sort_unstable();
+        candidates.dedup();
+        let mut hits = Vec::new();
+        let mut near_misses = Vec::new();
+        for i in candidates {
+            let entry = &self.entries[i as usize];
+            if Self::all_hold(&entry.conditions, &facts) {
+                let preferred = preferred.contains(&entry.pattern.id);
+                hits.push(Hit {
+                    entry,
+                    score: entry.score(preferred),
+                    preferred,
+                    end_conditions_hold: Self::all_hold(&entry.end_conditions, &facts),
+                    truth: explain.then(|| Self::truth(&entry.conditions, &facts)),
+                });
+            } else if explain {
+                near_misses.push((entry, Self::truth(&entry.conditions, &facts)));
+            }
+        }
+        // Candidates come in index order, so equal scores keep creation order.
+        hits.sort_by(|a, b| b.score.total_cmp(&a.score));
+        Matches { hits, near_misses }
+    }
+}
+
+/// The current snapshot, replaced atomically; readers never wait for a rebuild.
+#[derive(Default)]
+pub struct MatchIndex {
+    current: RwLock<Arc<Snapshot>>,
+}
+
+impl MatchIndex {
+    pub fn snapshot(&self) -> Arc<Snapshot> {
+        self.current
+            .read()
+            .map(|s| s.clone())
+            .unwrap_or_else(|poisoned| poisoned.into_inner().clone())
+    }
+
+    pub fn replace(&self, snapshot: Snapshot) {
+        let snapshot = Arc::new(snapshot);
+        match self.current.write() {
+            Ok(mut guard) => *guard = snapshot,
+            Err(poisoned) => *poisoned.into_inner() = snapshot,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::domain::{Action, Outcome, PatternContent, Step, Text};
+
+    fn t(s: &str) -> Option<Text> {
+        Some(Text::parse(s, "t").unwrap())
+    }
+
+    fn cp(situation: Vec<Condition>, outcome: Option<Outcome>) -> Arc<Pattern> {
+        Arc::new(Pattern {
+            id: Uuid::new_v4(),
+            status: Status::Active,
+            status_reason: None,
+            version: 1,
+            created_at: chrono::Utc::now(),
+            updated_at: chrono::Utc::now(),
+            episode_id: None,
+            content: PatternContent {
+                cp_num: None,
+                name: Text::parse("n", "n").unwrap(),
+                participant: None,
+                round: None,
+                event_time: None,
+                situation,
+                situation_flat: Condition::default(),
+                end_conditions: vec![],
+                steps: vec![Step {
+                    human: None,
+                    robot: Some(Action {
+                        action: t("Pick up"),
+                        ..Default::default()
+                    }),
+                }],
+                outcome,
+            },
+        })
+    }
+
+    fn cond(object: Option<&str>, location: Option<&str>, actor: Option<&str>) -> Condition {
+        Condition {
+            object: object.and_then(t),
+            location: location.and_then(t),
+            actor: actor.and_then(t),
+        }
+    }
+
+    fn fact(object: Option<&str>, locations: Option<&[&str]>, actor: Option<&str>) -> NormFact {
+        NormFact {
+            object: object.map(crate::domain::normalize),
+            locations: locations.map(|ls| ls.iter().map(|l| crate::domain::normalize(l)).collect()),
+            actor: actor.map(crate::domain::normalize),
+        }
+    }
+
+    #[test]
+    fn a_fact_must_carry_every_key_and_all_conditions_must_hold() {
+        let both = cp(
+            vec![
+                cond(Some("Large rock"), Some("Top of rock pile"), None),
+                cond(None, Some("<Left> side of field"), Some("Human")),
+            ],
+            None,
+        );
+        let snapshot = Snapshot::build(1, [&both]);
+        let none = HashSet::new();
+        let rock = fact(Some("large ROCK"), Some(&["Rock pile", "Top of rock pile"]), None);
+        let human = fact(None, Some(&["Left side of field"]), Some("Human"));
+        assert_eq!(snapshot.query(&[rock.clone(), human.clone()], &none, false).hits.len(), 1);
+        // One condition alone is not enough.
+        assert!(snapshot.query(&[rock.clone()], &none, false).hits.is_empty());
+        // The rock fact without a location does not satisfy a condition naming one.
+        let bare_rock = fact(Some("Large rock"), None, None);
+        let m = snapshot.query(&[bare_rock, human], &none, true);
+        assert!(m.hits.is_empty());
+        assert_eq!(m.near_misses[0].1, vec![None, Some(1)]);
+    }
+
+    #[test]
+    fn ranking_puts_preferred_then_success_then_fewer_rocks_then_specificity() {
+        let outcome = |success, rocks| {
+            Some(Outcome {
+                time_elapsed: 1,
+                ticks_lasted: 0,
+                remaining_rocks: rocks,
+                victim_harm: 0,
+                success,
+            })
+        };
+        let rock = cond(Some("Large rock"), None, None);
+        let human = cond(None, None, Some("Human"));
+        let failed_few = cp(vec![rock.clone()], outcome(false, 2));
+        let failed_many = cp(vec![rock.clone()], outcome(false, 9));
+        let won = cp(vec![rock.clone()], outcome(true, 0));
+        let won_specific = cp(vec![rock.clone(), human.clone()], outcome(true, 0));
+        let unknown = cp(vec![rock.clone()], None);
+        let pinned = cp(vec![rock.clone()], None);
+        let all = [&failed_few, &failed_many, &won, &won_specific, &unknown, &pinned];
+        let snapshot = Snapshot::build(1, all);
+        let preferred: HashSet<Uuid> = [pinned.id].into();
+        let facts = [fact(Some("Large rock"), None, None), fact(None, None, Some("human"))];
+        let order: Vec<Uuid> = snapshot
+            .query(&facts, &preferred, false)
+            .hits
+            .iter()
+            .map(|h| h.entry.pattern.id)
+            .collect();
+        assert_eq!(
+            order,
+            vec![pinned.id, won_specific.id, won.id, failed_few.id, failed_many.id, unknown.id]
+        );
+    }
+
+    #[test]
+    fn unknown_strings_and_disabled_cps_never_match() {
+        let mut disabled = (*cp(vec![cond(Some("Large rock"), None, None)], None)).clone();
+        disabled.status = Status::Disabled;
+        let snapshot = Snapshot::build(1, [&Arc::new(disabled)]);
+        assert!(snapshot.is_empty());
+        let active = cp(vec![cond(Some("Large rock"), None, None)], None);
+        let snapshot = Snapshot::build(1, [&active]);
+        let facts = [fact(Some("Purple rock"), Some(&["Nowhere"]), Some("Alien"))];
+        assert!(snapshot.query(&facts, &HashSet::new(), false).hits.is_empty());
+    }
+}

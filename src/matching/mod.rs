@@ -1,0 +1,13 @@
+//! Answering a robot's tick: which active CPs hold for the facts it observes, best
+//! first, and which one to start. Reads only memory kept current by [`live`]; the
+//! tick path never queries the store.
+
+pub mod decision;
+pub mod facts;
+pub mod index;
+pub mod live;
+
+pub use decision::{AgentState, Contributor, UcbScore, choose, ucb_scores};
+pub use facts::{FactInput, LocationInput, NormFact, normalize_facts};
+pub use index::{Entry, Hit, MatchIndex, Matches, Snapshot, TruthTable};
+pub use live::LiveMemory;
