@@ -134,7 +134,8 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::ImportOutcomes { file } => {
             let settings = cli.settings(&[])?;
             telemetry::init(&settings.log, settings.log_format);
-            let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+            let bytes =
+                std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
             let store = open_store(&settings).await?;
             let report = api::study::import_outcomes_bytes(store.as_ref(), &bytes, &Actor::cli())
                 .await

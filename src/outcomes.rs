@@ -39,10 +39,18 @@ fn is_na(raw: &str) -> bool {
 /// Reads the rounds; `NA` (or empty) becomes a missing value. `success` is `win`
 /// (true) or any other outcome such as `timeout`/`fatal` (false).
 pub fn parse_rounds_csv(bytes: &[u8]) -> Result<Vec<ImportedRound>, CsvError> {
-    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(bytes);
-    let headers = reader.headers().map_err(|e| CsvError::Malformed(e.to_string()))?.clone();
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(bytes);
+    let headers = reader
+        .headers()
+        .map_err(|e| CsvError::Malformed(e.to_string()))?
+        .clone();
     let column = |name: &'static str| {
-        headers.iter().position(|h| h == name).ok_or(CsvError::MissingColumn(name))
+        headers
+            .iter()
+            .position(|h| h == name)
+            .ok_or(CsvError::MissingColumn(name))
     };
     let cols = [
         column(PARTICIPANT)?,
@@ -62,7 +70,11 @@ pub fn parse_rounds_csv(bytes: &[u8]) -> Result<Vec<ImportedRound>, CsvError> {
         let text = |k: usize, column: &'static str| -> Result<String, CsvError> {
             let v = get(k);
             if is_na(v) {
-                return Err(CsvError::BadValue { row, column, reason: "must not be missing".into() });
+                return Err(CsvError::BadValue {
+                    row,
+                    column,
+                    reason: "must not be missing".into(),
+                });
             }
             Ok(v.to_owned())
         };
@@ -74,9 +86,17 @@ pub fn parse_rounds_csv(bytes: &[u8]) -> Result<Vec<ImportedRound>, CsvError> {
             // Some exports write integers as `3000.0`.
             v.parse::<f64>()
                 .ok()
-                .filter(|f| f.fract() == 0.0 && *f >= 0.0 && *f <= f64::from(crate::domain::MAX_OUTCOME_VALUE))
+                .filter(|f| {
+                    f.fract() == 0.0
+                        && *f >= 0.0
+                        && *f <= f64::from(crate::domain::MAX_OUTCOME_VALUE)
+                })
                 .map(|f| Some(f as u32))
-                .ok_or_else(|| CsvError::BadValue { row, column, reason: format!("not a count: {v:?}") })
+                .ok_or_else(|| CsvError::BadValue {
+                    row,
+                    column,
+                    reason: format!("not a count: {v:?}"),
+                })
         };
         let round = number(2, ROUND)?.ok_or_else(|| CsvError::BadValue {
             row,
@@ -84,7 +104,11 @@ pub fn parse_rounds_csv(bytes: &[u8]) -> Result<Vec<ImportedRound>, CsvError> {
             reason: "must not be missing".into(),
         })?;
         if round == 0 {
-            return Err(CsvError::BadValue { row, column: ROUND, reason: "rounds count from 1".into() });
+            return Err(CsvError::BadValue {
+                row,
+                column: ROUND,
+                reason: "rounds count from 1".into(),
+            });
         }
         let success = match get(6) {
             v if is_na(v) => None,
@@ -123,7 +147,12 @@ impl Summary {
         let std = mean.filter(|_| n > 1).map(|m| {
             (present.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
         });
-        Self { n, missing: values.len() - n, mean, std }
+        Self {
+            n,
+            missing: values.len() - n,
+            mean,
+            std,
+        }
     }
 }
 
@@ -147,7 +176,10 @@ pub fn round_table(episodes: &[Episode]) -> Vec<RoundRow> {
     let mut groups: BTreeMap<(String, u32), Vec<EpisodeOutcome>> = BTreeMap::new();
     for episode in episodes {
         if let (Some(condition), Some(outcome)) = (&episode.condition, episode.outcome) {
-            groups.entry((condition.clone(), episode.round)).or_default().push(outcome);
+            groups
+                .entry((condition.clone(), episode.round))
+                .or_default()
+                .push(outcome);
         }
     }
     groups
@@ -190,7 +222,14 @@ mod tests {
             CsvError::MissingColumn("Roundnr")
         );
         let bad = "Participant,Condition,Roundnr,corrected_tick,remaining_rocks,victim_harm,success\n1,C1,1,lots,0,0,win\n";
-        assert!(matches!(parse_rounds_csv(bad.as_bytes()).unwrap_err(), CsvError::BadValue { row: 2, column: "corrected_tick", .. }));
+        assert!(matches!(
+            parse_rounds_csv(bad.as_bytes()).unwrap_err(),
+            CsvError::BadValue {
+                row: 2,
+                column: "corrected_tick",
+                ..
+            }
+        ));
     }
 
     #[test]

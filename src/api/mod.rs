@@ -48,7 +48,10 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/cps/{id}/disable", post(cps::disable_cp))
         .route("/v1/cps/{id}/enable", post(cps::enable_cp))
         .route("/v1/audit", get(admin::list_audit))
-        .route("/v1/preload", get(robot::get_preload).put(robot::put_preload))
+        .route(
+            "/v1/preload",
+            get(robot::get_preload).put(robot::put_preload),
+        )
         .route("/v1/study/rounds", get(study::study_rounds))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),

@@ -19,9 +19,11 @@ use super::extract::{JsonBody, PathId, PatternBody};
 use super::state::AppState;
 use crate::auth::Principal;
 use crate::domain::{Condition, Outcome, Pattern, Status, Text, ValidationError, normalize};
-use crate::matching::{AgentState, FactInput, Snapshot, UcbScore, choose, normalize_facts, ucb_scores};
-use crate::store::episodes::{Episode, NewEpisode, PreloadSource};
+use crate::matching::{
+    AgentState, FactInput, Snapshot, UcbScore, choose, normalize_facts, ucb_scores,
+};
 use crate::store::StoreError;
+use crate::store::episodes::{Episode, NewEpisode, PreloadSource};
 
 /// At most this many CPs are pinned at once.
 pub const MAX_PINS: usize = 16;
@@ -75,10 +77,10 @@ pub struct OpenedEpisode {
 async fn active_patterns(state: &AppState, ids: &[Uuid]) -> ApiResult<Vec<Pattern>> {
     let mut out = Vec::new();
     for id in ids {
-        if let Some(p) = state.store.get_pattern(*id).await? {
-            if p.status == Status::Active {
-                out.push(p);
-            }
+        if let Some(p) = state.store.get_pattern(*id).await?
+            && p.status == Status::Active
+        {
+            out.push(p);
         }
     }
     Ok(out)
@@ -104,7 +106,9 @@ pub async fn open_episode(
         ParticipantInput::Number(n) => n.to_string(),
     };
     let condition = open.condition.map(|c| c.as_str().to_owned());
-    let is_control = condition.as_deref().is_some_and(|c| normalize(c) == "control");
+    let is_control = condition
+        .as_deref()
+        .is_some_and(|c| normalize(c) == "control");
     let (preload, source, selection) = if is_control {
         (Vec::new(), PreloadSource::Control, None)
     } else {
@@ -117,7 +121,11 @@ pub async fn open_episode(
             (from_selection, PreloadSource::Selection, selection)
         } else {
             let pinned = active_patterns(&state, &state.store.preload_pins().await?).await?;
-            let source = if pinned.is_empty() { PreloadSource::None } else { PreloadSource::Pin };
+            let source = if pinned.is_empty() {
+                PreloadSource::None
+            } else {
+                PreloadSource::Pin
+            };
             (pinned, source, None)
         }
     };
@@ -159,7 +167,11 @@ async fn episode(state: &AppState, id: Uuid) -> ApiResult<Arc<Episode>> {
     if let Some(e) = state.memory.episode(&id) {
         return Ok(e);
     }
-    let episode = state.store.get_episode(id).await?.ok_or(ApiError::NotFound("episode"))?;
+    let episode = state
+        .store
+        .get_episode(id)
+        .await?
+        .ok_or(ApiError::NotFound("episode"))?;
     Ok(state.memory.remember_episode(episode))
 }
 
@@ -279,15 +291,19 @@ fn truth<'a>(conditions: &'a [Condition], table: &[Option<usize>]) -> Vec<Condit
     conditions
         .iter()
         .zip(table)
-        .map(|(condition, fact)| ConditionTruth { condition, fact: *fact })
+        .map(|(condition, fact)| ConditionTruth {
+            condition,
+            fact: *fact,
+        })
         .collect()
 }
 
 fn json_response(bytes: Vec<u8>) -> Response {
     let mut response = bytes.into_response();
-    response
-        .headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    response.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
     response
 }
 
@@ -303,7 +319,10 @@ struct Tick<'a> {
 fn answer_tick(snapshot: &Snapshot, tick: Tick<'_>) -> ApiResult<Response> {
     let limit = tick.limit.unwrap_or(DEFAULT_LIMIT);
     if limit == 0 || limit > MAX_LIMIT {
-        return Err(ApiError::invalid("limit", format!("must be 1..={MAX_LIMIT}")));
+        return Err(ApiError::invalid(
+            "limit",
+            format!("must be 1..={MAX_LIMIT}"),
+        ));
     }
     if let Some((agent, _)) = &tick.state {
         agent.validate("state")?;
@@ -316,12 +335,20 @@ fn answer_tick(snapshot: &Snapshot, tick: Tick<'_>) -> ApiResult<Response> {
             let done = snapshot
                 .get(&executing)
                 .is_none_or(|entry| snapshot.end_conditions_hold(entry, &facts));
-            (Some(if done { "stop".to_owned() } else { "continue".to_owned() }), None)
+            (
+                Some(if done {
+                    "stop".to_owned()
+                } else {
+                    "continue".to_owned()
+                }),
+                None,
+            )
         }
         (None, Some((agent, rewards))) => {
             let holding: Vec<Uuid> = found.hits.iter().map(|h| h.entry.pattern.id).collect();
             let scores = ucb_scores(&holding, rewards.get(&agent.key()));
-            let decision = choose(&scores).map_or_else(|| "none".to_owned(), |cp| format!("start {cp}"));
+            let decision =
+                choose(&scores).map_or_else(|| "none".to_owned(), |cp| format!("start {cp}"));
             (Some(decision), Some(scores))
         }
         (None, None) => (None, None),
@@ -456,15 +483,26 @@ pub async fn report_reward(
     episode(&state, id).await?;
     report.state.validate("state")?;
     if !report.reward.is_finite() || report.reward.abs() > 1e9 {
-        return Err(ApiError::invalid("reward", "must be a finite number within ±1e9"));
+        return Err(ApiError::invalid(
+            "reward",
+            "must be a finite number within ±1e9",
+        ));
     }
     if state.store.get_pattern(report.cp).await?.is_none() {
         return Err(ApiError::invalid("cp", format!("no CP {}", report.cp)));
     }
     let key = report.state.key();
-    let stat = state.store.add_reward(&key, report.cp, report.reward).await?;
+    let stat = state
+        .store
+        .add_reward(&key, report.cp, report.reward)
+        .await?;
     state.memory.note_reward(&key, report.cp, stat);
-    Ok(Json(RewardStats { cp: report.cp, state: key, n: stat.n, mean: stat.mean() }))
+    Ok(Json(RewardStats {
+        cp: report.cp,
+        state: key,
+        n: stat.n,
+        mean: stat.mean(),
+    }))
 }
 
 /// Store a CP the human defined during the episode (either input shape); it is
@@ -485,19 +523,27 @@ pub async fn add_episode_cp(
     PatternBody(mut content): PatternBody,
 ) -> ApiResult<(StatusCode, Json<Pattern>)> {
     let episode = episode(&state, id).await?;
-    content.participant = Some(
-        Text::parse(&episode.participant, "participant").map_err(ApiError::Invalid)?,
-    );
+    content.participant =
+        Some(Text::parse(&episode.participant, "participant").map_err(ApiError::Invalid)?);
     content.round = Some(episode.round);
-    if let Some(o) = episode.outcome {
-        if let (Some(time_elapsed), Some(remaining_rocks), Some(victim_harm), Some(success)) =
+    // A CP stored after the round ended gets its outcome at once.
+    if let Some(o) = episode.outcome
+        && let (Some(time_elapsed), Some(remaining_rocks), Some(victim_harm), Some(success)) =
             (o.time_elapsed, o.remaining_rocks, o.victim_harm, o.success)
-        {
-            let ticks_lasted = content.outcome.map_or(0, |c| c.ticks_lasted);
-            content.outcome = Some(Outcome { time_elapsed, ticks_lasted, remaining_rocks, victim_harm, success });
-        }
+    {
+        let ticks_lasted = content.outcome.map_or(0, |c| c.ticks_lasted);
+        content.outcome = Some(Outcome {
+            time_elapsed,
+            ticks_lasted,
+            remaining_rocks,
+            victim_harm,
+            success,
+        });
     }
-    let pattern = state.store.create_pattern(content, Some(id), &principal.actor()).await?;
+    let pattern = state
+        .store
+        .create_pattern(content, Some(id), &principal.actor())
+        .await?;
     Ok((StatusCode::CREATED, Json(pattern)))
 }
 
@@ -517,8 +563,12 @@ pub async fn report_outcome(
     PathId(id): PathId,
     JsonBody(outcome): JsonBody<Outcome>,
 ) -> ApiResult<Json<Episode>> {
-    outcome.validate("")
-        .map_err(|e| ApiError::Invalid(ValidationError::new(e.field.trim_start_matches('.'), e.reason)))?;
+    outcome.validate("").map_err(|e| {
+        ApiError::Invalid(ValidationError::new(
+            e.field.trim_start_matches('.'),
+            e.reason,
+        ))
+    })?;
     let episode = state
         .store
         .record_outcome(id, outcome, &principal.actor())
@@ -559,14 +609,25 @@ pub async fn put_preload(
             return Err(ApiError::invalid(format!("cps[{i}]"), "listed twice"));
         }
         match state.store.get_pattern(*id).await? {
-            None => return Err(ApiError::invalid(format!("cps[{i}]"), format!("no CP {id}"))),
+            None => {
+                return Err(ApiError::invalid(
+                    format!("cps[{i}]"),
+                    format!("no CP {id}"),
+                ));
+            }
             Some(p) if p.status != Status::Active => {
-                return Err(ApiError::invalid(format!("cps[{i}]"), format!("CP {id} is disabled")));
+                return Err(ApiError::invalid(
+                    format!("cps[{i}]"),
+                    format!("CP {id} is disabled"),
+                ));
             }
             Some(_) => {}
         }
     }
-    state.store.set_preload_pins(&preload.cps, &principal.actor()).await?;
+    state
+        .store
+        .set_preload_pins(&preload.cps, &principal.actor())
+        .await?;
     state.memory.set_pins(preload.cps.iter().copied());
     Ok(Json(preload))
 }
@@ -576,5 +637,7 @@ pub async fn put_preload(
     responses((status = 200, description = "The pins", body = Preload)),
     security(("api_key" = ["operator"])))]
 pub async fn get_preload(State(state): State<AppState>) -> ApiResult<Json<Preload>> {
-    Ok(Json(Preload { cps: state.store.preload_pins().await? }))
+    Ok(Json(Preload {
+        cps: state.store.preload_pins().await?,
+    }))
 }

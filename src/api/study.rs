@@ -24,7 +24,9 @@ pub struct StudyRounds {
     security(("api_key" = ["operator"])))]
 pub async fn study_rounds(State(state): State<AppState>) -> ApiResult<Json<StudyRounds>> {
     let episodes = state.store.finished_episodes().await?;
-    Ok(Json(StudyRounds { rounds: round_table(&episodes) }))
+    Ok(Json(StudyRounds {
+        rounds: round_table(&episodes),
+    }))
 }
 
 #[derive(Debug, Serialize, ToSchema)]
@@ -41,8 +43,12 @@ pub struct OutcomeImport {
 impl From<CsvError> for ApiError {
     fn from(e: CsvError) -> Self {
         match &e {
-            CsvError::MissingColumn(column) => ApiError::Invalid(ValidationError::new(*column, e.to_string())),
-            CsvError::BadValue { column, .. } => ApiError::Invalid(ValidationError::new(*column, e.to_string())),
+            CsvError::MissingColumn(column) => {
+                ApiError::Invalid(ValidationError::new(*column, e.to_string()))
+            }
+            CsvError::BadValue { column, .. } => {
+                ApiError::Invalid(ValidationError::new(*column, e.to_string()))
+            }
             CsvError::Malformed(m) => ApiError::MalformedBody(m.clone()),
         }
     }
@@ -60,14 +66,24 @@ pub async fn import_outcomes_bytes(
         .iter()
         .map(|r| {
             let o = r.outcome;
-            [o.time_elapsed.is_none(), o.remaining_rocks.is_none(), o.victim_harm.is_none(), o.success.is_none()]
-                .iter()
-                .filter(|&&m| m)
-                .count()
+            [
+                o.time_elapsed.is_none(),
+                o.remaining_rocks.is_none(),
+                o.victim_harm.is_none(),
+                o.success.is_none(),
+            ]
+            .iter()
+            .filter(|&&m| m)
+            .count()
         })
         .sum();
     let report = store.import_rounds(rounds, actor).await?;
-    Ok(OutcomeImport { read, created: report.created, already_present: report.already_present, missing_values })
+    Ok(OutcomeImport {
+        read,
+        created: report.created,
+        already_present: report.already_present,
+        missing_values,
+    })
 }
 
 /// Import the earlier study's round outcomes (`data_aggregate_complete.csv`) as
@@ -96,5 +112,7 @@ pub async fn import_outcomes(
         return Err(ApiError::MediaTypeExpected("text/csv"));
     }
     let bytes = body_bytes(req, &state).await?;
-    Ok(Json(import_outcomes_bytes(state.store.as_ref(), &bytes, &principal.actor()).await?))
+    Ok(Json(
+        import_outcomes_bytes(state.store.as_ref(), &bytes, &principal.actor()).await?,
+    ))
 }

@@ -10,7 +10,8 @@ mod text;
 
 pub use input::{PatternInput, PatternPatch, from_json_value, parse_pattern_json};
 pub use pattern::{
-    Action, Condition, MAX_CONDITIONS, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern, PatternContent, Status, Step,
+    Action, Condition, MAX_CONDITIONS, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
+    PatternContent, Status, Step,
 };
 pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};

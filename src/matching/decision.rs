@@ -51,7 +51,11 @@ impl AgentState {
             Contributor::Robot => "robot",
             Contributor::Equal => "equal",
         };
-        let still = if self.human_standing_still { "still" } else { "moving" };
+        let still = if self.human_standing_still {
+            "still"
+        } else {
+            "moving"
+        };
         format!("q{}/{who}/{still}", self.progress_quartile)
     }
 }
@@ -75,9 +79,8 @@ pub fn ucb_scores(candidates: &[Uuid], stats: Option<&HashMap<Uuid, RewardStat>>
         .iter()
         .map(|cp| {
             let s = stat(cp);
-            let ucb = (s.n > 0).then(|| {
-                s.mean() + EXPLORATION * ((total as f64).ln() / s.n as f64).sqrt()
-            });
+            let ucb = (s.n > 0)
+                .then(|| s.mean() + EXPLORATION * ((total as f64).ln() / s.n as f64).sqrt());
             UcbScore {
                 cp: *cp,
                 n: s.n,
@@ -130,6 +133,13 @@ mod tests {
             human_standing_still: true,
         };
         assert_eq!(s.key(), "q2/human/still");
-        assert!(AgentState { progress_quartile: 5, ..s }.validate("state").is_err());
+        assert!(
+            AgentState {
+                progress_quartile: 5,
+                ..s
+            }
+            .validate("state")
+            .is_err()
+        );
     }
 }

@@ -51,7 +51,10 @@ fn checked(raw: &str, field: String) -> Result<String, ValidationError> {
         ));
     }
     if raw.chars().any(char::is_control) {
-        return Err(ValidationError::new(field, "must not contain control characters"));
+        return Err(ValidationError::new(
+            field,
+            "must not contain control characters",
+        ));
     }
     let norm = normalize(raw);
     if norm.is_empty() {
@@ -123,7 +126,8 @@ mod tests {
     use super::*;
 
     fn parse(json: serde_json::Value) -> Result<Vec<NormFact>, ValidationError> {
-        let facts: Vec<FactInput> = serde_json::from_value(json).map_err(|e| ValidationError::new("facts", e.to_string()))?;
+        let facts: Vec<FactInput> = serde_json::from_value(json)
+            .map_err(|e| ValidationError::new("facts", e.to_string()))?;
         normalize_facts(&facts)
     }
 
@@ -144,13 +148,20 @@ mod tests {
 
     #[test]
     fn malformed_facts_name_the_field() {
-        assert_eq!(parse(serde_json::json!([{}])).unwrap_err().field, "facts[0]");
         assert_eq!(
-            parse(serde_json::json!([{"object": "a"}, {"object": "  "}])).unwrap_err().field,
+            parse(serde_json::json!([{}])).unwrap_err().field,
+            "facts[0]"
+        );
+        assert_eq!(
+            parse(serde_json::json!([{"object": "a"}, {"object": "  "}]))
+                .unwrap_err()
+                .field,
             "facts[1].object"
         );
         assert_eq!(
-            parse(serde_json::json!([{"location": ["a", "<>"]}])).unwrap_err().field,
+            parse(serde_json::json!([{"location": ["a", "<>"]}]))
+                .unwrap_err()
+                .field,
             "facts[0].location[1]"
         );
         assert!(parse(serde_json::json!([{"colour": "red"}])).is_err());

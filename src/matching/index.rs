@@ -132,7 +132,10 @@ fn intern(symbols: &mut HashMap<String, Sym>, raw: &str) -> Sym {
     *symbols.entry(crate::domain::normalize(raw)).or_insert(next)
 }
 
-fn sym_conditions(symbols: &mut HashMap<String, Sym>, conditions: &[Condition]) -> Vec<SymCondition> {
+fn sym_conditions(
+    symbols: &mut HashMap<String, Sym>,
+    conditions: &[Condition],
+) -> Vec<SymCondition> {
     conditions
         .iter()
         .map(|c| SymCondition {
@@ -168,7 +171,11 @@ impl Snapshot {
         });
         let mut frequency: HashMap<(Key, Sym), usize> = HashMap::new();
         for entry in &entries {
-            let keys: HashSet<(Key, Sym)> = entry.conditions.iter().flat_map(SymCondition::keys).collect();
+            let keys: HashSet<(Key, Sym)> = entry
+                .conditions
+                .iter()
+                .flat_map(SymCondition::keys)
+                .collect();
             for key in keys {
                 *frequency.entry(key).or_default() += 1;
             }
@@ -184,7 +191,11 @@ impl Snapshot {
                 postings.entry(anchor).or_default().push(i as u32);
             }
         }
-        let by_id = entries.iter().enumerate().map(|(i, e)| (e.pattern.id, i)).collect();
+        let by_id = entries
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (e.pattern.id, i))
+            .collect();
         Self {
             seq,
             entries,
@@ -225,7 +236,10 @@ impl Snapshot {
     }
 
     fn all_hold(conditions: &[SymCondition], facts: &[SymFact]) -> bool {
-        !conditions.is_empty() && conditions.iter().all(|c| facts.iter().any(|f| c.held_by(f)))
+        !conditions.is_empty()
+            && conditions
+                .iter()
+                .all(|c| facts.iter().any(|f| c.held_by(f)))
     }
 
     fn truth(conditions: &[SymCondition], facts: &[SymFact]) -> TruthTable {
@@ -242,14 +256,19 @@ impl Snapshot {
 
     /// Every active CP that holds for `facts`, best first; `preferred` CPs (the
     /// episode's preload or the operator's pins) rank before all others.
-    pub fn query(&self, facts: &[NormFact], preferred: &HashSet<Uuid>, explain: bool) -> Matches<'_> {
+    pub fn query(
+        &self,
+        facts: &[NormFact],
+        preferred: &HashSet<Uuid>,
+        explain: bool,
+    ) -> Matches<'_> {
         let facts = self.sym_facts(facts);
         let mut candidates: Vec<u32> = Vec::new();
         let mut lookup = |key: Key, sym: Sym| {
-            if sym != UNKNOWN {
-                if let Some(list) = self.postings.get(&(key, sym)) {
-                    candidates.extend_from_slice(list);
-                }
+            if sym != UNKNOWN
+                && let Some(list) = self.postings.get(&(key, sym))
+            {
+                candidates.extend_from_slice(list);
             }
         };
         for fact in &facts {
@@ -377,11 +396,26 @@ mod tests {
         );
         let snapshot = Snapshot::build(1, [&both]);
         let none = HashSet::new();
-        let rock = fact(Some("large ROCK"), Some(&["Rock pile", "Top of rock pile"]), None);
+        let rock = fact(
+            Some("large ROCK"),
+            Some(&["Rock pile", "Top of rock pile"]),
+            None,
+        );
         let human = fact(None, Some(&["Left side of field"]), Some("Human"));
-        assert_eq!(snapshot.query(&[rock.clone(), human.clone()], &none, false).hits.len(), 1);
+        assert_eq!(
+            snapshot
+                .query(&[rock.clone(), human.clone()], &none, false)
+                .hits
+                .len(),
+            1
+        );
         // One condition alone is not enough.
-        assert!(snapshot.query(&[rock.clone()], &none, false).hits.is_empty());
+        assert!(
+            snapshot
+                .query(std::slice::from_ref(&rock), &none, false)
+                .hits
+                .is_empty()
+        );
         // The rock fact without a location does not satisfy a condition naming one.
         let bare_rock = fact(Some("Large rock"), None, None);
         let m = snapshot.query(&[bare_rock, human], &none, true);
@@ -408,10 +442,20 @@ mod tests {
         let won_specific = cp(vec![rock.clone(), human.clone()], outcome(true, 0));
         let unknown = cp(vec![rock.clone()], None);
         let pinned = cp(vec![rock.clone()], None);
-        let all = [&failed_few, &failed_many, &won, &won_specific, &unknown, &pinned];
+        let all = [
+            &failed_few,
+            &failed_many,
+            &won,
+            &won_specific,
+            &unknown,
+            &pinned,
+        ];
         let snapshot = Snapshot::build(1, all);
         let preferred: HashSet<Uuid> = [pinned.id].into();
-        let facts = [fact(Some("Large rock"), None, None), fact(None, None, Some("human"))];
+        let facts = [
+            fact(Some("Large rock"), None, None),
+            fact(None, None, Some("human")),
+        ];
         let order: Vec<Uuid> = snapshot
             .query(&facts, &preferred, false)
             .hits
@@ -420,7 +464,14 @@ mod tests {
             .collect();
         assert_eq!(
             order,
-            vec![pinned.id, won_specific.id, won.id, failed_few.id, failed_many.id, unknown.id]
+            vec![
+                pinned.id,
+                won_specific.id,
+                won.id,
+                failed_few.id,
+                failed_many.id,
+                unknown.id
+            ]
         );
     }
 
@@ -433,6 +484,11 @@ mod tests {
         let active = cp(vec![cond(Some("Large rock"), None, None)], None);
         let snapshot = Snapshot::build(1, [&active]);
         let facts = [fact(Some("Purple rock"), Some(&["Nowhere"]), Some("Alien"))];
-        assert!(snapshot.query(&facts, &HashSet::new(), false).hits.is_empty());
+        assert!(
+            snapshot
+                .query(&facts, &HashSet::new(), false)
+                .hits
+                .is_empty()
+        );
     }
 }

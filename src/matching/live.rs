@@ -19,7 +19,9 @@ pub const POLL_INTERVAL: Duration = Duration::from_millis(250);
 const EPISODE_CACHE: usize = 10_000;
 
 fn read<T: Clone>(lock: &RwLock<T>) -> T {
-    lock.read().map(|g| g.clone()).unwrap_or_else(|p| p.into_inner().clone())
+    lock.read()
+        .map(|g| g.clone())
+        .unwrap_or_else(|p| p.into_inner().clone())
 }
 
 fn write<T>(lock: &RwLock<T>, value: T) {
@@ -103,7 +105,9 @@ impl LiveMemory {
             ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
             loop {
                 ticker.tick().await;
-                let Some(memory) = memory.upgrade() else { break };
+                let Some(memory) = memory.upgrade() else {
+                    break;
+                };
                 if let Err(e) = memory.refresh(store.as_ref()).await {
                     tracing::warn!(error = %e, "refreshing the match index failed; keeping the last one");
                 }

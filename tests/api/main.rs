@@ -3,3 +3,4 @@
 
 mod cps;
 mod helpers;
+mod robot;

@@ -7,12 +7,13 @@ use uuid::Uuid;
 use super::{EmbeddedStore, from_micros, insert_audit, internal, load_pattern, micros, next_seq};
 use crate::domain::{Actor, Outcome, Pattern};
 use crate::store::episodes::{
-    Episode, EpisodeOutcome, EpisodeStore, ImportedRound, NewEpisode, PreloadSource,
-    RewardStat, RewardTable, RoundImportReport, Selection,
+    Episode, EpisodeOutcome, EpisodeStore, ImportedRound, NewEpisode, PreloadSource, RewardStat,
+    RewardTable, RoundImportReport, Selection,
 };
 use crate::store::{AuditEntry, StoreError, StoreResult};
 
-const EPISODE_COLUMNS: &str = "id, participant, round, condition, source, preload, preload_source, selection_id,
+const EPISODE_COLUMNS: &str =
+    "id, participant, round, condition, source, preload, preload_source, selection_id,
      created_us, has_outcome, outcome_us, time_elapsed, remaining_rocks, victim_harm, success";
 
 fn source_str(source: PreloadSource) -> &'static str {
@@ -65,7 +66,8 @@ fn episode_from_row(row: &Row<'_>) -> rusqlite::Result<StoreResult<Episode>> {
             condition: condition.clone(),
             source: source.clone(),
             preload: serde_json::from_str(&preload).map_err(|_| corrupt("preload"))?,
-            preload_source: parse_source(&preload_source).ok_or_else(|| corrupt("preload_source"))?,
+            preload_source: parse_source(&preload_source)
+                .ok_or_else(|| corrupt("preload_source"))?,
             selection_id: selection_id
                 .as_deref()
                 .map(Uuid::parse_str)
@@ -94,10 +96,21 @@ fn json<T: serde::Serialize>(value: &T) -> StoreResult<String> {
 }
 
 /// Gives a CP created in the episode the round's outcome, as a new version.
-fn fill_outcome(tx: &rusqlite::Transaction<'_>, mut pattern: Pattern, outcome: Outcome, actor: &Actor) -> StoreResult<()> {
+fn fill_outcome(
+    tx: &rusqlite::Transaction<'_>,
+    mut pattern: Pattern,
+    outcome: Outcome,
+    actor: &Actor,
+) -> StoreResult<()> {
     let before = pattern.version;
-    let ticks_lasted = pattern.content.outcome.map_or(outcome.ticks_lasted, |o| o.ticks_lasted);
-    pattern.content.outcome = Some(Outcome { ticks_lasted, ..outcome });
+    let ticks_lasted = pattern
+        .content
+        .outcome
+        .map_or(outcome.ticks_lasted, |o| o.ticks_lasted);
+    pattern.content.outcome = Some(Outcome {
+        ticks_lasted,
+        ..outcome
+    });
     pattern.version += 1;
     pattern.updated_at = crate::store::now();
     let seq = next_seq(tx)?;
@@ -170,7 +183,12 @@ impl EpisodeStore for EmbeddedStore {
         self.read(move |conn| load_episode(conn, id)).await
     }
 
-    async fn record_outcome(&self, id: Uuid, outcome: Outcome, actor: &Actor) -> StoreResult<Episode> {
+    async fn record_outcome(
+        &self,
+        id: Uuid,
+        outcome: Outcome,
+        actor: &Actor,
+    ) -> StoreResult<Episode> {
         let actor = actor.clone();
         self.write(move |tx| {
             let episode = load_episode(tx, id)?.ok_or(StoreError::NotFound)?;
@@ -245,7 +263,8 @@ impl EpisodeStore for EmbeddedStore {
                     .collect::<Result<_, _>>()
                     .map_err(internal)?
             };
-            tx.execute("DELETE FROM preload_pins", []).map_err(internal)?;
+            tx.execute("DELETE FROM preload_pins", [])
+                .map_err(internal)?;
             for (position, cp) in cps.iter().enumerate() {
                 tx.execute(
                     "INSERT INTO preload_pins (position, cp_id) VALUES (?1, ?2)",
@@ -280,7 +299,8 @@ impl EpisodeStore for EmbeddedStore {
                 .optional()
                 .map_err(internal)?;
             row.map(|(id, run_id, cps, activated)| {
-                let corrupt = |what: &str| StoreError::Internal(format!("selection {id}: bad {what}"));
+                let corrupt =
+                    |what: &str| StoreError::Internal(format!("selection {id}: bad {what}"));
                 Ok(Selection {
                     id: Uuid::parse_str(&id).map_err(|_| corrupt("id"))?,
                     run_id,
@@ -320,21 +340,33 @@ impl EpisodeStore for EmbeddedStore {
                 .map_err(internal)?;
             let rows = stmt
                 .query_map([], |r| {
-                    Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?, r.get::<_, i64>(2)?, r.get::<_, f64>(3)?))
+                    Ok((
+                        r.get::<_, String>(0)?,
+                        r.get::<_, String>(1)?,
+                        r.get::<_, i64>(2)?,
+                        r.get::<_, f64>(3)?,
+                    ))
                 })
                 .map_err(internal)?;
             let mut table = RewardTable::new();
             for row in rows {
                 let (state, cp, n, sum) = row.map_err(internal)?;
                 let cp = Uuid::parse_str(&cp).map_err(|e| StoreError::Internal(e.to_string()))?;
-                table.entry(state).or_default().insert(cp, RewardStat { n: n as u64, sum });
+                table
+                    .entry(state)
+                    .or_default()
+                    .insert(cp, RewardStat { n: n as u64, sum });
             }
             Ok(table)
         })
         .await
     }
 
-    async fn import_rounds(&self, rounds: Vec<ImportedRound>, actor: &Actor) -> StoreResult<RoundImportReport> {
+    async fn import_rounds(
+        &self,
+        rounds: Vec<ImportedRound>,
+        actor: &Actor,
+    ) -> StoreResult<RoundImportReport> {
         let actor = actor.clone();
         self.write(move |tx| {
             let mut report = RoundImportReport::default();
