@@ -19,7 +19,7 @@ use super::{admin, cps, health};
         cps::create_cp, cps::list_cps, cps::get_cp, cps::patch_cp, cps::disable_cp, cps::enable_cp, cps::delete_cp,
         admin::list_audit, admin::create_key, admin::list_keys, admin::revoke_key, admin::import,
     ),
-    modifiers(&BearerKeys),
+    modifiers(&BearerKeys, &AuthErrors),
     tags(
         (name = "cps", description = "Collaboration patterns"),
         (name = "admin", description = "Audit log, keys, import"),
@@ -42,9 +42,56 @@ impl Modify for BearerKeys {
     }
 }
 
+/// Every route behind a key can answer 401 and 403; documented once here rather than on
+/// each handler, so no handler can forget them.
+struct AuthErrors;
+
+impl Modify for AuthErrors {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::{ContentBuilder, Ref, ResponseBuilder};
+        let error = |description: &str| {
+            ResponseBuilder::new()
+                .description(description)
+                .content(
+                    "application/json",
+                    ContentBuilder::new()
+                        .schema(Some(Ref::from_schema_name("ErrorBody")))
+                        .build(),
+                )
+                .build()
+        };
+        for item in openapi.paths.paths.values_mut() {
+            let operations = [
+                &mut item.get,
+                &mut item.put,
+                &mut item.post,
+                &mut item.delete,
+                &mut item.patch,
+            ];
+            for operation in operations.into_iter().flatten() {
+                if operation.security.is_none() {
+                    continue;
+                }
+                let responses = &mut operation.responses.responses;
+                responses
+                    .entry("401".into())
+                    .or_insert_with(|| error("No valid API key").into());
+                responses
+                    .entry("403".into())
+                    .or_insert_with(|| error("The key's role may not do this").into());
+            }
+        }
+    }
+}
+
+/// The OpenAPI document of every route.
+pub fn document() -> utoipa::openapi::OpenApi {
+    ApiDoc::openapi()
+}
+
 /// The document as YAML, as checked in at `openapi.yaml`.
 pub fn yaml() -> String {
-    ApiDoc::openapi()
+    document()
         .to_yaml()
         .expect("the OpenAPI document serializes")
 }

@@ -57,7 +57,7 @@ impl TryFrom<PatternInput> for PatternContent {
 #[derive(Debug, Clone, Default, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PatternPatch {
-    #[serde(default)]
+    #[serde(default, deserialize_with = "not_null")]
     #[schema(value_type = Option<String>)]
     pub name: Option<Text>,
     #[serde(default, deserialize_with = "present_text_or_number")]
@@ -69,11 +69,11 @@ pub struct PatternPatch {
     #[serde(default, deserialize_with = "present")]
     #[schema(value_type = Option<DateTime<Utc>>)]
     pub event_time: Option<Option<DateTime<Utc>>>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "not_null")]
     pub situation: Option<Vec<Condition>>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "not_null")]
     pub end_conditions: Option<Vec<Condition>>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "not_null")]
     pub steps: Option<Vec<Step>>,
     #[serde(default, deserialize_with = "present")]
     #[schema(value_type = Option<Outcome>)]
@@ -87,6 +87,18 @@ where
     T: Deserialize<'de>,
 {
     Option::<T>::deserialize(deserializer).map(Some)
+}
+
+/// For fields a CP cannot be without: `null` is refused rather than read as "keep".
+fn not_null<'de, D, T>(deserializer: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    use serde::de::Error;
+    Option::<T>::deserialize(deserializer)?
+        .map(Some)
+        .ok_or_else(|| D::Error::custom("may not be null; leave the field out to keep it"))
 }
 
 fn present_text_or_number<'de, D>(deserializer: D) -> Result<Option<Option<Text>>, D::Error>

@@ -302,7 +302,11 @@ mod tests {
             (vec![], vec![]),
         ];
         for (items, want) in cases {
-            assert_eq!(boxes_to_conditions(&[items.clone()]), want, "{items:?}");
+            assert_eq!(
+                boxes_to_conditions(std::slice::from_ref(&items)),
+                want,
+                "{items:?}"
+            );
         }
     }
 

@@ -90,11 +90,7 @@ impl std::fmt::Display for Text {
 /// MATRX agent computes before comparing, since the editor already resolved the choice.
 pub fn normalize(raw: &str) -> String {
     let mut out = String::with_capacity(raw.len());
-    for word in raw
-        .split(|c: char| c == '<' || c == '>')
-        .collect::<String>()
-        .split_whitespace()
-    {
+    for word in raw.split(['<', '>']).collect::<String>().split_whitespace() {
         if !out.is_empty() {
             out.push(' ');
         }

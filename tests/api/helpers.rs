@@ -1,6 +1,5 @@
 //! `spawn_app()`: the service on a random port with a fresh store and one key per role.
 
-use std::path::PathBuf;
 use std::sync::Arc;
 
 use cpmem::config::Settings;
@@ -32,7 +31,6 @@ pub struct TestApp {
     pub client: reqwest::Client,
     pub keys: Keys,
     pub store: Arc<dyn cpmem::store::Store>,
-    pub data_dir: PathBuf,
     _dir: tempfile::TempDir,
 }
 
@@ -87,7 +85,6 @@ pub async fn spawn_app() -> TestApp {
             admin,
         },
         store,
-        data_dir: dir.path().to_owned(),
         _dir: dir,
     }
 }

@@ -1,5 +1,11 @@
 //! Black-box tests of the HTTP API: each test starts the service on a random port
 //! with a fresh store and talks HTTP. One binary keeps linking time down.
 
+mod admin;
+mod auth_matrix;
 mod cps;
+mod durability;
+mod health;
 mod helpers;
+mod openapi;
+mod validation;

@@ -49,7 +49,9 @@ impl BertConfig {
                 self.position_embedding_type
             ));
         }
-        if self.num_attention_heads == 0 || self.hidden_size % self.num_attention_heads != 0 {
+        if self.num_attention_heads == 0
+            || !self.hidden_size.is_multiple_of(self.num_attention_heads)
+        {
             return Err(format!(
                 "hidden_size {} is not a multiple of num_attention_heads {}",
                 self.hidden_size, self.num_attention_heads
@@ -113,13 +115,13 @@ impl BertEmbeddings {
             .position_embeddings
             .weight
             .val()
-            .slice([0..seq])
+            .narrow(0, 0, seq)
             .unsqueeze_dim::<3>(0); // [1, seq, hidden]
         let token_type = self
             .token_type_embeddings
             .weight
             .val()
-            .slice([0..1])
+            .narrow(0, 0, 1)
             .unsqueeze_dim::<3>(0); // [1, 1, hidden]
         self.layer_norm.forward(words + positions + token_type)
     }

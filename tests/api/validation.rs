@@ -1,0 +1,258 @@
+//! Client mistakes: each answers a 4xx JSON error that names the field, and none of them
+//! leaves anything stored.
+
+use cpmem::domain::Role;
+use reqwest::Method;
+use serde_json::{Value, json};
+
+use crate::helpers::{TestApp, error_of, sample_cp, spawn_app};
+
+/// `sample_cp()` with `edit` applied.
+fn cp_with(edit: impl FnOnce(&mut Value)) -> Value {
+    let mut cp = sample_cp();
+    edit(&mut cp);
+    cp
+}
+
+async fn post_raw(
+    app: &TestApp,
+    path: &str,
+    content_type: &str,
+    body: impl Into<reqwest::Body>,
+) -> reqwest::Response {
+    app.request(Method::POST, path, Some(Role::Admin))
+        .header("content-type", content_type)
+        .body(body)
+        .send()
+        .await
+        .unwrap()
+}
+
+#[tokio::test]
+async fn bad_cps_are_refused_with_the_field_named_and_nothing_stored() {
+    let app = spawn_app().await;
+    let long = "x".repeat(201);
+    let cases: Vec<(&str, Value, &str)> = vec![
+        (
+            "wrong type",
+            cp_with(|cp| cp["round"] = json!("three")),
+            "round",
+        ),
+        (
+            "negative harm",
+            cp_with(|cp| cp["outcome"]["victim_harm"] = json!(-1)),
+            "outcome.victim_harm",
+        ),
+        (
+            "unknown top-level field",
+            cp_with(|cp| cp["colour"] = json!("red")),
+            "colour",
+        ),
+        (
+            "unknown condition key",
+            cp_with(|cp| cp["situation"][0]["weight"] = json!("heavy")),
+            "situation[0]",
+        ),
+        (
+            "unknown action key",
+            cp_with(|cp| cp["steps"][0]["robot"]["speed"] = json!("fast")),
+            "steps[0].robot",
+        ),
+        (
+            "missing name",
+            cp_with(|cp| {
+                cp.as_object_mut().unwrap().remove("name");
+            }),
+            "name",
+        ),
+        (
+            "blank name",
+            cp_with(|cp| cp["name"] = json!("   ")),
+            "name",
+        ),
+        (
+            "oversized name",
+            cp_with(|cp| cp["name"] = json!(long)),
+            "name",
+        ),
+        (
+            "oversized location",
+            cp_with(|cp| cp["situation"][0]["location"] = json!(long)),
+            "situation[0].location",
+        ),
+        (
+            "empty situation",
+            cp_with(|cp| cp["situation"] = json!([])),
+            "situation",
+        ),
+        ("no steps", cp_with(|cp| cp["steps"] = json!([])), "steps"),
+        (
+            "six steps",
+            cp_with(|cp| cp["steps"] = json!(vec![cp["steps"][0].clone(); 6])),
+            "steps",
+        ),
+        (
+            "seventeen conditions",
+            cp_with(|cp| cp["situation"] = json!(vec![cp["situation"][0].clone(); 17])),
+            "situation",
+        ),
+        ("round zero", cp_with(|cp| cp["round"] = json!(0)), "round"),
+        (
+            "empty action",
+            cp_with(|cp| cp["steps"][0]["robot"] = json!({})),
+            "steps[0].robot",
+        ),
+        ("a list instead of a CP", json!([sample_cp()]), ""),
+    ];
+    let mut wrong = Vec::new();
+    for (label, body, field) in &cases {
+        let response = app.post_json("/v1/cps", Role::Robot, body).await;
+        if response.status().is_success() {
+            wrong.push(format!("{label}: accepted"));
+            continue;
+        }
+        let (status, code, named) = error_of(response).await;
+        let field_ok = named.as_deref().unwrap_or("").starts_with(field);
+        if !(400..500).contains(&status) || code != "validation_failed" || !field_ok {
+            wrong.push(format!("{label}: {status} {code} field={named:?}, expected 422 validation_failed naming {field:?}"));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    assert_eq!(app.cp_count().await, 0, "no refused CP was stored");
+}
+
+#[tokio::test]
+async fn malformed_json_wrong_media_type_and_huge_bodies_are_refused() {
+    let app = spawn_app().await;
+    let (status, code, _) =
+        error_of(post_raw(&app, "/v1/cps", "application/json", "{\"name\": ").await).await;
+    assert_eq!((status, code.as_str()), (400, "invalid_json"));
+
+    let (status, code, _) =
+        error_of(post_raw(&app, "/v1/cps", "text/plain", sample_cp().to_string()).await).await;
+    assert_eq!((status, code.as_str()), (415, "unsupported_media_type"));
+
+    let mut big = sample_cp();
+    big["name"] = json!("y".repeat(2 * 1024 * 1024));
+    let (status, code, _) =
+        error_of(post_raw(&app, "/v1/cps", "application/json", big.to_string()).await).await;
+    assert_eq!((status, code.as_str()), (413, "payload_too_large"));
+
+    let huge_import = format!("[{}]", vec![sample_cp().to_string(); 4000].join(","));
+    assert!(huge_import.len() > 1024 * 1024);
+    let (status, code, _) =
+        error_of(post_raw(&app, "/v1/import", "application/json", huge_import).await).await;
+    assert_eq!((status, code.as_str()), (413, "payload_too_large"));
+
+    assert_eq!(app.cp_count().await, 0);
+}
+
+#[tokio::test]
+async fn bad_ids_cursors_and_limits_name_the_parameter() {
+    let app = spawn_app().await;
+    let (status, _, field) = error_of(app.get("/v1/cps/not-a-uuid", Role::Operator).await).await;
+    assert_eq!((status, field.as_deref()), (422, Some("id")));
+
+    let (status, _, field) =
+        error_of(app.get("/v1/cps?cursor=%%%garbage", Role::Operator).await).await;
+    assert_eq!((status, field.as_deref()), (422, Some("cursor")));
+
+    let (status, _, field) = error_of(
+        app.get("/v1/cps?cursor=bm90LWEtY3Vyc29y", Role::Operator)
+            .await,
+    )
+    .await;
+    assert_eq!((status, field.as_deref()), (422, Some("cursor")));
+
+    let (status, _, field) = error_of(app.get("/v1/cps?limit=many", Role::Operator).await).await;
+    assert_eq!((status, field.as_deref()), (422, Some("limit")));
+
+    let (status, _, field) =
+        error_of(app.get("/v1/cps?status=sleeping", Role::Operator).await).await;
+    assert_eq!((status, field.as_deref()), (422, Some("status")));
+
+    let (status, code, _) = error_of(
+        app.get(&format!("/v1/cps/{}", uuid::Uuid::new_v4()), Role::Operator)
+            .await,
+    )
+    .await;
+    assert_eq!((status, code.as_str()), (404, "not_found"));
+}
+
+#[tokio::test]
+async fn a_bad_patch_or_status_change_leaves_the_cp_as_it_was() {
+    let app = spawn_app().await;
+    let created = app.create_cp(&sample_cp()).await;
+    let path = format!("/v1/cps/{}", created["id"].as_str().unwrap());
+
+    let patch = |body: Value, if_match: Option<&'static str>| {
+        let mut request = app
+            .request(Method::PATCH, &path, Some(Role::Operator))
+            .json(&body);
+        if let Some(version) = if_match {
+            request = request.header("if-match", version);
+        }
+        request.send()
+    };
+    let (status, code, _) = error_of(patch(json!({"name": "New"}), None).await.unwrap()).await;
+    assert_eq!((status, code.as_str()), (428, "if_match_required"));
+    let (status, _, field) =
+        error_of(patch(json!({"name": "New"}), Some("one")).await.unwrap()).await;
+    assert_eq!((status, field.as_deref()), (422, Some("If-Match")));
+    let (status, _, field) = error_of(
+        patch(
+            json!({"steps": vec![sample_cp()["steps"][0].clone(); 6]}),
+            Some("1"),
+        )
+        .await
+        .unwrap(),
+    )
+    .await;
+    assert_eq!((status, field.as_deref()), (422, Some("steps")));
+    let (status, _, field) =
+        error_of(patch(json!({"situation": null}), Some("1")).await.unwrap()).await;
+    assert_eq!((status, field.as_deref()), (422, Some("situation")));
+    let (status, _, field) = error_of(patch(json!({"version": 7}), Some("1")).await.unwrap()).await;
+    assert_eq!((status, field.as_deref()), (422, Some("version")));
+
+    let (status, _, field) = error_of(
+        app.post_json(&format!("{path}/disable"), Role::Operator, &json!({}))
+            .await,
+    )
+    .await;
+    assert_eq!((status, field.as_deref()), (422, Some("reason")));
+
+    let read: Value = app.get(&path, Role::Operator).await.json().await.unwrap();
+    assert_eq!(read, created, "nothing changed");
+}
+
+#[tokio::test]
+async fn bad_key_requests_are_refused() {
+    let app = spawn_app().await;
+    let (status, _, field) = error_of(
+        app.post_json(
+            "/v1/keys",
+            Role::Admin,
+            &json!({"name": "x", "role": "superuser"}),
+        )
+        .await,
+    )
+    .await;
+    assert_eq!((status, field.as_deref()), (422, Some("role")));
+    let (status, _, field) = error_of(
+        app.post_json("/v1/keys", Role::Admin, &json!({"role": "robot"}))
+            .await,
+    )
+    .await;
+    assert_eq!((status, field.as_deref()), (422, Some("name")));
+    let response = app
+        .request(
+            Method::DELETE,
+            &format!("/v1/keys/{}", uuid::Uuid::new_v4()),
+            Some(Role::Admin),
+        )
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(error_of(response).await.0, 404);
+}
