@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The whole test suite, as the README's test command and .ci/run run it. It fetches what
+# the tests need itself (the encoder's weights), so a fresh clone needs nothing else.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "model weights (cpmem model fetch: a no-op when present)"
+cargo run --quiet -- model fetch
+
+step "cargo test (embedded store)"
+cargo test --all-targets --no-fail-fast
+cargo test --doc
