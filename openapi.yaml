@@ -510,6 +510,54 @@ paths:
       security:
       - api_key:
         - operator
+  /v1/cps/{id}/similar:
+    get:
+      tags:
+      - training
+      summary: The CPs nearest a CP in the latest succeeded run's graph-embedding space.
+      operationId: similar_cps
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      - name: k
+        in: query
+        description: How many neighbours, 1..=50 (default 5).
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+      responses:
+        '200':
+          description: Nearest CPs, nearest first
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Similar'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No run yet, or the CP was not in it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
   /v1/import:
     post:
       tags:
@@ -670,6 +718,375 @@ paths:
       security:
       - api_key:
         - admin
+  /v1/selection:
+    get:
+      tags:
+      - training
+      summary: The active selection, which run it came from and who activated it, and the history.
+      operationId: get_selection
+      responses:
+        '200':
+          description: Active selection and history
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SelectionView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs:
+    get:
+      tags:
+      - training
+      summary: Training runs, newest first.
+      operationId: list_runs
+      parameters:
+      - name: cursor
+        in: query
+        required: false
+        schema:
+          type: string
+      - name: limit
+        in: query
+        description: Page size, 1..=500 (default 50).
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+      responses:
+        '200':
+          description: A page of runs
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunPage'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+    post:
+      tags:
+      - training
+      summary: |-
+        Request a training run (optionally with `epochs`, `seed`, `k`); it runs in the
+        background, one at a time.
+      operationId: create_run
+      requestBody:
+        description: Optional overrides; an empty body trains with the defaults
+        content:
+          application/json:
+            schema:
+              oneOf:
+              - $ref: '#/components/schemas/RunOverrides'
+              - type: 'null'
+      responses:
+        '202':
+          description: Queued
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: A run is already queued or running and the service refuses a second
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad override
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: Training cannot run here (e.g. no encoder model)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}:
+    get:
+      tags:
+      - training
+      summary: |-
+        One run: status, progress (phase, epoch, loss, accuracy), timings, and when done its
+        clusters, selection and plots.
+      operationId: get_run
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      responses:
+        '200':
+          description: The run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}/activate:
+    post:
+      tags:
+      - training
+      summary: Make a succeeded run's selection the one new episodes preload.
+      operationId: activate_run
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      responses:
+        '200':
+          description: Active
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Activation'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not succeeded, rejected, or its CP was disabled meanwhile
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}/cancel:
+    post:
+      tags:
+      - training
+      summary: Cancel a queued or running run; a running one stops within an epoch and activates nothing.
+      operationId: cancel_run
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      responses:
+        '202':
+          description: Cancelled, or asked to stop
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The run has already finished
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}/plots/{name}:
+    get:
+      tags:
+      - training
+      summary: |-
+        A succeeded run's plot: `loss.svg` (loss and accuracy per epoch) or `clusters.svg`
+        (t-SNE of the graph embeddings by cluster, the selected CP marked).
+      operationId: get_plot
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      - name: name
+        in: path
+        description: '`loss.svg` or `clusters.svg`'
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: SVG
+          content:
+            image/svg+xml:
+              schema:
+                type: string
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run or plot
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}/reject:
+    post:
+      tags:
+      - training
+      summary: Turn down a succeeded run's selection, with a reason.
+      operationId: reject_run
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Rejection'
+        required: true
+      responses:
+        '200':
+          description: Rejected
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not succeeded, or it is the active selection
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Reason missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
 components:
   schemas:
     Action:
@@ -699,6 +1116,44 @@ components:
           - string
           - 'null'
       additionalProperties: false
+    Activation:
+      type: object
+      description: 'The selection robots get: which run it came from and who made it active.'
+      required:
+      - id
+      - run_id
+      - cps
+      - activated_by
+      - activated_at
+      properties:
+        activated_at:
+          type: string
+          format: date-time
+        activated_by:
+          type: string
+          description: '`auto` or the operator who approved it.'
+        cps:
+          type: array
+          items:
+            type: string
+            format: uuid
+        deactivated_at:
+          type:
+          - string
+          - 'null'
+          format: date-time
+          description: When a later activation replaced it (history entries only).
+        id:
+          type: string
+          format: uuid
+        run_id:
+          type: string
+          format: uuid
+        selected:
+          type:
+          - object
+          - 'null'
+          description: The run's `selected` document (cluster, rule, ...).
     ApiKey:
       type: object
       description: 'An API key as stored: only the SHA-256 of the secret is kept.'
@@ -878,6 +1333,27 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Skipped'
+    Neighbour:
+      type: object
+      required:
+      - cp
+      - name
+      - cluster
+      - distance
+      properties:
+        cluster:
+          type: integer
+          format: int32
+          minimum: 0
+        cp:
+          type: string
+          format: uuid
+        distance:
+          type: number
+          format: float
+          description: Euclidean distance of the graph embeddings.
+        name:
+          type: string
     NewKey:
       type: object
       required:
@@ -1141,6 +1617,34 @@ components:
           items:
             $ref: '#/components/schemas/Step'
       additionalProperties: false
+    Rejection:
+      type: object
+      required:
+      - reason
+      properties:
+        reason:
+          type: string
+      additionalProperties: false
+    Review:
+      type: object
+      description: An operator's verdict on a succeeded run's selection.
+      required:
+      - decision
+      - by
+      - at
+      properties:
+        at:
+          type: string
+          format: date-time
+        by:
+          type: string
+        decision:
+          type: string
+          description: '`activated` or `rejected`.'
+        reason:
+          type:
+          - string
+          - 'null'
     Role:
       type: string
       description: 'Roles are ordered: each one may do everything the ones below it may.'
@@ -1148,6 +1652,145 @@ components:
       - robot
       - operator
       - admin
+    RunOverrides:
+      type: object
+      description: What a request may change about the recipe; the rest is DESIGN.md's.
+      properties:
+        epochs:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: Epochs per training (default 2000).
+          minimum: 0
+        k:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: Clusters (default 5).
+          minimum: 0
+        seed:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: Base seed (default 0); the consensus runs derive theirs from it.
+          minimum: 0
+      additionalProperties: false
+    RunPage:
+      type: object
+      required:
+      - items
+      properties:
+        items:
+          type: array
+          items:
+            $ref: '#/components/schemas/RunView'
+        next_cursor:
+          type:
+          - string
+          - 'null'
+    RunProgress:
+      type: object
+      description: Where a run is; updated as it goes.
+      required:
+      - phase
+      - training
+      - trainings
+      - epoch
+      - epochs
+      properties:
+        accuracy:
+          type:
+          - number
+          - 'null'
+          format: float
+        epoch:
+          type: integer
+          format: int32
+          minimum: 0
+        epochs:
+          type: integer
+          format: int32
+          minimum: 0
+        loss:
+          type:
+          - number
+          - 'null'
+          format: float
+        phase:
+          type: string
+          description: '`queued`, `loading`, `embedding`, `training`, `clustering`, `selecting`, `done`.'
+        training:
+          type: integer
+          format: int32
+          description: Which of the consensus trainings is running (from 1).
+          minimum: 0
+        trainings:
+          type: integer
+          format: int32
+          minimum: 0
+    RunStatus:
+      type: string
+      enum:
+      - queued
+      - running
+      - succeeded
+      - failed
+      - cancelled
+    RunView:
+      allOf:
+      - $ref: '#/components/schemas/TrainingRun'
+      - type: object
+        required:
+        - plots
+        properties:
+          plots:
+            type: object
+            description: '`name -> URL` of the run''s SVG plots, once it succeeded.'
+            additionalProperties:
+              type: string
+            propertyNames:
+              type: string
+      description: 'A run as the API shows it: the stored run, its freshest progress, links to its plots.'
+    SelectionView:
+      type: object
+      required:
+      - history
+      properties:
+        active:
+          oneOf:
+          - $ref: '#/components/schemas/Activation'
+            description: What new episodes preload now; `null` until a run is activated.
+          - type: 'null'
+        history:
+          type: array
+          items:
+            $ref: '#/components/schemas/Activation'
+          description: Every activation, newest first.
+    Similar:
+      type: object
+      required:
+      - cp
+      - run_id
+      - cluster
+      - neighbours
+      properties:
+        cluster:
+          type: integer
+          format: int32
+          minimum: 0
+        cp:
+          type: string
+          format: uuid
+        neighbours:
+          type: array
+          items:
+            $ref: '#/components/schemas/Neighbour'
+        run_id:
+          type: string
+          format: uuid
     Skipped:
       type: object
       description: An element of the file that was not imported, and why.
@@ -1295,6 +1938,91 @@ components:
           format: int32
           minimum: 0
       additionalProperties: false
+    TrainingRun:
+      type: object
+      required:
+      - id
+      - status
+      - trigger
+      - requested_by
+      - overrides
+      - progress
+      - created_at
+      - timings
+      - selected_cps
+      properties:
+        change_seq:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: The store's change counter when the run read its CPs (`min_new_cps` counts from it).
+          minimum: 0
+        cps:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: How many active CPs it trained on.
+          minimum: 0
+        created_at:
+          type: string
+          format: date-time
+        finished_at:
+          type:
+          - string
+          - 'null'
+          format: date-time
+        id:
+          type: string
+          format: uuid
+        overrides:
+          $ref: '#/components/schemas/RunOverrides'
+        progress:
+          $ref: '#/components/schemas/RunProgress'
+        reason:
+          type:
+          - string
+          - 'null'
+          description: Why a run failed or was cancelled (`interrupted` after a crash or restart).
+        requested_by:
+          type: string
+        result:
+          type:
+          - object
+          - 'null'
+          description: |-
+            When succeeded: the same document as `cpmem train --json` (clusters, per-seed picks,
+            `selected`, ...).
+        review:
+          oneOf:
+          - $ref: '#/components/schemas/Review'
+          - type: 'null'
+        selected_cps:
+          type: array
+          items:
+            type: string
+            format: uuid
+          description: The CP(s) it selected.
+        started_at:
+          type:
+          - string
+          - 'null'
+          format: date-time
+        status:
+          $ref: '#/components/schemas/RunStatus'
+        timings:
+          type: object
+          description: Phase timings in seconds.
+        trigger:
+          $ref: '#/components/schemas/Trigger'
+    Trigger:
+      type: string
+      description: Who asked for the run.
+      enum:
+      - manual
+      - schedule
+      - cli
   securitySchemes:
     api_key:
       type: http
@@ -1307,3 +2035,5 @@ tags:
   description: Audit log, keys, import
 - name: health
   description: Liveness, readiness, metrics
+- name: training
+  description: Training runs, activation, the active selection

@@ -14,6 +14,7 @@ pub mod cli;
 pub mod config;
 pub mod domain;
 pub mod importer;
+pub mod jobs;
 pub mod ml;
 pub mod startup;
 pub mod store;

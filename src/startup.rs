@@ -10,6 +10,7 @@ use tokio::net::TcpListener;
 use crate::api::{self, AppState};
 use crate::auth::{self, Authenticator};
 use crate::config::{Settings, StoreKind};
+use crate::jobs::{self, Jobs, Trainer, spawn_schedule};
 use crate::store::Store;
 use crate::store::embedded::EmbeddedStore;
 
@@ -59,6 +60,16 @@ impl Application {
     }
 
     pub async fn with_store(settings: Settings, store: Arc<dyn Store>) -> anyhow::Result<Self> {
+        let trainer = jobs::default_trainer(&settings);
+        Self::with_parts(settings, store, trainer).await
+    }
+
+    /// Like [`Application::with_store`] with the trainer given.
+    pub async fn with_parts(
+        settings: Settings,
+        store: Arc<dyn Store>,
+        trainer: Arc<dyn Trainer>,
+    ) -> anyhow::Result<Self> {
         if let Some(secret) = &settings.admin_key {
             auth::ensure_bootstrap_admin(store.as_ref(), secret.expose_secret())
                 .await
@@ -67,7 +78,12 @@ impl Application {
         let listener = TcpListener::bind(settings.bind)
             .await
             .with_context(|| format!("cannot listen on {}", settings.bind))?;
+        let jobs = Jobs::start(store.clone(), trainer, settings.training.clone())
+            .await
+            .context("starting the training queue")?;
+        spawn_schedule(jobs.clone());
         let state = AppState {
+            jobs,
             auth: Arc::new(Authenticator::new(store.clone())),
             store,
             settings: Arc::new(settings),

@@ -8,6 +8,7 @@ pub mod error;
 pub mod extract;
 pub mod health;
 pub mod openapi;
+pub mod runs;
 pub mod state;
 
 use std::time::{Duration, Instant};
@@ -40,6 +41,17 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/cps/{id}/disable", post(cps::disable_cp))
         .route("/v1/cps/{id}/enable", post(cps::enable_cp))
         .route("/v1/audit", get(admin::list_audit))
+        .route("/v1/cps/{id}/similar", get(runs::similar_cps))
+        .route(
+            "/v1/training-runs",
+            get(runs::list_runs).post(runs::create_run),
+        )
+        .route("/v1/training-runs/{id}", get(runs::get_run))
+        .route("/v1/training-runs/{id}/plots/{name}", get(runs::get_plot))
+        .route("/v1/training-runs/{id}/cancel", post(runs::cancel_run))
+        .route("/v1/training-runs/{id}/activate", post(runs::activate_run))
+        .route("/v1/training-runs/{id}/reject", post(runs::reject_run))
+        .route("/v1/selection", get(runs::get_selection))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_operator,

@@ -4,7 +4,7 @@
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
-use super::{admin, cps, health};
+use super::{admin, cps, health, runs};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -18,12 +18,15 @@ use super::{admin, cps, health};
         health::health, health::ready, health::metrics,
         cps::create_cp, cps::list_cps, cps::get_cp, cps::patch_cp, cps::disable_cp, cps::enable_cp, cps::delete_cp,
         admin::list_audit, admin::create_key, admin::list_keys, admin::revoke_key, admin::import,
+        runs::create_run, runs::list_runs, runs::get_run, runs::get_plot, runs::cancel_run,
+        runs::activate_run, runs::reject_run, runs::get_selection, runs::similar_cps,
     ),
     modifiers(&BearerKeys, &AuthErrors),
     tags(
         (name = "cps", description = "Collaboration patterns"),
         (name = "admin", description = "Audit log, keys, import"),
         (name = "health", description = "Liveness, readiness, metrics"),
+        (name = "training", description = "Training runs, activation, the active selection"),
     )
 )]
 pub struct ApiDoc;

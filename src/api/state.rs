@@ -6,6 +6,7 @@ use metrics_exporter_prometheus::PrometheusHandle;
 
 use crate::auth::Authenticator;
 use crate::config::Settings;
+use crate::jobs::Jobs;
 use crate::store::Store;
 
 #[derive(Clone)]
@@ -14,4 +15,6 @@ pub struct AppState {
     pub auth: Arc<Authenticator>,
     pub settings: Arc<Settings>,
     pub metrics: PrometheusHandle,
+    /// The training queue.
+    pub jobs: Jobs,
 }

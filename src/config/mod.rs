@@ -21,6 +21,17 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_REQUEST_TIMEOUT_SECS", "request_timeout_secs"),
     ("CPMEM_JANUSGRAPH_URL", "janusgraph.url"),
     ("CPMEM_JANUSGRAPH_POOL", "janusgraph.pool_size"),
+    ("CPMEM_TRAINING_ACTIVATION", "training.activation"),
+    ("CPMEM_TRAINING_WHEN_BUSY", "training.when_busy"),
+    ("CPMEM_TRAINING_CRON", "training.schedule.cron"),
+    (
+        "CPMEM_TRAINING_INTERVAL_SECS",
+        "training.schedule.interval_secs",
+    ),
+    (
+        "CPMEM_TRAINING_MIN_NEW_CPS",
+        "training.schedule.min_new_cps",
+    ),
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -44,6 +55,40 @@ pub struct JanusGraphSettings {
     pub pool_size: u32,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActivationPolicy {
+    Approval,
+    Auto,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WhenBusy {
+    Queue,
+    Reject,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleSettings {
+    pub cron: String,
+    pub interval_secs: u64,
+    pub min_new_cps: u64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingSettings {
+    pub activation: ActivationPolicy,
+    pub when_busy: WhenBusy,
+    pub epochs: u32,
+    pub seed: u64,
+    pub k: u32,
+    pub runs: u32,
+    pub schedule: ScheduleSettings,
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Settings {
@@ -58,6 +103,7 @@ pub struct Settings {
     #[serde(default)]
     pub admin_key: Option<SecretString>,
     pub janusgraph: JanusGraphSettings,
+    pub training: TrainingSettings,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -132,6 +178,29 @@ impl Settings {
                 "janusgraph.url must be a ws:// or wss:// URL (got {:?})",
                 self.janusgraph.url
             )));
+        }
+        let training = &self.training;
+        if training.epochs == 0 || training.k < 2 || training.runs == 0 {
+            return Err(ConfigError::Invalid(
+                "training: epochs and runs must be at least 1, k at least 2".into(),
+            ));
+        }
+        let schedule = &self.training.schedule;
+        if !schedule.cron.trim().is_empty() {
+            if schedule.interval_secs > 0 {
+                return Err(ConfigError::Invalid(
+                    "training.schedule: set cron or interval_secs, not both".into(),
+                ));
+            }
+            croner::Cron::new(&schedule.cron)
+                .with_seconds_required()
+                .parse()
+                .map_err(|e| {
+                    ConfigError::Invalid(format!(
+                        "training.schedule.cron {:?} is not a 6-field cron expression: {e}",
+                        schedule.cron
+                    ))
+                })?;
         }
         Ok(())
     }

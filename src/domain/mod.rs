@@ -7,6 +7,7 @@ mod pattern;
 mod role;
 mod study;
 mod text;
+mod training;
 
 pub use input::{PatternInput, PatternPatch, from_json_value, parse_pattern_json};
 pub use pattern::{
@@ -15,6 +16,9 @@ pub use pattern::{
 pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
 pub use text::{MAX_TEXT_CHARS, Text, normalize};
+pub use training::{
+    Activation, CpEmbedding, Review, RunOverrides, RunProgress, RunStatus, TrainingRun, Trigger,
+};
 
 /// A client's mistake in a CP, with the JSON path of the offending field.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

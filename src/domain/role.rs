@@ -63,6 +63,14 @@ impl Actor {
             role: Role::Admin,
         }
     }
+
+    /// The service acting on its own behalf (automatic activation, the schedule).
+    pub fn system(name: &str) -> Self {
+        Self {
+            name: name.to_owned(),
+            role: Role::Admin,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@
 
 pub mod embedded;
 pub mod page;
+pub mod runs;
 
 use async_trait::async_trait;
 use chrono::{DateTime, SubsecRound, Utc};
@@ -219,7 +220,7 @@ pub trait KeyStore: Send + Sync {
 
 /// Everything the service keeps, in one backend.
 #[async_trait]
-pub trait Store: PatternStore + AuditStore + KeyStore {
+pub trait Store: PatternStore + AuditStore + KeyStore + runs::RunStore {
     /// Which backend this is (`embedded`, `janusgraph`), for `/ready` and logs.
     fn backend(&self) -> &'static str;
 

@@ -50,6 +50,37 @@ pub fn routes() -> Vec<Route> {
         route(Method::POST, "/v1/keys", Some(Admin), 201),
         route(Method::DELETE, "/v1/keys/{id}", Some(Admin), 200),
         route(Method::POST, "/v1/import", Some(Admin), 200),
+        // Training routes are checked with a bad override or an unknown run: the allowed
+        // roles get past auth to the handler's 4xx; the training tests cover success.
+        route(Method::POST, "/v1/training-runs", Some(Operator), 422),
+        route(Method::GET, "/v1/training-runs", Some(Operator), 200),
+        route(Method::GET, "/v1/training-runs/{id}", Some(Operator), 404),
+        route(
+            Method::GET,
+            "/v1/training-runs/{id}/plots/{name}",
+            Some(Operator),
+            404,
+        ),
+        route(
+            Method::POST,
+            "/v1/training-runs/{id}/cancel",
+            Some(Operator),
+            404,
+        ),
+        route(
+            Method::POST,
+            "/v1/training-runs/{id}/activate",
+            Some(Operator),
+            404,
+        ),
+        route(
+            Method::POST,
+            "/v1/training-runs/{id}/reject",
+            Some(Operator),
+            404,
+        ),
+        route(Method::GET, "/v1/selection", Some(Operator), 200),
+        route(Method::GET, "/v1/cps/{id}/similar", Some(Operator), 404),
     ]
 }
 
@@ -64,11 +95,17 @@ async fn valid_request(app: &TestApp, route: &Route) -> (String, Option<Value>, 
         }
         ("POST", "/v1/keys") => Some(json!({"name": "matrix", "role": "robot"})),
         ("POST", "/v1/import") => Some(json!([])),
+        ("POST", "/v1/training-runs") => Some(json!({"epochs": 0})),
+        ("POST", "/v1/training-runs/{id}/reject") => Some(json!({"reason": "matrix"})),
         _ => None,
     };
     let mut if_match = None;
     let path = if route.template.contains("{id}") {
-        let id = if route.template.starts_with("/v1/keys") {
+        let id = if route.template.starts_with("/v1/training-runs")
+            || route.template.ends_with("/similar")
+        {
+            uuid::Uuid::new_v4().to_string()
+        } else if route.template.starts_with("/v1/keys") {
             let created = app
                 .post_json(
                     "/v1/keys",
@@ -93,7 +130,10 @@ async fn valid_request(app: &TestApp, route: &Route) -> (String, Option<Value>, 
             if_match = Some("1".to_owned());
             cp["id"].as_str().unwrap().to_owned()
         };
-        route.template.replace("{id}", &id)
+        route
+            .template
+            .replace("{id}", &id)
+            .replace("{name}", "loss.svg")
     } else {
         route.template.to_owned()
     };

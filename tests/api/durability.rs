@@ -25,9 +25,14 @@ fn free_port() -> u16 {
 }
 
 async fn start(data_dir: &Path) -> Server {
+    start_with(data_dir, &[]).await
+}
+
+async fn start_with(data_dir: &Path, env: &[(&str, &str)]) -> Server {
     let port = free_port();
     let mut child = Command::new(env!("CARGO_BIN_EXE_cpmem"))
         .args(["serve", "--bind", &format!("127.0.0.1:{port}")])
+        .envs(env.iter().copied())
         .arg("--data-dir")
         .arg(data_dir)
         .env("CPMEM_ADMIN_KEY", ADMIN_KEY)
@@ -116,4 +121,94 @@ async fn sigterm_stops_the_server_cleanly() {
         );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
+}
+
+/// Waits until `check` accepts the run's JSON.
+async fn poll_run(
+    client: &reqwest::Client,
+    server: &Server,
+    id: &str,
+    check: impl Fn(&Value) -> bool,
+) -> Value {
+    let deadline = Instant::now() + Duration::from_secs(600);
+    loop {
+        let run: Value = client
+            .get(format!("{}/v1/training-runs/{id}", server.base))
+            .bearer_auth(ADMIN_KEY)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if check(&run) {
+            return run;
+        }
+        assert!(Instant::now() < deadline, "run {id} never got there: {run}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+#[tokio::test]
+async fn a_run_killed_mid_training_is_failed_interrupted_and_the_selection_stays() {
+    let dir = tempfile::tempdir().unwrap();
+    let client = reqwest::Client::new();
+    let model_dir = std::env::var("CPMEM_MODEL_DIR").unwrap_or_else(|_| {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/models/all-MiniLM-L6-v2").to_owned()
+    });
+    let env = [
+        ("CPMEM_TRAINING_ACTIVATION", "auto"),
+        ("CPMEM_MODEL_DIR", model_dir.as_str()),
+    ];
+    let mut server = start_with(dir.path(), &env).await;
+    let study = std::fs::read(crate::helpers::STUDY_FILE).unwrap();
+    let imported = client
+        .post(format!("{}/v1/import", server.base))
+        .bearer_auth(ADMIN_KEY)
+        .header("content-type", "application/json")
+        .body(study)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(imported.status(), 200);
+    let start_run = |epochs: u32| {
+        client
+            .post(format!("{}/v1/training-runs", server.base))
+            .bearer_auth(ADMIN_KEY)
+            .json(&serde_json::json!({ "epochs": epochs }))
+            .send()
+    };
+    let short: Value = start_run(20).await.unwrap().json().await.unwrap();
+    let short_id = short["id"].as_str().unwrap().to_owned();
+    poll_run(&client, &server, &short_id, |run| {
+        run["status"] == "succeeded"
+    })
+    .await;
+    let long: Value = start_run(100_000).await.unwrap().json().await.unwrap();
+    let long_id = long["id"].as_str().unwrap().to_owned();
+    poll_run(&client, &server, &long_id, |run| {
+        run["progress"]["phase"] == "training"
+    })
+    .await;
+
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+    let server = start_with(dir.path(), &env).await;
+    let run = poll_run(&client, &server, &long_id, |_| true).await;
+    assert_eq!(run["status"], "failed");
+    assert_eq!(run["reason"], "interrupted");
+    let selection: Value = client
+        .get(format!("{}/v1/selection", server.base))
+        .bearer_auth(ADMIN_KEY)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        selection["active"]["run_id"],
+        short_id.as_str(),
+        "the earlier selection is still active"
+    );
 }

@@ -35,7 +35,8 @@ pub struct TestApp {
 }
 
 /// Settings for a test instance: the store named by `CPMEM_STORE` (embedded by default).
-pub fn test_settings(data_dir: &std::path::Path) -> Settings {
+/// [`test_settings`] with extra settings, e.g. `("training.activation", "auto")`.
+pub fn test_settings_with(data_dir: &std::path::Path, extra: &[(&str, &str)]) -> Settings {
     let mut env: Vec<(&str, String)> = vec![
         ("bind", "127.0.0.1:0".into()),
         ("data_dir", data_dir.display().to_string()),
@@ -52,12 +53,18 @@ pub fn test_settings(data_dir: &std::path::Path) -> Settings {
             env.push((key, value));
         }
     }
-    Settings::from_layers(None, &env, &[]).expect("test settings are valid")
+    let extra: Vec<(&str, String)> = extra.iter().map(|(k, v)| (*k, (*v).to_owned())).collect();
+    Settings::from_layers(None, &env, &extra).expect("test settings are valid")
 }
 
 pub async fn spawn_app() -> TestApp {
+    spawn_app_with(&[]).await
+}
+
+/// The service with extra settings (see [`test_settings_with`]).
+pub async fn spawn_app_with(extra: &[(&str, &str)]) -> TestApp {
     let dir = tempfile::tempdir().expect("temp dir");
-    let settings = test_settings(dir.path());
+    let settings = test_settings_with(dir.path(), extra);
     if std::env::var_os("TEST_LOG").is_some() {
         cpmem::telemetry::init(&settings.log, settings.log_format);
     }

@@ -8,4 +8,5 @@ mod durability;
 mod health;
 mod helpers;
 mod openapi;
+mod training;
 mod validation;

@@ -6,11 +6,18 @@ use sha2::{Digest, Sha256};
 use crate::store::{StoreError, StoreResult};
 
 /// The steps compiled into this binary, in order. Never edit one once released.
-const STEPS: &[(u32, &str, &str)] = &[(
-    1,
-    "0001_init",
-    include_str!("../../../migrations/embedded/0001_init.sql"),
-)];
+const STEPS: &[(u32, &str, &str)] = &[
+    (
+        1,
+        "0001_init",
+        include_str!("../../../migrations/embedded/0001_init.sql"),
+    ),
+    (
+        3,
+        "0003_training_runs",
+        include_str!("../../../migrations/embedded/0003_training_runs.sql"),
+    ),
+];
 
 /// Applies the pending steps; returns how many ran.
 pub fn apply(conn: &mut Connection) -> StoreResult<usize> {

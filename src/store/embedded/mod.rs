@@ -3,6 +3,7 @@
 //! the learning code reads them through the same trait as the graph store.
 
 mod migrate;
+mod runs;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};

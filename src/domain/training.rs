@@ -1,0 +1,195 @@
+//! What a training run is: its request, its life (queued → running → succeeded, failed or
+//! cancelled), its progress, and what it found.
+
+use chrono::{DateTime, Utc};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+use uuid::Uuid;
+
+use super::ValidationError;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl RunStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Queued => "queued",
+            Self::Running => "running",
+            Self::Succeeded => "succeeded",
+            Self::Failed => "failed",
+            Self::Cancelled => "cancelled",
+        }
+    }
+
+    pub fn is_finished(self) -> bool {
+        matches!(self, Self::Succeeded | Self::Failed | Self::Cancelled)
+    }
+}
+
+/// Who asked for the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Trigger {
+    Manual,
+    Schedule,
+    Cli,
+}
+
+/// What a request may change about the recipe; the rest is DESIGN.md's.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RunOverrides {
+    /// Epochs per training (default 2000).
+    pub epochs: Option<u32>,
+    /// Base seed (default 0); the consensus runs derive theirs from it.
+    pub seed: Option<u64>,
+    /// Clusters (default 5).
+    pub k: Option<u32>,
+}
+
+impl RunOverrides {
+    pub const MAX_EPOCHS: u32 = 100_000;
+    pub const MAX_K: u32 = 50;
+
+    pub fn validated(self) -> Result<Self, ValidationError> {
+        if let Some(epochs) = self.epochs
+            && !(1..=Self::MAX_EPOCHS).contains(&epochs)
+        {
+            return Err(ValidationError::new(
+                "epochs",
+                format!("between 1 and {}", Self::MAX_EPOCHS),
+            ));
+        }
+        if let Some(k) = self.k
+            && !(2..=Self::MAX_K).contains(&k)
+        {
+            return Err(ValidationError::new(
+                "k",
+                format!("between 2 and {}", Self::MAX_K),
+            ));
+        }
+        Ok(self)
+    }
+}
+
+/// Where a run is; updated as it goes.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RunProgress {
+    /// `queued`, `loading`, `embedding`, `training`, `clustering`, `selecting`, `done`.
+    pub phase: String,
+    /// Which of the consensus trainings is running (from 1).
+    pub training: u32,
+    pub trainings: u32,
+    pub epoch: u32,
+    pub epochs: u32,
+    pub loss: Option<f32>,
+    pub accuracy: Option<f32>,
+}
+
+/// An operator's verdict on a succeeded run's selection.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Review {
+    /// `activated` or `rejected`.
+    pub decision: String,
+    pub by: String,
+    pub at: DateTime<Utc>,
+    pub reason: Option<String>,
+}
+
+/// One CP's place in a run's embedding space, for "similar CPs".
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct CpEmbedding {
+    pub cp: Uuid,
+    pub cluster: u32,
+    pub vector: Vec<f32>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct TrainingRun {
+    pub id: Uuid,
+    pub status: RunStatus,
+    pub trigger: Trigger,
+    pub requested_by: String,
+    pub overrides: RunOverrides,
+    pub progress: RunProgress,
+    pub created_at: DateTime<Utc>,
+    pub started_at: Option<DateTime<Utc>>,
+    pub finished_at: Option<DateTime<Utc>>,
+    /// Why a run failed or was cancelled (`interrupted` after a crash or restart).
+    pub reason: Option<String>,
+    /// The store's change counter when the run read its CPs (`min_new_cps` counts from it).
+    pub change_seq: Option<u64>,
+    /// How many active CPs it trained on.
+    pub cps: Option<u32>,
+    /// Phase timings in seconds.
+    #[schema(value_type = Object)]
+    pub timings: serde_json::Map<String, serde_json::Value>,
+    /// When succeeded: the same document as `cpmem train --json` (clusters, per-seed picks,
+    /// `selected`, ...).
+    #[schema(value_type = Option<Object>)]
+    pub result: Option<serde_json::Value>,
+    /// The CP(s) it selected.
+    pub selected_cps: Vec<Uuid>,
+    /// Per-CP graph embeddings of its first training, for `GET /v1/cps/{id}/similar`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[schema(ignore)]
+    pub embeddings: Vec<CpEmbedding>,
+    pub review: Option<Review>,
+}
+
+impl TrainingRun {
+    pub fn queued(trigger: Trigger, requested_by: &str, overrides: RunOverrides) -> Self {
+        Self {
+            id: Uuid::new_v4(),
+            status: RunStatus::Queued,
+            trigger,
+            requested_by: requested_by.to_owned(),
+            overrides,
+            progress: RunProgress {
+                phase: "queued".into(),
+                ..RunProgress::default()
+            },
+            created_at: crate::store::now(),
+            started_at: None,
+            finished_at: None,
+            reason: None,
+            change_seq: None,
+            cps: None,
+            timings: serde_json::Map::new(),
+            result: None,
+            selected_cps: Vec::new(),
+            embeddings: Vec::new(),
+            review: None,
+        }
+    }
+
+    pub fn finish(&mut self, status: RunStatus, reason: Option<String>) {
+        self.status = status;
+        self.reason = reason;
+        self.finished_at = Some(crate::store::now());
+    }
+}
+
+/// The selection robots get: which run it came from and who made it active.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Activation {
+    pub id: Uuid,
+    pub run_id: Uuid,
+    pub cps: Vec<Uuid>,
+    /// `auto` or the operator who approved it.
+    pub activated_by: String,
+    pub activated_at: DateTime<Utc>,
+    /// When a later activation replaced it (history entries only).
+    pub deactivated_at: Option<DateTime<Utc>>,
+    /// The run's `selected` document (cluster, rule, ...).
+    #[schema(value_type = Option<Object>)]
+    pub selected: Option<serde_json::Value>,
+}

@@ -1,0 +1,60 @@
+//! The boundary between the job machinery and the learning code.
+
+use std::sync::atomic::AtomicBool;
+
+use uuid::Uuid;
+
+use crate::domain::{CpEmbedding, Pattern, RunProgress};
+
+/// What one run trains on and how it reports back.
+pub struct TrainingJob<'a> {
+    pub patterns: &'a [Pattern],
+    /// The run's overrides, defaults already filled in from the settings.
+    pub epochs: u32,
+    pub seed: u64,
+    pub k: u32,
+    /// Seeds the consensus selection trains.
+    pub runs: u32,
+    /// Called often (every few epochs); cheap.
+    pub progress: &'a (dyn Fn(RunProgress) + Sync),
+    /// Set when the run is cancelled; the trainer stops soon after and returns `Cancelled`.
+    pub cancel: &'a AtomicBool,
+}
+
+pub struct TrainingOutput {
+    /// The document `cpmem train --json` prints.
+    pub report: serde_json::Value,
+    pub selected_cps: Vec<Uuid>,
+    pub embeddings: Vec<CpEmbedding>,
+    /// `(file name, SVG text)`, e.g. `loss.svg`, `clusters.svg`.
+    pub plots: Vec<(String, String)>,
+    /// Phase timings in seconds.
+    pub timings: Vec<(String, f64)>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("cancelled")]
+    Cancelled,
+    /// A problem a user can act on (no model, too few CPs, ...).
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// Trains, clusters and selects; synchronous, run on the jobs thread.
+pub trait Trainer: Send + Sync {
+    /// Whether training can run at all (e.g. the encoder model is in place); the message
+    /// says how to fix it. Checked before a run is accepted.
+    fn check(&self) -> Result<(), String> {
+        Ok(())
+    }
+
+    fn train(&self, job: TrainingJob<'_>) -> Result<TrainingOutput, TrainError>;
+}
+
+/// The trainer the service uses: the RGCN pipeline with the configured encoder model.
+pub fn default_trainer(settings: &crate::config::Settings) -> std::sync::Arc<dyn Trainer> {
+    std::sync::Arc::new(super::rgcn_trainer::RgcnTrainer::new(
+        settings.model_dir.clone(),
+    ))
+}

@@ -1,0 +1,502 @@
+//! Training runs as background jobs, over HTTP with the real RGCN pipeline and encoder.
+
+use std::time::{Duration, Instant};
+
+use cpmem::domain::Role;
+use reqwest::Method;
+use serde_json::{Value, json};
+
+use crate::helpers::{TestApp, error_of, spawn_app, spawn_app_with};
+
+/// Polls a run until it is finished (or `timeout` passes) and returns it.
+pub async fn wait_for_run(app: &TestApp, id: &str, timeout: Duration) -> Value {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let run: Value = app
+            .get(&format!("/v1/training-runs/{id}"), Role::Operator)
+            .await
+            .json()
+            .await
+            .unwrap();
+        if ["succeeded", "failed", "cancelled"].contains(&run["status"].as_str().unwrap()) {
+            return run;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "run {id} not finished within {timeout:?}: {run}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+pub async fn start_run(app: &TestApp, body: &Value) -> Value {
+    let response = app
+        .post_json("/v1/training-runs", Role::Operator, body)
+        .await;
+    assert_eq!(
+        response.status(),
+        202,
+        "{}",
+        response.text().await.unwrap_or_default()
+    );
+    response.json().await.unwrap()
+}
+
+fn assert_svg(text: &str) {
+    let doc = roxmltree::Document::parse(text).expect("the plot is well-formed XML");
+    assert_eq!(doc.root_element().tag_name().name(), "svg");
+    assert!(doc.descendants().count() > 20, "the plot draws something");
+}
+
+#[tokio::test]
+async fn a_run_trains_clusters_and_its_activated_selection_is_served() {
+    let app = spawn_app().await;
+    app.import_study().await;
+    let run = start_run(&app, &json!({"epochs": 50, "seed": 3})).await;
+    assert_eq!(run["status"], "queued");
+    assert_eq!(run["trigger"], "manual");
+    let id = run["id"].as_str().unwrap();
+
+    let run = wait_for_run(&app, id, Duration::from_secs(600)).await;
+    assert_eq!(run["status"], "succeeded", "{run}");
+    assert_eq!(run["cps"], 209);
+    assert!(run["started_at"].is_string() && run["finished_at"].is_string());
+    assert!(run["timings"]["total_seconds"].as_f64().unwrap() > 0.0);
+    let result = &run["result"];
+    assert_eq!(result["epochs"], 50);
+    let clusters = result["clusters"].as_array().unwrap();
+    assert_eq!(clusters.len(), 5);
+    let sizes: u64 = clusters.iter().map(|c| c["size"].as_u64().unwrap()).sum();
+    assert_eq!(sizes, 209, "every CP is in one cluster");
+    let selected = run["selected_cps"].as_array().unwrap();
+    assert_eq!(selected.len(), 1);
+    assert_eq!(result["selected"]["cp"]["id"], selected[0]);
+
+    for (name, url) in run["plots"].as_object().unwrap() {
+        let response = app.get(url.as_str().unwrap(), Role::Operator).await;
+        assert_eq!(response.status(), 200, "{name}");
+        assert_eq!(response.headers()["content-type"], "image/svg+xml");
+        assert_svg(&response.text().await.unwrap());
+    }
+    assert_eq!(run["plots"].as_object().unwrap().len(), 2);
+
+    // approval is the default: nothing is active until an operator says so
+    let selection: Value = app
+        .get("/v1/selection", Role::Operator)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(selection["active"], Value::Null);
+    let response = app
+        .post_json(
+            &format!("/v1/training-runs/{id}/activate"),
+            Role::Operator,
+            &json!({}),
+        )
+        .await;
+    assert_eq!(response.status(), 200);
+    let selection: Value = app
+        .get("/v1/selection", Role::Operator)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(selection["active"]["run_id"], id);
+    assert_eq!(selection["active"]["activated_by"], "test-operator");
+    assert_eq!(selection["active"]["cps"], json!(selected));
+
+    let episode: Value = app
+        .post_json(
+            "/v1/episodes",
+            Role::Robot,
+            &json!({"participant": "9001", "round": 1, "condition": "memory"}),
+        )
+        .await
+        .json()
+        .await
+        .unwrap();
+    let preload: Vec<&Value> = episode["preload"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|cp| &cp["id"])
+        .collect();
+    assert_eq!(
+        preload,
+        vec![&selected[0]],
+        "new episodes preload the activated selection"
+    );
+
+    // neighbours come from this run's embeddings
+    let similar: Value = app
+        .get(
+            &format!("/v1/cps/{}/similar?k=3", selected[0].as_str().unwrap()),
+            Role::Operator,
+        )
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(similar["run_id"], id);
+    assert_eq!(similar["neighbours"].as_array().unwrap().len(), 3);
+    let distances: Vec<f64> = similar["neighbours"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n["distance"].as_f64().unwrap())
+        .collect();
+    assert!(
+        distances.windows(2).all(|w| w[0] <= w[1]),
+        "nearest first: {distances:?}"
+    );
+}
+
+#[tokio::test]
+async fn a_selection_whose_cp_was_disabled_is_refused_and_a_rejected_run_stays_inactive() {
+    let app = spawn_app().await;
+    app.import_study().await;
+    let first = start_run(&app, &json!({"epochs": 30})).await;
+    let second = start_run(&app, &json!({"epochs": 30, "seed": 1})).await;
+    let first = wait_for_run(
+        &app,
+        first["id"].as_str().unwrap(),
+        Duration::from_secs(600),
+    )
+    .await;
+    let second = wait_for_run(
+        &app,
+        second["id"].as_str().unwrap(),
+        Duration::from_secs(600),
+    )
+    .await;
+    assert_eq!(
+        (first["status"].as_str(), second["status"].as_str()),
+        (Some("succeeded"), Some("succeeded"))
+    );
+
+    let cp = first["selected_cps"][0].as_str().unwrap();
+    let disabled = app
+        .post_json(
+            &format!("/v1/cps/{cp}/disable"),
+            Role::Operator,
+            &json!({"reason": "unsafe"}),
+        )
+        .await;
+    assert_eq!(disabled.status(), 200);
+    let refused = app
+        .post_json(
+            &format!(
+                "/v1/training-runs/{}/activate",
+                first["id"].as_str().unwrap()
+            ),
+            Role::Operator,
+            &json!({}),
+        )
+        .await;
+    let (status, code, _) = error_of(refused).await;
+    assert_eq!((status, code.as_str()), (409, "conflict"));
+
+    let second_id = second["id"].as_str().unwrap();
+    let rejected = app
+        .post_json(
+            &format!("/v1/training-runs/{second_id}/reject"),
+            Role::Operator,
+            &json!({"reason": "pick looks odd"}),
+        )
+        .await;
+    assert_eq!(rejected.status(), 200);
+    let rejected: Value = rejected.json().await.unwrap();
+    assert_eq!(rejected["review"]["decision"], "rejected");
+    assert_eq!(rejected["review"]["reason"], "pick looks odd");
+    let again = app
+        .post_json(
+            &format!("/v1/training-runs/{second_id}/activate"),
+            Role::Operator,
+            &json!({}),
+        )
+        .await;
+    assert_eq!(again.status(), 409);
+    let selection: Value = app
+        .get("/v1/selection", Role::Operator)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(selection["active"], Value::Null);
+}
+
+#[tokio::test]
+async fn a_cancelled_run_stops_within_a_second_and_activates_nothing() {
+    let app = spawn_app_with(&[("training.activation", "auto")]).await;
+    app.import_study().await;
+    let run = start_run(&app, &json!({"epochs": 100000})).await;
+    let id = run["id"].as_str().unwrap();
+    // wait until it is really training
+    let deadline = Instant::now() + Duration::from_secs(300);
+    loop {
+        let run: Value = app
+            .get(&format!("/v1/training-runs/{id}"), Role::Operator)
+            .await
+            .json()
+            .await
+            .unwrap();
+        if run["progress"]["phase"] == "training"
+            && run["progress"]["epoch"].as_u64().unwrap_or(0) > 0
+        {
+            break;
+        }
+        assert!(Instant::now() < deadline, "never started training: {run}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let asked = Instant::now();
+    let response = app
+        .post_json(
+            &format!("/v1/training-runs/{id}/cancel"),
+            Role::Operator,
+            &json!({}),
+        )
+        .await;
+    assert_eq!(response.status(), 202);
+    let run = wait_for_run(&app, id, Duration::from_secs(1)).await;
+    let stopped_after = asked.elapsed();
+    assert_eq!(run["status"], "cancelled", "{run}");
+    assert!(
+        stopped_after <= Duration::from_secs(1),
+        "stopped after {stopped_after:?}"
+    );
+    let selection: Value = app
+        .get("/v1/selection", Role::Operator)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        selection["active"],
+        Value::Null,
+        "a cancelled run activates nothing, even with auto activation"
+    );
+    let again = app
+        .post_json(
+            &format!("/v1/training-runs/{id}/cancel"),
+            Role::Operator,
+            &json!({}),
+        )
+        .await;
+    assert_eq!(again.status(), 409);
+}
+
+#[tokio::test]
+async fn a_queued_run_can_be_cancelled_and_busy_requests_can_be_refused() {
+    let app = spawn_app_with(&[("training.when_busy", "reject")]).await;
+    app.import_study().await;
+    let running = start_run(&app, &json!({"epochs": 100000})).await;
+    let (status, code, _) = error_of(
+        app.post_json("/v1/training-runs", Role::Operator, &json!({"epochs": 10}))
+            .await,
+    )
+    .await;
+    assert_eq!((status, code.as_str()), (409, "conflict"));
+    let cancel = app
+        .post_json(
+            &format!(
+                "/v1/training-runs/{}/cancel",
+                running["id"].as_str().unwrap()
+            ),
+            Role::Operator,
+            &json!({}),
+        )
+        .await;
+    assert_eq!(cancel.status(), 202);
+    wait_for_run(
+        &app,
+        running["id"].as_str().unwrap(),
+        Duration::from_secs(60),
+    )
+    .await;
+
+    let app = spawn_app().await;
+    app.import_study().await;
+    let first = start_run(&app, &json!({"epochs": 100000})).await;
+    let queued = start_run(&app, &json!({"epochs": 10})).await;
+    let listed: Value = app
+        .get("/v1/training-runs", Role::Operator)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(listed["items"][0]["id"], queued["id"], "newest first");
+    let response = app
+        .post_json(
+            &format!(
+                "/v1/training-runs/{}/cancel",
+                queued["id"].as_str().unwrap()
+            ),
+            Role::Operator,
+            &json!({}),
+        )
+        .await;
+    let cancelled: Value = response.json().await.unwrap();
+    assert_eq!(
+        cancelled["status"], "cancelled",
+        "a queued run is cancelled at once"
+    );
+    app.post_json(
+        &format!("/v1/training-runs/{}/cancel", first["id"].as_str().unwrap()),
+        Role::Operator,
+        &json!({}),
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn bad_run_requests_are_refused() {
+    let app = spawn_app().await;
+    for (body, field) in [
+        (json!({"epochs": 0}), "epochs"),
+        (json!({"k": 1}), "k"),
+        (json!({"lr": 0.1}), "lr"),
+        (json!({"epochs": "many"}), "epochs"),
+    ] {
+        let (status, _, named) = error_of(
+            app.post_json("/v1/training-runs", Role::Operator, &body)
+                .await,
+        )
+        .await;
+        assert_eq!((status, named.as_deref()), (422, Some(field)), "{body}");
+    }
+    let (status, _, _) = error_of(
+        app.get(
+            &format!("/v1/training-runs/{}", uuid::Uuid::new_v4()),
+            Role::Operator,
+        )
+        .await,
+    )
+    .await;
+    assert_eq!(status, 404);
+    let (status, _, _) = error_of(
+        app.get(
+            &format!(
+                "/v1/training-runs/{}/plots/secret.txt",
+                uuid::Uuid::new_v4()
+            ),
+            Role::Operator,
+        )
+        .await,
+    )
+    .await;
+    assert_eq!(status, 404);
+    let (status, _, _) = error_of(
+        app.get(
+            &format!("/v1/cps/{}/similar", uuid::Uuid::new_v4()),
+            Role::Operator,
+        )
+        .await,
+    )
+    .await;
+    assert_eq!(status, 404, "no run yet");
+    let listed: Value = app
+        .get("/v1/training-runs", Role::Operator)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(listed["items"], json!([]), "nothing was filed");
+    let response = app
+        .request(Method::POST, "/v1/training-runs", Some(Role::Robot))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), 403);
+}
+
+async fn runs(app: &TestApp) -> Vec<Value> {
+    let listed: Value = app
+        .get("/v1/training-runs", Role::Operator)
+        .await
+        .json()
+        .await
+        .unwrap();
+    listed["items"].as_array().unwrap().clone()
+}
+
+#[tokio::test]
+async fn the_schedule_runs_only_when_enough_cps_changed() {
+    let app = spawn_app_with(&[
+        ("training.schedule.interval_secs", "1"),
+        ("training.schedule.min_new_cps", "3"),
+        ("training.activation", "auto"),
+    ])
+    .await;
+    tokio::time::sleep(Duration::from_millis(2500)).await;
+    assert!(runs(&app).await.is_empty(), "no CPs, no run");
+
+    app.import_study().await;
+    let deadline = Instant::now() + Duration::from_secs(600);
+    let first = loop {
+        if let Some(run) = runs(&app).await.first().cloned() {
+            break run;
+        }
+        assert!(Instant::now() < deadline, "the schedule never filed a run");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    assert_eq!(first["trigger"], "schedule");
+    let first = wait_for_run(
+        &app,
+        first["id"].as_str().unwrap(),
+        Duration::from_secs(900),
+    )
+    .await;
+    assert_eq!(first["status"], "succeeded", "{first}");
+
+    // nothing changed since: several ticks pass without a run
+    tokio::time::sleep(Duration::from_millis(3500)).await;
+    assert_eq!(runs(&app).await.len(), 1, "no change, no run");
+
+    // two changes are below min_new_cps = 3 ...
+    let listed: Value = app
+        .get("/v1/cps?limit=3", Role::Operator)
+        .await
+        .json()
+        .await
+        .unwrap();
+    let ids: Vec<&str> = listed["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|cp| cp["id"].as_str().unwrap())
+        .collect();
+    for id in &ids[..2] {
+        app.post_json(
+            &format!("/v1/cps/{id}/disable"),
+            Role::Operator,
+            &json!({"reason": "schedule test"}),
+        )
+        .await;
+    }
+    tokio::time::sleep(Duration::from_millis(3500)).await;
+    assert_eq!(runs(&app).await.len(), 1, "two changes are not enough");
+    // ... the third one is
+    app.post_json(
+        &format!("/v1/cps/{}/disable", ids[2]),
+        Role::Operator,
+        &json!({"reason": "schedule test"}),
+    )
+    .await;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while runs(&app).await.len() < 2 {
+        assert!(
+            Instant::now() < deadline,
+            "three changes did not trigger a run"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let newest = runs(&app).await[0].clone();
+    assert_eq!(newest["trigger"], "schedule");
+    wait_for_run(
+        &app,
+        newest["id"].as_str().unwrap(),
+        Duration::from_secs(900),
+    )
+    .await;
+}
