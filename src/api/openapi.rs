@@ -4,7 +4,7 @@
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
-use super::{admin, cps, health, robot, study};
+use super::{admin, cps, health, robot, runs, study};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -21,6 +21,8 @@ use super::{admin, cps, health, robot, study};
         robot::open_episode, robot::episode_match, robot::stateless_match, robot::report_reward,
         robot::add_episode_cp, robot::report_outcome, robot::put_preload, robot::get_preload,
         study::study_rounds, study::import_outcomes,
+        runs::create_run, runs::list_runs, runs::get_run, runs::get_plot, runs::cancel_run,
+        runs::activate_run, runs::reject_run, runs::get_selection, runs::similar_cps,
     ),
     modifiers(&BearerKeys, &AuthErrors),
     tags(
@@ -29,6 +31,7 @@ use super::{admin, cps, health, robot, study};
         (name = "robot", description = "Episodes, tick match, rewards, outcomes, preload pins"),
         (name = "study", description = "Per-round comparison of study conditions"),
         (name = "health", description = "Liveness, readiness, metrics"),
+        (name = "training", description = "Training runs, activation, the active selection"),
     )
 )]
 pub struct ApiDoc;

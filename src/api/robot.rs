@@ -112,7 +112,7 @@ pub async fn open_episode(
     let (preload, source, selection) = if is_control {
         (Vec::new(), PreloadSource::Control, None)
     } else {
-        let selection = state.store.active_selection().await?;
+        let selection = state.store.active_activation().await?;
         let from_selection = match &selection {
             Some(s) => active_patterns(&state, &s.cps).await?,
             None => Vec::new(),
@@ -155,7 +155,7 @@ pub async fn open_episode(
             selection: SelectionInfo {
                 source,
                 selection_id: selection.as_ref().map(|s| s.id),
-                run_id: selection.and_then(|s| s.run_id),
+                run_id: selection.map(|s| s.run_id.to_string()),
             },
         }),
     ))

@@ -8,6 +8,7 @@
 pub mod embedded;
 pub mod episodes;
 pub mod page;
+pub mod runs;
 
 use async_trait::async_trait;
 use chrono::{DateTime, SubsecRound, Utc};
@@ -220,7 +221,9 @@ pub trait KeyStore: Send + Sync {
 
 /// Everything the service keeps, in one backend.
 #[async_trait]
-pub trait Store: PatternStore + AuditStore + KeyStore + episodes::EpisodeStore {
+pub trait Store:
+    PatternStore + AuditStore + KeyStore + episodes::EpisodeStore + runs::RunStore
+{
     /// Which backend this is (`embedded`, `janusgraph`), for `/ready` and logs.
     fn backend(&self) -> &'static str;
 

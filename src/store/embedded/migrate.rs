@@ -17,6 +17,11 @@ const STEPS: &[(u32, &str, &str)] = &[
         "0002_episodes",
         include_str!("../../../migrations/embedded/0002_episodes.sql"),
     ),
+    (
+        3,
+        "0003_training_runs",
+        include_str!("../../../migrations/embedded/0003_training_runs.sql"),
+    ),
 ];
 
 /// Applies the pending steps; returns how many ran.
