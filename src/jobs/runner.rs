@@ -230,6 +230,7 @@ impl Inner {
             phase: "loading".into(),
             ..RunProgress::default()
         };
+        *live.lock().expect("progress lock") = run.progress.clone();
         rt.block_on(store.save_run(&run))?;
 
         let (patterns, change_seq) = rt.block_on(load_active(store))?;
@@ -300,11 +301,13 @@ impl Inner {
             }
             Ok(Err(TrainError::Failed(reason))) => {
                 tracing::warn!(run = %id, %reason, "training run failed");
+                run.progress.phase = "failed".into();
                 run.finish(RunStatus::Failed, Some(reason));
                 rt.block_on(store.save_run(&run))?;
             }
             Err(_) => {
                 tracing::error!(run = %id, "training run panicked");
+                run.progress.phase = "failed".into();
                 run.finish(
                     RunStatus::Failed,
                     Some("internal error in training; see the service log".into()),
