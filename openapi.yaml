@@ -510,6 +510,274 @@ paths:
       security:
       - api_key:
         - operator
+  /v1/episodes:
+    post:
+      tags:
+      - robot
+      summary: 'Open an episode: the answer carries the memory to preload.'
+      operationId: open_episode
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/OpenEpisode'
+        required: true
+      responses:
+        '201':
+          description: Opened
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/OpenedEpisode'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad participant, round or condition
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/episodes/{id}/cps:
+    post:
+      tags:
+      - robot
+      summary: |-
+        Store a CP the human defined during the episode (either input shape); it is
+        linked to the episode, its participant and round.
+      operationId: add_episode_cp
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/PatternInputShape'
+        required: true
+      responses:
+        '201':
+          description: Stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Pattern'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such episode
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: cp_num already stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Invalid CP
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/episodes/{id}/match:
+    post:
+      tags:
+      - robot
+      summary: |-
+        Which CPs hold in this tick's situation, with the episode's preload first and,
+        given `state`, which CP to start.
+      operationId: episode_match
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/EpisodeMatchRequest'
+        required: true
+      responses:
+        '200':
+          description: CPs that hold, best first
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MatchResponse'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such episode
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Malformed facts; `field` names the culprit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/episodes/{id}/outcome:
+    post:
+      tags:
+      - robot
+      summary: Report how the round ended; the episode's CPs get the outcome too.
+      operationId: report_outcome
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Outcome'
+        required: true
+      responses:
+        '200':
+          description: Recorded
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Episode'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such episode
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The episode already has an outcome
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad outcome
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/episodes/{id}/reward:
+    post:
+      tags:
+      - robot
+      summary: Report a reward for a CP in a state; the statistics serve every episode and robot.
+      operationId: report_reward
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/RewardReport'
+        required: true
+      responses:
+        '200':
+          description: The CP's statistics in this state
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RewardStats'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such episode
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad CP, state or reward
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
   /v1/import:
     post:
       tags:
@@ -553,6 +821,60 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Not a list of CPs
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - admin
+  /v1/import-outcomes:
+    post:
+      tags:
+      - study
+      summary: |-
+        Import the earlier study's round outcomes (`data_aggregate_complete.csv`) as
+        episodes of conditions C1/C2/C3. Idempotent; all rows or none.
+      operationId: import_outcomes
+      requestBody:
+        content:
+          text/csv:
+            schema:
+              type: string
+        required: true
+      responses:
+        '200':
+          description: Imported
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/OutcomeImport'
+        '400':
+          description: Not a CSV
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not text/csv
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A column is missing or a value is bad; `field` names the column
           content:
             application/json:
               schema:
@@ -670,6 +992,143 @@ paths:
       security:
       - api_key:
         - admin
+  /v1/match:
+    post:
+      tags:
+      - robot
+      summary: Which CPs hold in a situation, outside any episode (pinned CPs first).
+      operationId: stateless_match
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/MatchRequest'
+        required: true
+      responses:
+        '200':
+          description: CPs that hold, best first
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MatchResponse'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Malformed facts; `field` names the culprit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/preload:
+    get:
+      tags:
+      - robot
+      summary: The pinned CPs (as stored; a pinned CP disabled since is not preloaded).
+      operationId: get_preload
+      responses:
+        '200':
+          description: The pins
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Preload'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+    put:
+      tags:
+      - robot
+      summary: Pin the CPs robots preload when no training selection is active.
+      operationId: put_preload
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Preload'
+        required: true
+      responses:
+        '200':
+          description: Pinned
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Preload'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Unknown or disabled CP; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/study/rounds:
+    get:
+      tags:
+      - study
+      summary: |-
+        Per condition and round: n, success rate, and mean/std of time elapsed,
+        remaining rocks and victim harm over the episodes with an outcome.
+      operationId: study_rounds
+      responses:
+        '200':
+          description: The table, by condition then round
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudyRounds'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
 components:
   schemas:
     Action:
@@ -698,6 +1157,24 @@ components:
           type:
           - string
           - 'null'
+      additionalProperties: false
+    AgentState:
+      type: object
+      description: The agent's small state, the key of the reward statistics.
+      required:
+      - progress_quartile
+      - contributed_more
+      - human_standing_still
+      properties:
+        contributed_more:
+          $ref: '#/components/schemas/Contributor'
+        human_standing_still:
+          type: boolean
+        progress_quartile:
+          type: integer
+          format: int32
+          description: Progress quartile of the task, 1..=4.
+          minimum: 0
       additionalProperties: false
     ApiKey:
       type: object
@@ -805,6 +1282,25 @@ components:
           - 'null'
           example: Large rock
       additionalProperties: false
+    ConditionTruthDoc:
+      type: object
+      required:
+      - condition
+      properties:
+        condition:
+          $ref: '#/components/schemas/Condition'
+        fact:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+    Contributor:
+      type: string
+      description: Who has contributed more to the task so far.
+      enum:
+      - human
+      - robot
+      - equal
     CreatedKey:
       type: object
       required:
@@ -816,6 +1312,115 @@ components:
         secret:
           type: string
           description: The secret, shown this once; only its hash is stored.
+    Episode:
+      type: object
+      required:
+      - id
+      - participant
+      - round
+      - source
+      - preload
+      - preload_source
+      - created_at
+      properties:
+        condition:
+          type:
+          - string
+          - 'null'
+          description: Study condition, e.g. `memory`, `control`, or `C1`..`C3` for imported rounds.
+        created_at:
+          type: string
+          format: date-time
+        id:
+          type: string
+          format: uuid
+        outcome:
+          oneOf:
+          - $ref: '#/components/schemas/EpisodeOutcome'
+          - type: 'null'
+        outcome_at:
+          type:
+          - string
+          - 'null'
+          format: date-time
+        participant:
+          type: string
+        preload:
+          type: array
+          items:
+            type: string
+            format: uuid
+          description: The CPs handed to the robot at the start.
+        preload_source:
+          $ref: '#/components/schemas/PreloadSource'
+        round:
+          type: integer
+          format: int32
+          minimum: 0
+        selection_id:
+          type:
+          - string
+          - 'null'
+          format: uuid
+          description: The selection the preload came from, if any.
+        source:
+          type: string
+          description: '`robot` (opened by a robot) or `import` (an earlier study''s round).'
+    EpisodeMatchRequest:
+      type: object
+      description: 'A tick inside an episode: may carry what the agent executes and its state.'
+      required:
+      - facts
+      properties:
+        executing_cp:
+          type:
+          - string
+          - 'null'
+          format: uuid
+          description: The CP the agent is executing, if any.
+        explain:
+          type: boolean
+        facts:
+          type: array
+          items:
+            $ref: '#/components/schemas/FactInput'
+        limit:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+        state:
+          oneOf:
+          - $ref: '#/components/schemas/AgentState'
+            description: The agent's state; with it the answer carries a `decision`.
+          - type: 'null'
+      additionalProperties: false
+    EpisodeOutcome:
+      type: object
+      description: How an episode's round ended; imported rounds may miss values (`NA`).
+      properties:
+        remaining_rocks:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          minimum: 0
+        success:
+          type:
+          - boolean
+          - 'null'
+        time_elapsed:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          minimum: 0
+        victim_harm:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          minimum: 0
     ErrorBody:
       type: object
       required:
@@ -839,6 +1444,25 @@ components:
           description: The JSON path of the offending field, when one is to blame.
         message:
           type: string
+    FactInput:
+      type: object
+      description: 'One observed thing, e.g. `{"object": "Large rock", "location": ["Top of rock pile", "Rock pile"]}`.'
+      properties:
+        actor:
+          type:
+          - string
+          - 'null'
+          example: Human
+        location:
+          oneOf:
+          - $ref: '#/components/schemas/LocationInput'
+          - type: 'null'
+        object:
+          type:
+          - string
+          - 'null'
+          example: Large rock
+      additionalProperties: false
     Health:
       type: object
       required:
@@ -878,6 +1502,115 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Skipped'
+    LocationInput:
+      oneOf:
+      - type: string
+      - type: array
+        items:
+          type: string
+      description: 'A location as the agent sends it: one name, or every area the thing is in.'
+    MatchItem:
+      type: object
+      required:
+      - cp
+      - score
+      - preloaded
+      - end_conditions_hold
+      properties:
+        conditions:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/ConditionTruthDoc'
+          description: 'With `explain`: per condition, the index of the fact that satisfied it or null.'
+        cp:
+          $ref: '#/components/schemas/Pattern'
+        end_conditions_hold:
+          type: boolean
+        preloaded:
+          type: boolean
+        score:
+          type: number
+          format: double
+          description: Ordering key, higher first.
+    MatchRequest:
+      type: object
+      description: One tick's observations.
+      required:
+      - facts
+      properties:
+        explain:
+          type: boolean
+          description: Add a per-condition truth table to each match, and `near_misses`.
+        facts:
+          type: array
+          items:
+            $ref: '#/components/schemas/FactInput'
+        limit:
+          type:
+          - integer
+          - 'null'
+          description: Most matches to return (default 100); `total` counts them all.
+          minimum: 0
+      additionalProperties: false
+    MatchResponse:
+      type: object
+      description: '`MatchAnswer` as OpenAPI sees it.'
+      required:
+      - matches
+      - total
+      - index_seq
+      properties:
+        decision:
+          type:
+          - string
+          - 'null'
+          description: '`continue`, `stop`, `start <id>` or `none` (episode match with `state` or `executing_cp`).'
+        decision_scores:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/UcbScore'
+        index_seq:
+          type: integer
+          format: int64
+          minimum: 0
+        matches:
+          type: array
+          items:
+            $ref: '#/components/schemas/MatchItem'
+          description: |-
+            CPs that hold, best first: preloaded/pinned, then success, then fewer
+            remaining rocks, then more conditions.
+        near_misses:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/NearMissDoc'
+          description: 'With `explain`: CPs of which some condition held but not all.'
+        total:
+          type: integer
+          description: How many CPs hold (before `limit`).
+          minimum: 0
+    NearMissDoc:
+      type: object
+      required:
+      - cp_id
+      - name
+      - conditions
+      properties:
+        conditions:
+          type: array
+          items:
+            $ref: '#/components/schemas/ConditionTruthDoc'
+        cp_id:
+          type: string
+          format: uuid
+        name:
+          type: string
     NewKey:
       type: object
       required:
@@ -889,6 +1622,56 @@ components:
         role:
           $ref: '#/components/schemas/Role'
       additionalProperties: false
+    OpenEpisode:
+      type: object
+      required:
+      - participant
+      - round
+      properties:
+        condition:
+          type:
+          - string
+          - 'null'
+          description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
+          example: memory
+        participant:
+          type: string
+          example: '4081'
+        round:
+          type: integer
+          format: int32
+          description: Round number, from 1.
+          minimum: 0
+      additionalProperties: false
+    OpenedEpisode:
+      type: object
+      required:
+      - id
+      - participant
+      - round
+      - preload
+      - selection
+      properties:
+        condition:
+          type:
+          - string
+          - 'null'
+        id:
+          type: string
+          format: uuid
+        participant:
+          type: string
+        preload:
+          type: array
+          items:
+            $ref: '#/components/schemas/Pattern'
+          description: 'The memory to preload: each CP in full.'
+        round:
+          type: integer
+          format: int32
+          minimum: 0
+        selection:
+          $ref: '#/components/schemas/SelectionInfo'
     Outcome:
       type: object
       description: How the round in which the CP was used ended.
@@ -920,6 +1703,29 @@ components:
           format: int32
           minimum: 0
       additionalProperties: false
+    OutcomeImport:
+      type: object
+      required:
+      - read
+      - created
+      - already_present
+      - missing_values
+      properties:
+        already_present:
+          type: integer
+          description: Rounds already imported before.
+          minimum: 0
+        created:
+          type: integer
+          minimum: 0
+        missing_values:
+          type: integer
+          description: '`NA` values among the imported columns (stored as missing).'
+          minimum: 0
+        read:
+          type: integer
+          description: Rows read from the CSV.
+          minimum: 0
     Pattern:
       allOf:
       - $ref: '#/components/schemas/PatternContent'
@@ -1141,6 +1947,63 @@ components:
           items:
             $ref: '#/components/schemas/Step'
       additionalProperties: false
+    Preload:
+      type: object
+      required:
+      - cps
+      properties:
+        cps:
+          type: array
+          items:
+            type: string
+            format: uuid
+          description: CP ids, in order; each must be an active CP.
+      additionalProperties: false
+    PreloadSource:
+      type: string
+      description: Where an episode's preload came from.
+      enum:
+      - selection
+      - pin
+      - control
+      - none
+    RewardReport:
+      type: object
+      required:
+      - cp
+      - state
+      - reward
+      properties:
+        cp:
+          type: string
+          format: uuid
+        reward:
+          type: number
+          format: double
+          description: Any finite number; higher is better.
+        state:
+          $ref: '#/components/schemas/AgentState'
+      additionalProperties: false
+    RewardStats:
+      type: object
+      required:
+      - cp
+      - state
+      - n
+      - mean
+      properties:
+        cp:
+          type: string
+          format: uuid
+        mean:
+          type: number
+          format: double
+        n:
+          type: integer
+          format: int64
+          minimum: 0
+        state:
+          type: string
     Role:
       type: string
       description: 'Roles are ordered: each one may do everything the ones below it may.'
@@ -1148,6 +2011,62 @@ components:
       - robot
       - operator
       - admin
+    RoundRow:
+      type: object
+      required:
+      - condition
+      - round
+      - n
+      - success_missing
+      - time_elapsed
+      - remaining_rocks
+      - victim_harm
+      properties:
+        condition:
+          type: string
+        n:
+          type: integer
+          description: Episodes with an outcome in this condition and round.
+          minimum: 0
+        remaining_rocks:
+          $ref: '#/components/schemas/Summary'
+        round:
+          type: integer
+          format: int32
+          minimum: 0
+        success_missing:
+          type: integer
+          description: Episodes whose success is missing (`NA`), left out of the rate.
+          minimum: 0
+        success_rate:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Wins over the episodes whose success is known; `null` when none is.
+        time_elapsed:
+          $ref: '#/components/schemas/Summary'
+        victim_harm:
+          $ref: '#/components/schemas/Summary'
+    SelectionInfo:
+      type: object
+      required:
+      - source
+      properties:
+        run_id:
+          type:
+          - string
+          - 'null'
+        selection_id:
+          type:
+          - string
+          - 'null'
+          format: uuid
+        source:
+          $ref: '#/components/schemas/PreloadSource'
+          description: |-
+            `selection` (a training run's active selection), `pin` (the operator's
+            pins), `control` or `none`.
     Skipped:
       type: object
       description: An element of the file that was not imported, and why.
@@ -1295,6 +2214,66 @@ components:
           format: int32
           minimum: 0
       additionalProperties: false
+    StudyRounds:
+      type: object
+      required:
+      - rounds
+      properties:
+        rounds:
+          type: array
+          items:
+            $ref: '#/components/schemas/RoundRow'
+    Summary:
+      type: object
+      description: |-
+        Mean and sample standard deviation (n − 1, as a spreadsheet's STDEV) of the
+        values present; `missing` counts the `NA`s left out.
+      required:
+      - n
+      - missing
+      properties:
+        mean:
+          type:
+          - number
+          - 'null'
+          format: double
+        missing:
+          type: integer
+          minimum: 0
+        n:
+          type: integer
+          minimum: 0
+        std:
+          type:
+          - number
+          - 'null'
+          format: double
+    UcbScore:
+      type: object
+      required:
+      - cp
+      - n
+      - mean
+      properties:
+        cp:
+          type: string
+          format: uuid
+        mean:
+          type: number
+          format: double
+        n:
+          type: integer
+          format: int64
+          description: Rewards reported for this CP in this state.
+          minimum: 0
+        ucb:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            `mean + √2·√(ln N / n)` with N the rewards of all candidates in this state;
+            `null` for an untried CP, which goes first.
   securitySchemes:
     api_key:
       type: http
@@ -1305,5 +2284,9 @@ tags:
   description: Collaboration patterns
 - name: admin
   description: Audit log, keys, import
+- name: robot
+  description: Episodes, tick match, rewards, outcomes, preload pins
+- name: study
+  description: Per-round comparison of study conditions
 - name: health
   description: Liveness, readiness, metrics

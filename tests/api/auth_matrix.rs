@@ -50,13 +50,23 @@ pub fn routes() -> Vec<Route> {
         route(Method::POST, "/v1/keys", Some(Admin), 201),
         route(Method::DELETE, "/v1/keys/{id}", Some(Admin), 200),
         route(Method::POST, "/v1/import", Some(Admin), 200),
+        route(Method::POST, "/v1/episodes", Some(Robot), 201),
+        route(Method::POST, "/v1/episodes/{id}/match", Some(Robot), 200),
+        route(Method::POST, "/v1/match", Some(Robot), 200),
+        route(Method::POST, "/v1/episodes/{id}/reward", Some(Robot), 200),
+        route(Method::POST, "/v1/episodes/{id}/cps", Some(Robot), 201),
+        route(Method::POST, "/v1/episodes/{id}/outcome", Some(Robot), 200),
+        route(Method::GET, "/v1/preload", Some(Operator), 200),
+        route(Method::PUT, "/v1/preload", Some(Operator), 200),
+        route(Method::GET, "/v1/study/rounds", Some(Operator), 200),
+        route(Method::POST, "/v1/import-outcomes", Some(Admin), 200),
     ]
 }
 
 /// A request that succeeds on `route` for an allowed caller: fresh fixtures each time, so
 /// a delete or revoke in one cell cannot spoil the next.
 async fn valid_request(app: &TestApp, route: &Route) -> (String, Option<Value>, Option<String>) {
-    let body = match (route.method.as_str(), route.template) {
+    let mut body = match (route.method.as_str(), route.template) {
         ("POST", "/v1/cps") => Some(sample_cp()),
         ("PATCH", _) => Some(json!({"name": "Renamed"})),
         ("POST", "/v1/cps/{id}/disable" | "/v1/cps/{id}/enable") => {
@@ -64,11 +74,37 @@ async fn valid_request(app: &TestApp, route: &Route) -> (String, Option<Value>, 
         }
         ("POST", "/v1/keys") => Some(json!({"name": "matrix", "role": "robot"})),
         ("POST", "/v1/import") => Some(json!([])),
+        ("POST", "/v1/episodes") => Some(json!({"participant": "1", "round": 1})),
+        ("POST", "/v1/match" | "/v1/episodes/{id}/match") => Some(json!({"facts": []})),
+        ("POST", "/v1/episodes/{id}/cps") => Some(sample_cp()),
+        ("POST", "/v1/episodes/{id}/outcome") => Some(json!({
+            "time_elapsed": 1000, "remaining_rocks": 0, "victim_harm": 0, "success": true
+        })),
+        ("PUT", "/v1/preload") => Some(json!({"cps": []})),
         _ => None,
     };
     let mut if_match = None;
     let path = if route.template.contains("{id}") {
-        let id = if route.template.starts_with("/v1/keys") {
+        let id = if route.template.starts_with("/v1/episodes") {
+            let opened = app
+                .post_json(
+                    "/v1/episodes",
+                    Role::Robot,
+                    &json!({"participant": "1", "round": 1}),
+                )
+                .await;
+            assert_eq!(opened.status(), 201);
+            if route.template.ends_with("/reward") {
+                let cp = app.create_cp(&sample_cp()).await;
+                body = Some(json!({
+                    "cp": cp["id"],
+                    "state": {"progress_quartile": 1, "contributed_more": "human", "human_standing_still": false},
+                    "reward": 1.0
+                }));
+            }
+            let opened: Value = opened.json().await.unwrap();
+            opened["id"].as_str().unwrap().to_owned()
+        } else if route.template.starts_with("/v1/keys") {
             let created = app
                 .post_json(
                     "/v1/keys",
@@ -119,7 +155,12 @@ async fn each_route_answers_each_role_as_intended() {
         for caller in callers {
             let (path, body, if_match) = valid_request(&app, &route).await;
             let mut request = app.request(route.method.clone(), &path, caller);
-            if let Some(body) = &body {
+            if route.template == "/v1/import-outcomes" {
+                // The one route that reads CSV: an empty table with the needed columns.
+                request = request.header("content-type", "text/csv").body(
+                    "Participant,Condition,Roundnr,corrected_tick,remaining_rocks,victim_harm,success\n",
+                );
+            } else if let Some(body) = &body {
                 request = request.json(body);
             }
             if let Some(version) = if_match {
