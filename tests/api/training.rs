@@ -500,3 +500,30 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
     )
     .await;
 }
+
+#[tokio::test]
+async fn without_the_model_the_service_runs_and_training_answers_503_naming_the_fix() {
+    let missing = tempfile::tempdir().unwrap();
+    let model_dir = missing.path().join("no-model");
+    let app = spawn_app_with(&[("model_dir", model_dir.to_str().unwrap())]).await;
+    let health = app
+        .request(Method::GET, "/health", None)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(health.status(), 200, "the service starts without the model");
+    let response = app
+        .post_json("/v1/training-runs", Role::Operator, &json!({}))
+        .await;
+    assert_eq!(response.status(), 503);
+    let body: Value = response.json().await.unwrap();
+    assert_eq!(body["error"]["code"], "unavailable");
+    assert!(
+        body["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("cpmem model fetch"),
+        "{body}"
+    );
+    assert_eq!(runs(&app).await.len(), 0, "nothing was queued");
+}
