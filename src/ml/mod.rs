@@ -2,6 +2,11 @@
 //! the blocking pool or a dedicated thread.
 
 pub mod encoder;
+pub mod graph;
+pub mod plot;
+pub mod rgcn;
+pub mod run;
+pub mod selection;
 
 use burn::tensor::Device;
 

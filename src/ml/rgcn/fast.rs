@@ -1,0 +1,525 @@
+//! Hand-written forward and backward pass of the RGCN, specialised to this data.
+//!
+//! Why by hand: the whole batch is ~1,000 nodes × 8 channels, so burn's per-operation
+//! dispatch and allocation cost far more than the arithmetic; 2000 epochs with autodiff take
+//! seconds, this takes a fraction of one. `tests/rgcn.rs` checks every gradient against burn
+//! autodiff on the same parameters ([`super::reference`]).
+//!
+//! What makes it cheap: layer 1's input never changes except through `W_up`, so
+//! - each message's input is either a text row (one of the few distinct sentences) or a cp
+//!   node's `f · W_up`; for text the product `t_s · W_r` is computed once per distinct
+//!   (sentence, relation) pair, for cp nodes `f · (W_up · W_r)` with a 6×8 matrix;
+//! - the per-relation means are folded into fixed coefficients per (node, pair);
+//! - all buffers are allocated once.
+
+use crate::ml::graph::{CP_FEATURES, GraphBatch, NODE_CLASSES, NodeInput, RELATIONS};
+
+use super::params::{HIDDEN, Params, ROOT, SLABS};
+
+const H: usize = HIDDEN;
+const C: usize = NODE_CLASSES;
+
+/// One input product of layer 1: a distinct sentence or a cp node, times one weight slab.
+#[derive(Debug, Clone, Copy)]
+enum Source {
+    Text(usize),
+    Cp(usize),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    source: Source,
+    slab: usize,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Message {
+    src: usize,
+    slab: usize,
+    coef: f32,
+}
+
+/// Forward state, kept for the backward pass.
+struct Buffers {
+    m_cp: Vec<f32>, // [cp_slabs][6][8]: W_up · W_r
+    p: Vec<f32>,    // [pairs][8]
+    h1: Vec<f32>,   // [n][8] pre-activation
+    a1: Vec<f32>,   // [n][8]
+    h2: Vec<f32>,   // [n][8]
+    z: Vec<f32>,    // [n][10] logits, then dL/dz
+    dh2: Vec<f32>,
+    da1: Vec<f32>,
+    dp: Vec<f32>,
+    dm_cp: Vec<f32>,
+}
+
+/// The batch in the layout the passes need, and their buffers.
+pub struct FastRgcn {
+    dim: usize,
+    n: usize,
+    text: Vec<f32>,
+    cp_feats: Vec<[f32; CP_FEATURES]>,
+    labels: Vec<usize>,
+    pairs: Vec<Pair>,
+    /// Layer 1, CSR by destination: `(pair, coef)`.
+    l1_start: Vec<usize>,
+    l1: Vec<(usize, f32)>,
+    /// Slabs that cp sources use, and each cp pair's index into them.
+    cp_slabs: Vec<usize>,
+    cp_slab_of_pair: Vec<usize>,
+    /// Layer 2, CSR by destination.
+    l2_start: Vec<usize>,
+    l2: Vec<Message>,
+    buf: Buffers,
+}
+
+/// Loss and accuracy of one forward pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Eval {
+    pub loss: f32,
+    pub accuracy: f32,
+}
+
+impl FastRgcn {
+    pub fn new(batch: &GraphBatch) -> Self {
+        let n = batch.nodes.len();
+        let dim = batch.dim;
+        let mut cp_index = vec![usize::MAX; n];
+        let mut cp_feats = Vec::new();
+        for (i, node) in batch.nodes.iter().enumerate() {
+            if let NodeInput::Cp(f) = node.input {
+                cp_index[i] = cp_feats.len();
+                cp_feats.push(f);
+            }
+        }
+        // Every message plus the root term (slab 19, coefficient 1); mean per relation means
+        // each relation's messages into a node share 1 / count.
+        let mut msgs: Vec<(usize, usize, usize)> = batch
+            .messages()
+            .into_iter()
+            .map(|e| (e.src, e.dst, e.rel))
+            .collect();
+        msgs.extend((0..n).map(|i| (i, i, ROOT)));
+        let mut indeg = vec![0u32; n * SLABS];
+        for &(_, dst, slab) in &msgs {
+            indeg[dst * SLABS + slab] += 1;
+        }
+        let coef = |dst: usize, slab: usize| 1.0 / indeg[dst * SLABS + slab] as f32;
+
+        let mut pair_ids = std::collections::HashMap::new();
+        let mut pairs = Vec::new();
+        let mut l1_rows: Vec<Vec<(usize, f32)>> = vec![Vec::new(); n];
+        let mut l2_rows: Vec<Vec<Message>> = vec![Vec::new(); n];
+        for &(src, dst, slab) in &msgs {
+            let source = match batch.nodes[src].input {
+                NodeInput::Text(s) => Source::Text(s),
+                NodeInput::Cp(_) => Source::Cp(cp_index[src]),
+            };
+            let key = match source {
+                Source::Text(s) => (0, s, slab),
+                Source::Cp(c) => (1, c, slab),
+            };
+            let p = *pair_ids.entry(key).or_insert_with(|| {
+                pairs.push(Pair { source, slab });
+                pairs.len() - 1
+            });
+            let c = coef(dst, slab);
+            match l1_rows[dst].iter_mut().find(|(q, _)| *q == p) {
+                Some((_, w)) => *w += c,
+                None => l1_rows[dst].push((p, c)),
+            }
+            l2_rows[dst].push(Message {
+                src,
+                slab,
+                coef: c,
+            });
+        }
+        let mut cp_slabs: Vec<usize> = pairs
+            .iter()
+            .filter(|p| matches!(p.source, Source::Cp(_)))
+            .map(|p| p.slab)
+            .collect();
+        cp_slabs.sort_unstable();
+        cp_slabs.dedup();
+        let cp_slab_of_pair = pairs
+            .iter()
+            .map(|p| cp_slabs.binary_search(&p.slab).unwrap_or(usize::MAX))
+            .collect();
+        let (l1_start, l1) = csr(l1_rows);
+        let (l2_start, l2) = csr(l2_rows);
+        let npairs = pairs.len();
+        let ncs = cp_slabs.len();
+        Self {
+            dim,
+            n,
+            text: batch.text_features.clone(),
+            cp_feats,
+            labels: batch.labels(),
+            pairs,
+            l1_start,
+            l1,
+            cp_slabs,
+            cp_slab_of_pair,
+            l2_start,
+            l2,
+            buf: Buffers {
+                m_cp: vec![0.0; ncs * CP_FEATURES * H],
+                p: vec![0.0; npairs * H],
+                h1: vec![0.0; n * H],
+                a1: vec![0.0; n * H],
+                h2: vec![0.0; n * H],
+                z: vec![0.0; n * C],
+                dh2: vec![0.0; n * H],
+                da1: vec![0.0; n * H],
+                dp: vec![0.0; npairs * H],
+                dm_cp: vec![0.0; ncs * CP_FEATURES * H],
+            },
+        }
+    }
+
+    pub fn nodes(&self) -> usize {
+        self.n
+    }
+
+    /// Distinct (input, weight slab) products layer 1 computes per pass.
+    pub fn input_products(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// The second layer's node outputs of the last forward pass, `[n][8]`.
+    pub fn layer2(&self) -> &[f32] {
+        &self.buf.h2
+    }
+
+    /// Forward pass: loss (mean cross-entropy over all nodes) and accuracy.
+    pub fn forward(&mut self, params: &Params) -> Eval {
+        assert_eq!(params.dim, self.dim, "parameters for another encoder width");
+        let d = self.dim;
+        let b = &mut self.buf;
+        // W_up · W_r for the slabs cp nodes send through.
+        for (k, &slab) in self.cp_slabs.iter().enumerate() {
+            let w = &params.w1[slab * d * H..(slab + 1) * d * H];
+            for f in 0..CP_FEATURES {
+                let up = &params.w_up[f * d..(f + 1) * d];
+                b.m_cp[(k * CP_FEATURES + f) * H..][..H].copy_from_slice(&row_times(up, w));
+            }
+        }
+        for (p, pair) in self.pairs.iter().enumerate() {
+            let out: [f32; H] = match pair.source {
+                Source::Text(s) => row_times(
+                    &self.text[s * d..(s + 1) * d],
+                    &params.w1[pair.slab * d * H..(pair.slab + 1) * d * H],
+                ),
+                Source::Cp(c) => {
+                    let k = self.cp_slab_of_pair[p];
+                    row_times(
+                        &self.cp_feats[c],
+                        &b.m_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
+                    )
+                }
+            };
+            b.p[p * H..(p + 1) * H].copy_from_slice(&out);
+        }
+        for i in 0..self.n {
+            let mut acc: [f32; H] = params.b1[..H].try_into().expect("b1 has 8 entries");
+            for &(p, c) in &self.l1[self.l1_start[i]..self.l1_start[i + 1]] {
+                axpy(&mut acc, c, &b.p[p * H..(p + 1) * H]);
+            }
+            b.h1[i * H..(i + 1) * H].copy_from_slice(&acc);
+            for (a, h) in b.a1[i * H..(i + 1) * H].iter_mut().zip(acc) {
+                *a = h.max(0.0);
+            }
+        }
+        for i in 0..self.n {
+            let mut acc: [f32; H] = params.b2[..H].try_into().expect("b2 has 8 entries");
+            for m in &self.l2[self.l2_start[i]..self.l2_start[i + 1]] {
+                let x = &b.a1[m.src * H..(m.src + 1) * H];
+                let w = &params.w2[m.slab * H * H..(m.slab + 1) * H * H];
+                let y = row_times(x, w);
+                axpy(&mut acc, m.coef, &y);
+            }
+            b.h2[i * H..(i + 1) * H].copy_from_slice(&acc);
+        }
+        let mut loss = 0f64;
+        let mut correct = 0usize;
+        for i in 0..self.n {
+            let x = &b.h2[i * H..(i + 1) * H];
+            let mut z: [f32; C] = params.b3[..C].try_into().expect("b3 has 10 entries");
+            for (k, &xk) in x.iter().enumerate() {
+                for (zc, w) in z.iter_mut().zip(&params.w3[k * C..(k + 1) * C]) {
+                    *zc += xk * w;
+                }
+            }
+            let (arg, max) = z
+                .iter()
+                .enumerate()
+                .fold((0, f32::NEG_INFINITY), |(ai, am), (j, &v)| {
+                    if v > am { (j, v) } else { (ai, am) }
+                });
+            let sum: f32 = z.iter().map(|v| (v - max).exp()).sum();
+            let lse = max + sum.ln();
+            loss += f64::from(lse - z[self.labels[i]]);
+            if arg == self.labels[i] {
+                correct += 1;
+            }
+            b.z[i * C..(i + 1) * C].copy_from_slice(&z);
+        }
+        Eval {
+            loss: (loss / self.n as f64) as f32,
+            accuracy: correct as f32 / self.n as f32,
+        }
+    }
+
+    /// Backward pass after [`Self::forward`] with the same `params`: writes dLoss/dθ into
+    /// `grads` (overwriting it).
+    pub fn backward(&mut self, params: &Params, grads: &mut Params) {
+        let d = self.dim;
+        let n = self.n;
+        let b = &mut self.buf;
+        grads.fill_zero();
+        let inv_n = 1.0 / n as f32;
+        // Softmax cross-entropy: dz = (softmax − onehot) / n.
+        for i in 0..n {
+            let z = &mut b.z[i * C..(i + 1) * C];
+            let max = z.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+            let mut sum = 0.0;
+            for v in z.iter_mut() {
+                *v = (*v - max).exp();
+                sum += *v;
+            }
+            for v in z.iter_mut() {
+                *v *= inv_n / sum;
+            }
+            z[self.labels[i]] -= inv_n;
+        }
+        // Classifier (with Wᵀ so the products are row operations).
+        let mut w3t = [[0f32; H]; C];
+        for k in 0..H {
+            for c in 0..C {
+                w3t[c][k] = params.w3[k * C + c];
+            }
+        }
+        for i in 0..n {
+            let dz = &b.z[i * C..(i + 1) * C];
+            let x = &b.h2[i * H..(i + 1) * H];
+            for (g, v) in grads.b3.iter_mut().zip(dz) {
+                *g += v;
+            }
+            for k in 0..H {
+                let gw = &mut grads.w3[k * C..(k + 1) * C];
+                for c in 0..C {
+                    gw[c] += x[k] * dz[c];
+                }
+            }
+            let mut dh = [0f32; H];
+            for c in 0..C {
+                for k in 0..H {
+                    dh[k] += dz[c] * w3t[c][k];
+                }
+            }
+            b.dh2[i * H..(i + 1) * H].copy_from_slice(&dh);
+        }
+        // Layer 2.
+        let mut w2t = [[0f32; H * H]; SLABS];
+        for (slab, t) in w2t.iter_mut().enumerate() {
+            let w = &params.w2[slab * H * H..(slab + 1) * H * H];
+            for k in 0..H {
+                for j in 0..H {
+                    t[j * H + k] = w[k * H + j];
+                }
+            }
+        }
+        b.da1.fill(0.0);
+        for i in 0..n {
+            let dh: [f32; H] = b.dh2[i * H..(i + 1) * H].try_into().expect("8 channels");
+            for (g, v) in grads.b2.iter_mut().zip(dh) {
+                *g += v;
+            }
+            for m in &self.l2[self.l2_start[i]..self.l2_start[i + 1]] {
+                let x: [f32; H] = b.a1[m.src * H..(m.src + 1) * H]
+                    .try_into()
+                    .expect("8 channels");
+                let gw = &mut grads.w2[m.slab * H * H..(m.slab + 1) * H * H];
+                for k in 0..H {
+                    axpy_slice(&mut gw[k * H..(k + 1) * H], m.coef * x[k], &dh);
+                }
+                let wt = &w2t[m.slab];
+                let mut da = [0f32; H];
+                for j in 0..H {
+                    axpy(&mut da, m.coef * dh[j], &wt[j * H..(j + 1) * H]);
+                }
+                axpy_slice(&mut b.da1[m.src * H..(m.src + 1) * H], 1.0, &da);
+            }
+        }
+        // ReLU, then layer 1 into the pair products.
+        b.dp.fill(0.0);
+        for i in 0..n {
+            let mut dh = [0f32; H];
+            for k in 0..H {
+                if b.h1[i * H + k] > 0.0 {
+                    dh[k] = b.da1[i * H + k];
+                }
+            }
+            for (g, v) in grads.b1.iter_mut().zip(dh) {
+                *g += v;
+            }
+            for &(p, c) in &self.l1[self.l1_start[i]..self.l1_start[i + 1]] {
+                axpy_slice(&mut b.dp[p * H..(p + 1) * H], c, &dh);
+            }
+        }
+        b.dm_cp.fill(0.0);
+        for (p, pair) in self.pairs.iter().enumerate() {
+            let g: [f32; H] = b.dp[p * H..(p + 1) * H].try_into().expect("8 channels");
+            match pair.source {
+                Source::Text(s) => outer_add(
+                    &mut grads.w1[pair.slab * d * H..(pair.slab + 1) * d * H],
+                    &self.text[s * d..(s + 1) * d],
+                    &g,
+                ),
+                Source::Cp(c) => {
+                    let k = self.cp_slab_of_pair[p];
+                    outer_add(
+                        &mut b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
+                        &self.cp_feats[c],
+                        &g,
+                    );
+                }
+            }
+        }
+        // Through M_r = W_up · W_r: dW_r += W_upᵀ dM_r, dW_up += dM_r W_rᵀ.
+        for (k, &slab) in self.cp_slabs.iter().enumerate() {
+            let dm = &b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H];
+            let w = &params.w1[slab * d * H..(slab + 1) * d * H];
+            let gw = &mut grads.w1[slab * d * H..(slab + 1) * d * H];
+            for f in 0..CP_FEATURES {
+                let dmf: [f32; H] = dm[f * H..(f + 1) * H].try_into().expect("8 channels");
+                let up = &params.w_up[f * d..(f + 1) * d];
+                outer_add(gw, up, &dmf);
+                let gup = &mut grads.w_up[f * d..(f + 1) * d];
+                for (g, wr) in gup.iter_mut().zip(w.chunks_exact(H)) {
+                    let wr: &[f32; H] = wr.try_into().expect("rows of 8");
+                    let mut s = [0f32; H / 2];
+                    for j in 0..H / 2 {
+                        s[j] = wr[j] * dmf[j] + wr[j + H / 2] * dmf[j + H / 2];
+                    }
+                    *g += (s[0] + s[2]) + (s[1] + s[3]);
+                }
+            }
+        }
+    }
+}
+
+fn csr<T>(rows: Vec<Vec<T>>) -> (Vec<usize>, Vec<T>) {
+    let mut start = Vec::with_capacity(rows.len() + 1);
+    let mut flat = Vec::new();
+    start.push(0);
+    for row in rows {
+        flat.extend(row);
+        start.push(flat.len());
+    }
+    (start, flat)
+}
+
+/// `x · W` for a row `x` of length `k` and `W` `[k][8]`.
+#[inline(always)]
+fn row_times(x: &[f32], w: &[f32]) -> [f32; H] {
+    let mut acc = [0f32; H];
+    for (xi, wr) in x.iter().zip(w.chunks_exact(H)) {
+        let wr: &[f32; H] = wr.try_into().expect("rows of 8");
+        for j in 0..H {
+            acc[j] += xi * wr[j];
+        }
+    }
+    acc
+}
+
+#[inline(always)]
+fn axpy(acc: &mut [f32; H], c: f32, x: &[f32]) {
+    let x: &[f32; H] = x.try_into().expect("rows of 8");
+    for j in 0..H {
+        acc[j] += c * x[j];
+    }
+}
+
+#[inline(always)]
+fn axpy_slice(acc: &mut [f32], c: f32, x: &[f32; H]) {
+    let acc: &mut [f32; H] = acc.try_into().expect("rows of 8");
+    for j in 0..H {
+        acc[j] += c * x[j];
+    }
+}
+
+/// `G += xᵀ g` for `G` `[len(x)][8]`.
+#[inline(always)]
+fn outer_add(gw: &mut [f32], x: &[f32], g: &[f32; H]) {
+    for (xi, row) in x.iter().zip(gw.chunks_exact_mut(H)) {
+        let row: &mut [f32; H] = row.try_into().expect("rows of 8");
+        for j in 0..H {
+            row[j] += xi * g[j];
+        }
+    }
+}
+
+/// One Adam update of a parameter array (plain indexed loop so it vectorises).
+#[inline(always)]
+fn adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], step: f32, inv_sqrt_bc2: f32) {
+    let n = p.len();
+    let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
+    for i in 0..n {
+        let mi = Adam::BETA1 * m[i] + (1.0 - Adam::BETA1) * g[i];
+        let vi = Adam::BETA2 * v[i] + (1.0 - Adam::BETA2) * g[i] * g[i];
+        m[i] = mi;
+        v[i] = vi;
+        p[i] -= step * mi / (vi.sqrt() * inv_sqrt_bc2 + Adam::EPS);
+    }
+}
+
+/// Adam with PyTorch's defaults (β = 0.9, 0.999, ε = 1e-8, no weight decay), as the
+/// reference run used.
+pub struct Adam {
+    lr: f32,
+    t: i32,
+    m: Params,
+    v: Params,
+}
+
+impl Adam {
+    pub const BETA1: f32 = 0.9;
+    pub const BETA2: f32 = 0.999;
+    pub const EPS: f32 = 1e-8;
+
+    pub fn new(params: &Params, lr: f32) -> Self {
+        Self {
+            lr,
+            t: 0,
+            m: params.zeros_like(),
+            v: params.zeros_like(),
+        }
+    }
+
+    pub fn step(&mut self, params: &mut Params, grads: &Params) {
+        self.t += 1;
+        let bc1 = 1.0 - Self::BETA1.powi(self.t);
+        let bc2 = 1.0 - Self::BETA2.powi(self.t);
+        let step = self.lr / bc1;
+        let inv_sqrt_bc2 = 1.0 / bc2.sqrt();
+        for (((p, g), m), v) in params
+            .slices_mut()
+            .into_iter()
+            .zip(grads.slices())
+            .zip(self.m.slices_mut())
+            .zip(self.v.slices_mut())
+        {
+            adam_update(p, g, m, v, step, inv_sqrt_bc2);
+        }
+    }
+}
+
+/// Relations that actually carry messages in `batch` (for reports).
+pub fn used_relations(batch: &GraphBatch) -> [bool; RELATIONS] {
+    let mut used = [false; RELATIONS];
+    for e in batch.messages() {
+        used[e.rel] = true;
+    }
+    used
+}
