@@ -56,5 +56,6 @@ pub trait Trainer: Send + Sync {
 pub fn default_trainer(settings: &crate::config::Settings) -> std::sync::Arc<dyn Trainer> {
     std::sync::Arc::new(super::rgcn_trainer::RgcnTrainer::new(
         settings.model_dir.clone(),
+        settings.data_dir.join("runs"),
     ))
 }

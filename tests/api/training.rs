@@ -42,10 +42,15 @@ pub async fn start_run(app: &TestApp, body: &Value) -> Value {
     response.json().await.unwrap()
 }
 
-fn assert_svg(text: &str) {
+/// Checks the plot is an SVG document and returns how many shapes it draws.
+fn svg_shapes(text: &str) -> usize {
     let doc = roxmltree::Document::parse(text).expect("the plot is well-formed XML");
     assert_eq!(doc.root_element().tag_name().name(), "svg");
-    assert!(doc.descendants().count() > 20, "the plot draws something");
+    doc.descendants()
+        .filter(|n| {
+            ["circle", "rect", "path", "polyline", "line", "polygon"].contains(&n.tag_name().name())
+        })
+        .count()
 }
 
 #[tokio::test]
@@ -76,7 +81,10 @@ async fn a_run_trains_clusters_and_its_activated_selection_is_served() {
         let response = app.get(url.as_str().unwrap(), Role::Operator).await;
         assert_eq!(response.status(), 200, "{name}");
         assert_eq!(response.headers()["content-type"], "image/svg+xml");
-        assert_svg(&response.text().await.unwrap());
+        let shapes = svg_shapes(&response.text().await.unwrap());
+        // the t-SNE marks every CP; the curve draws at least its two series
+        let least = if name == "clusters" { 209 } else { 2 };
+        assert!(shapes >= least, "{name}: {shapes} shapes");
     }
     assert_eq!(run["plots"].as_object().unwrap().len(), 2);
 
