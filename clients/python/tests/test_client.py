@@ -1,0 +1,99 @@
+"""The client against a live cpmem with the study's 209 CPs."""
+
+from __future__ import annotations
+
+import pytest
+
+from cpmem_client import (
+    AgentState,
+    AuthError,
+    Client,
+    ConflictError,
+    Fact,
+    NotFoundError,
+    TransportError,
+    ValidationError,
+)
+
+from conftest import wait_until
+
+ROCK_ON_PILE = [Fact(object="Large rock", location=["Top of rock pile", "Rock pile"])]
+
+
+def test_open_episode_preloads_the_pinned_cp(server, client):
+    admin = server["admin"]
+    cp = admin.get("/v1/cps", params={"cp_num": 40}).json()["items"][0]
+    pinned = admin.put("/v1/preload", json={"cps": [cp["id"]]})
+    assert pinned.status_code == 200
+    try:
+        episode = client.open_episode(4081, 2, condition="memory")
+        assert episode.preload_source == "pin"
+        assert [p.id for p in episode.preload] == [cp["id"]]
+        assert episode.preload[0].situation[0].location == "On top of Small rock"
+        assert client.open_episode("4081", 3, condition="control").preload == []
+    finally:
+        admin.put("/v1/preload", json={"cps": []})
+
+
+def test_match_returns_typed_cps_best_first(client):
+    wait_until(lambda: client.match(ROCK_ON_PILE).total, "the study CPs are indexed")
+    result = client.match(ROCK_ON_PILE, limit=1000)
+    assert result.total == len(result.matches) > 0
+    for m in result.matches:
+        assert any(c.object == "Large rock" for c in m.cp.situation)
+        assert m.cp.steps, "a CP comes with its steps"
+    scores = [m.score for m in result.matches]
+    assert scores == sorted(scores, reverse=True)
+    # Dict facts work too, and brackets/case do not matter.
+    same = client.match([{"object": "LARGE rock", "location": "<Top> of rock pile"}], limit=1000)
+    assert {m.cp.id for m in same.matches} == {m.cp.id for m in result.matches}
+
+
+def test_episode_match_decides_and_cp_and_outcome_round_trip(client):
+    episode = client.open_episode(4099, 1, condition="memory")
+    state = AgentState(progress_quartile=1, contributed_more="human", human_standing_still=True)
+    wait_until(lambda: client.match(ROCK_ON_PILE).total, "the study CPs are indexed")
+    result = client.match(ROCK_ON_PILE, episode.id, state=state)
+    assert result.start_cp in {m.cp.id for m in result.matches}
+    stats = client.report_reward(episode.id, result.start_cp, state, 1.0)
+    assert stats["n"] == 1
+
+    boxes = {
+        "cp_name": "Clear the pile together",
+        "situation": [[{"type": "object", "content": "Small rock"},
+                       {"type": "location", "content": "Top of rock pile"}]],
+        "HumanAction": [[{"type": "action", "content": "Stand still in <location>"},
+                         {"type": "location", "content": "<Left> side of field"}]],
+        "RobotAction": [[{"type": "action", "content": "Pick up <object> in <location>"},
+                         {"type": "object", "content": "Small rock"}]],
+    }
+    cp = client.add_cp(episode.id, boxes)
+    assert (cp.participant, cp.round) == ("4099", 1)
+    assert cp.steps[0].human.location == "<Left> side of field"
+    outcome = client.report_outcome(episode.id, time_elapsed=2100, remaining_rocks=3,
+                                    victim_harm=200, success=False)
+    assert outcome["outcome"]["remaining_rocks"] == 3
+    with pytest.raises(ConflictError):
+        client.report_outcome(episode.id, time_elapsed=1, remaining_rocks=0, victim_harm=0, success=True)
+    small = [Fact(object="small rock", location="top of rock pile")]
+    wait_until(lambda: any(m.cp.id == cp.id for m in client.match(small, limit=1000).matches),
+               "the new CP is indexed")
+
+
+def test_errors_become_exceptions(server, client):
+    with pytest.raises(ValidationError) as bad:
+        client.match([{"colour": "red"}])
+    assert bad.value.status == 422 and bad.value.field.startswith("facts[0]")
+    with pytest.raises(ValidationError) as empty:
+        client.match([Fact(object="   ")])
+    assert empty.value.field == "facts[0].object"
+    with pytest.raises(NotFoundError):
+        client.match(ROCK_ON_PILE, "00000000-0000-0000-0000-000000000000")
+    with pytest.raises(ValueError):
+        client.match(ROCK_ON_PILE, state=AgentState(1, "human", False))
+    with Client(server["base"], "cpmem_not-a-key") as stranger:
+        with pytest.raises(AuthError):
+            stranger.match(ROCK_ON_PILE)
+    with Client("http://127.0.0.1:9", "cpmem_x", timeout=0.5) as nowhere:
+        with pytest.raises(TransportError):
+            nowhere.match(ROCK_ON_PILE)

@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# HTTP tick-match load test: a release `cpmem serve` with the study's 209 CPs, loaded by
+# wrk from a second process on loopback. Prints throughput and p50/p99/p99.9 for the
+# stateless match and the episode match (with a decision).
+#
+#   scripts/bench-tick.sh [duration_s=20] [connections=32] [wrk_threads=1]
+#
+# Needs wrk (Debian: apt-get install wrk), curl and python3.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+duration="${1:-20}"
+connections="${2:-32}"
+threads="${3:-1}"
+target="${CARGO_TARGET_DIR:-target}"
+
+command -v wrk >/dev/null || { echo "wrk is not installed (apt-get install wrk)" >&2; exit 1; }
+cargo build --release --quiet --bin cpmem
+bin="$target/release/cpmem"
+
+work="$(mktemp -d)"
+port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
+admin="cpmem_$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')"
+CPMEM_BIND="127.0.0.1:$port" CPMEM_DATA_DIR="$work/data" CPMEM_ADMIN_KEY="$admin" CPMEM_LOG=warn \
+    "$bin" serve &
+server=$!
+trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$work"' EXIT
+base="http://127.0.0.1:$port"
+for _ in $(seq 100); do curl -fs "$base/health" >/dev/null && break; sleep 0.1; done
+
+robot="$(curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
+    -d '{"name":"bench","role":"robot"}' "$base/v1/keys" | python3 -c 'import json,sys; print(json.load(sys.stdin)["secret"])')"
+curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
+    --data-binary @../shared/data/co-learning/raw-data.json "$base/v1/import" >/dev/null
+episode="$(curl -fs -H "authorization: Bearer $robot" -H 'content-type: application/json' \
+    -d '{"participant":"bench","round":1,"condition":"memory"}' "$base/v1/episodes" \
+    | python3 -c 'import json,sys; print(json.load(sys.stdin)["id"])')"
+
+# A MATRX-like tick: the rocks with the areas they are in, the human and the victim.
+facts='[{"object":"Large rock","location":["Top of rock pile","Rock pile"]},
+ {"object":"Large rock","location":["Bottom of rock pile","Rock pile"]},
+ {"object":"Small rock","location":["On top of Large rock","Top of rock pile","Rock pile"]},
+ {"object":"Small rock","location":["<Left> side of rock pile","Rock pile"]},
+ {"object":"Brown rock","location":["Top of rock pile","Rock pile"]},
+ {"object":"Small rock","location":"<Right> side of field"},
+ {"object":"Large rock","location":"<Left> side of field"},
+ {"actor":"Human","location":["<Left> side of field","Field"]},
+ {"actor":"Victim","location":"Bottom of rock pile"},
+ {"actor":"Robot","location":"<Right> side of rock pile"}]'
+for _ in $(seq 100); do
+    total="$(curl -fs -H "authorization: Bearer $robot" -H 'content-type: application/json' \
+        -d "{\"facts\": $facts}" "$base/v1/match" | python3 -c 'import json,sys; print(json.load(sys.stdin)["total"])')"
+    [ "$total" -gt 0 ] && break
+    sleep 0.1
+done
+echo "tick facts make $total of 209 CPs hold"
+
+run() {
+    local name="$1" path="$2" body="$3"
+    cat > "$work/tick.lua" <<LUA
+wrk.method = "POST"
+wrk.headers["content-type"] = "application/json"
+wrk.headers["authorization"] = "Bearer $robot"
+wrk.body = [[$body]]
+done = function(summary, latency, requests)
+  io.write(string.format("$name: %.0f req/s, %d requests, %d errors (status %d), p50 %.3f ms, p99 %.3f ms, p99.9 %.3f ms, max %.3f ms\n",
+    summary.requests / (summary.duration / 1e6), summary.requests,
+    summary.errors.connect + summary.errors.read + summary.errors.write + summary.errors.timeout, summary.errors.status,
+    latency:percentile(50) / 1000, latency:percentile(99) / 1000, latency:percentile(99.9) / 1000, latency.max / 1000))
+end
+LUA
+    wrk -t"$threads" -c"$connections" -d"${duration}s" -s "$work/tick.lua" "$base$path" | tail -n 1
+}
+run "POST /v1/match" "/v1/match" "{\"facts\": $facts, \"limit\": 20}"
+run "POST /v1/episodes/{id}/match + decision" "/v1/episodes/$episode/match" \
+    "{\"facts\": $facts, \"limit\": 20, \"state\": {\"progress_quartile\": 2, \"contributed_more\": \"robot\", \"human_standing_still\": false}}"
