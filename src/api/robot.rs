@@ -287,6 +287,58 @@ pub struct NearMissDoc {
     conditions: Vec<ConditionTruthDoc>,
 }
 
+/// A tick's JSON body, deserialised straight from the bytes (no intermediate
+/// `serde_json::Value`: this path runs 20 times a second per robot). Syntax errors
+/// are 400, a wrong type or unknown field 422 naming the JSON path, as `JsonBody`.
+pub struct TickBody<T>(pub T);
+
+impl<S: Send + Sync, T: serde::de::DeserializeOwned> axum::extract::FromRequest<S> for TickBody<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: axum::extract::Request, state: &S) -> Result<Self, Self::Rejection> {
+        let is_json = req
+            .headers()
+            .get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.split(';').next())
+            .is_some_and(|m| {
+                let m = m.trim();
+                m.eq_ignore_ascii_case("application/json") || m.ends_with("+json")
+            });
+        if !is_json {
+            return Err(ApiError::UnsupportedMediaType);
+        }
+        let bytes = super::extract::body_bytes(req, state).await?;
+        let mut de = serde_json::Deserializer::from_slice(&bytes);
+        let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            if matches!(e.inner().classify(), serde_json::error::Category::Data) {
+                let path = e.path().to_string();
+                let reason = e.inner().to_string();
+                let named = reason
+                    .strip_prefix("missing field `")
+                    .and_then(|r| r.split('`').next());
+                let field = match (path.as_str(), named) {
+                    (".", Some(name)) => name.to_owned(),
+                    (".", None) => String::new(),
+                    (parent, Some(name)) => format!("{parent}.{name}"),
+                    (parent, None) => parent.to_owned(),
+                };
+                // serde_json appends " at line 1 column 9"; the field says where.
+                let reason = reason
+                    .rsplit_once(" at line ")
+                    .map_or(reason.as_str(), |(r, _)| r)
+                    .to_owned();
+                ApiError::invalid(field, reason)
+            } else {
+                ApiError::MalformedBody(format!("body is not valid JSON: {}", e.inner()))
+            }
+        })?;
+        de.end()
+            .map_err(|e| ApiError::MalformedBody(format!("body is not valid JSON: {e}")))?;
+        Ok(TickBody(value))
+    }
+}
+
 fn truth<'a>(conditions: &'a [Condition], table: &[Option<usize>]) -> Vec<ConditionTruth<'a>> {
     conditions
         .iter()
@@ -405,7 +457,7 @@ fn answer_tick(snapshot: &Snapshot, tick: Tick<'_>) -> ApiResult<Response> {
 pub async fn episode_match(
     State(state): State<AppState>,
     PathId(id): PathId,
-    JsonBody(request): JsonBody<EpisodeMatchRequest>,
+    TickBody(request): TickBody<EpisodeMatchRequest>,
 ) -> ApiResult<Response> {
     let episode = episode(&state, id).await?;
     let preferred: HashSet<Uuid> = episode.preload.iter().copied().collect();
@@ -432,7 +484,7 @@ pub async fn episode_match(
     security(("api_key" = ["robot"])))]
 pub async fn stateless_match(
     State(state): State<AppState>,
-    JsonBody(request): JsonBody<MatchRequest>,
+    TickBody(request): TickBody<MatchRequest>,
 ) -> ApiResult<Response> {
     let pins = state.memory.pins();
     let snapshot = state.memory.index.snapshot();
