@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # HTTP tick-match load test: a release `cpmem serve` with the study's 209 CPs, loaded by
 # wrk from a second process on loopback. Prints throughput and p50/p99/p99.9 for the
-# stateless match and the episode match (with a decision).
+# stateless match and the episode match (with a decision), then the stateless match again
+# while a training run is in progress.
 #
 #   scripts/bench-tick.sh [duration_s=20] [connections=32] [wrk_threads=1]
 #
@@ -73,3 +74,17 @@ LUA
 run "POST /v1/match" "/v1/match" "{\"facts\": $facts, \"limit\": 20}"
 run "POST /v1/episodes/{id}/match + decision" "/v1/episodes/$episode/match" \
     "{\"facts\": $facts, \"limit\": 20, \"state\": {\"progress_quartile\": 2, \"contributed_more\": \"robot\", \"human_standing_still\": false}}"
+
+# The same tick while a training run keeps the other core busy (issue: work off the request
+# path). The run is long and cancelled afterwards; it needs the encoder model (cpmem model fetch).
+run_id="$(curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
+    -d '{"epochs": 100000}' "$base/v1/training-runs" | python3 -c 'import json,sys; print(json.load(sys.stdin)["id"])')"
+for _ in $(seq 600); do
+    phase="$(curl -fs -H "authorization: Bearer $admin" "$base/v1/training-runs/$run_id" \
+        | python3 -c 'import json,sys; print(json.load(sys.stdin)["progress"]["phase"])')"
+    [ "$phase" = training ] && break
+    sleep 0.1
+done
+echo "training run $run_id is $phase"
+run "POST /v1/match during training" "/v1/match" "{\"facts\": $facts, \"limit\": 20}"
+curl -fs -X POST -H "authorization: Bearer $admin" "$base/v1/training-runs/$run_id/cancel" >/dev/null
