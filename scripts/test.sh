@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The whole test suite, as the README's test command and .ci/run run it. It fetches what
-# the tests need itself (the encoder's weights), so a fresh clone needs nothing else.
+# The whole test suite, as the README's test command and .ci/run run it. It fetches and
+# starts what the tests need itself (the encoder's weights, a JanusGraph server), so a fresh
+# clone needs nothing else.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -12,3 +13,6 @@ cargo run --quiet -- model fetch
 step "cargo test (embedded store)"
 cargo test --all-targets --no-fail-fast
 cargo test --doc
+
+step "Python client against a live cpmem"
+scripts/python-client-test.sh
