@@ -11,7 +11,8 @@ step "model weights (cpmem model fetch: a no-op when present)"
 cargo run --quiet -- model fetch
 
 step "cargo test (embedded store)"
-cargo test --all-targets --no-fail-fast
+# (benches are not run here: `cargo bench` runs them; clippy --all-targets compiles them)
+cargo test --lib --bins --tests --no-fail-fast
 cargo test --doc
 
 step "Python client against a live cpmem"
