@@ -1,14 +1,15 @@
-//! The `cpmem` command line: serve, import, keys, embed, model, openapi.
+//! The `cpmem` command line: serve, import, migrate, keys, embed, model, openapi.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 
-use crate::config::Settings;
+use crate::config::{Settings, StoreKind};
 use crate::domain::{Actor, Role};
 use crate::ml::encoder;
 use crate::startup::{Application, open_store};
+use crate::store::janusgraph::{Gremlin, migrate as jg_migrate};
 use crate::{api, auth, importer, telemetry};
 
 #[derive(Debug, Parser)]
@@ -48,6 +49,8 @@ pub enum Command {
     },
     /// Import CPs from a study file (raw-data.json); safe to repeat.
     Import { file: PathBuf },
+    /// Apply the store's pending schema migrations (start does it too); safe to repeat.
+    Migrate,
     /// Manage API keys.
     #[command(subcommand)]
     Keys(KeysCommand),
@@ -129,6 +132,11 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
             telemetry::init(&settings.log, settings.log_format);
             import(&settings, file).await
         }
+        Command::Migrate => {
+            let settings = cli.settings(&[])?;
+            telemetry::init(&settings.log, settings.log_format);
+            migrate(&settings).await
+        }
         Command::Keys(command) => {
             let settings = cli.settings(&[])?;
             telemetry::init("warn", settings.log_format);
@@ -190,6 +198,32 @@ async fn import(settings: &Settings, file: &std::path::Path) -> anyhow::Result<(
             "skipped cp_num {cp} (element {}): {}: {}",
             skipped.index, skipped.field, skipped.reason
         );
+    }
+    Ok(())
+}
+
+async fn migrate(settings: &Settings) -> anyhow::Result<()> {
+    match settings.store {
+        StoreKind::Embedded => {
+            open_store(settings).await?;
+            println!(
+                "embedded store in {} is up to date",
+                settings.data_dir.display()
+            );
+        }
+        StoreKind::Janusgraph => {
+            let jg = &settings.janusgraph;
+            let gremlin = Gremlin::connect(&jg.url, jg.pool_size).await?;
+            let ran = jg_migrate::apply(&gremlin)
+                .await
+                .with_context(|| format!("migrating JanusGraph at {}", jg.url))?;
+            let status = jg_migrate::status(&gremlin).await?;
+            println!(
+                "JanusGraph at {}: ran {ran} step(s); applied: {}",
+                jg.url,
+                status.applied.join(", ")
+            );
+        }
     }
     Ok(())
 }

@@ -12,6 +12,7 @@ use crate::auth::{self, Authenticator};
 use crate::config::{Settings, StoreKind};
 use crate::store::Store;
 use crate::store::embedded::EmbeddedStore;
+use crate::store::janusgraph::JanusGraphStore;
 
 /// Opens the configured store and applies its migrations.
 pub async fn open_store(settings: &Settings) -> anyhow::Result<Arc<dyn Store>> {
@@ -24,9 +25,17 @@ pub async fn open_store(settings: &Settings) -> anyhow::Result<Arc<dyn Store>> {
             tracing::info!(path = %store.path().display(), "embedded store open");
             Ok(Arc::new(store))
         }
-        StoreKind::Janusgraph => anyhow::bail!(
-            "the JanusGraph store is not built into this binary yet; use CPMEM_STORE=embedded"
-        ),
+        StoreKind::Janusgraph => {
+            let jg = &settings.janusgraph;
+            let store = JanusGraphStore::open(jg).await.with_context(|| {
+                format!(
+                    "opening the JanusGraph store at {} (is the server running? scripts/janusgraph.sh start)",
+                    jg.url
+                )
+            })?;
+            tracing::info!(url = %jg.url, namespace = store.namespace(), "JanusGraph store open");
+            Ok(Arc::new(store))
+        }
     }
 }
 

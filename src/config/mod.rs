@@ -21,6 +21,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_REQUEST_TIMEOUT_SECS", "request_timeout_secs"),
     ("CPMEM_JANUSGRAPH_URL", "janusgraph.url"),
     ("CPMEM_JANUSGRAPH_POOL", "janusgraph.pool_size"),
+    ("CPMEM_JANUSGRAPH_NAMESPACE", "janusgraph.namespace"),
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -42,6 +43,8 @@ pub enum LogFormat {
 pub struct JanusGraphSettings {
     pub url: String,
     pub pool_size: u32,
+    /// Isolates this service's data from others on the same server (tests use one each).
+    pub namespace: String,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -6,6 +6,7 @@
 //! same transaction, so the log never misses or invents a change.
 
 pub mod embedded;
+pub mod janusgraph;
 pub mod page;
 
 use async_trait::async_trait;

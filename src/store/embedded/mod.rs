@@ -147,7 +147,7 @@ fn from_micros(us: i64) -> DateTime<Utc> {
 }
 
 /// Text a substring search looks through: name, situation and actions, normalised.
-fn search_text(content: &PatternContent) -> String {
+pub(crate) fn search_text(content: &PatternContent) -> String {
     let mut parts: Vec<&str> = vec![content.name.as_str()];
     for condition in content.situation.iter().chain(&content.end_conditions) {
         parts.extend(

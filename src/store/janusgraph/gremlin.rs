@@ -1,0 +1,262 @@
+//! One Gremlin Server connection pool and the calling convention every JanusGraph store
+//! uses: a constant script (cached compiled on the server) with exactly one binding `p`,
+//! a JSON text holding all values, answered by one JSON text.
+//!
+//! Why JSON text and not a nested GValue binding: gremlin-client 0.8 panics on a
+//! `GValue::Null` binding and fails a whole response on a null or an unsupported type in
+//! a result; strings cross the client untouched, and Groovy's own JSON reader/writer does
+//! the rest on the server. Values never become script text.
+
+use std::time::Duration;
+
+use futures::StreamExt;
+use gremlin_client::aio::GremlinClient;
+use gremlin_client::{ConnectionOptions, GValue, GremlinError};
+use serde::de::DeserializeOwned;
+
+use crate::store::{StoreError, StoreResult};
+
+/// Round trips that take longer than this count as an outage.
+const CALL_TIMEOUT: Duration = Duration::from_secs(15);
+/// Schema steps may build indexes; the server's own limit is 30 s.
+pub const MIGRATION_TIMEOUT: Duration = Duration::from_secs(45);
+/// Writes that lose a lock race (BerkeleyJE SERIALIZABLE) are re-run this many times.
+const ATTEMPTS: u32 = 8;
+
+#[derive(Clone)]
+pub struct Gremlin {
+    client: GremlinClient,
+    url: String,
+}
+
+/// Why a call failed, before it becomes a [`StoreError`].
+#[derive(Debug)]
+enum Failure {
+    /// Another transaction held what this one needed; the server rolled it back.
+    Contention(String),
+    Store(StoreError),
+}
+
+/// Host, port and TLS from `ws://host:port/gremlin`: the client builds the URL itself
+/// and always uses the path `/gremlin`, so a different path is refused here.
+/// (Hand-written: four fields, not worth a URL crate.)
+fn parse_url(url: &str) -> StoreResult<(String, u16, bool)> {
+    let bad = |why: &str| StoreError::Internal(format!("janusgraph.url {url:?}: {why}"));
+    let (ssl, rest) = if let Some(rest) = url.strip_prefix("ws://") {
+        (false, rest)
+    } else if let Some(rest) = url.strip_prefix("wss://") {
+        (true, rest)
+    } else {
+        return Err(bad("must start with ws:// or wss://"));
+    };
+    let (authority, path) = rest.split_once('/').unwrap_or((rest, "gremlin"));
+    if path != "gremlin" {
+        return Err(bad(
+            "the path must be /gremlin (gremlin-client does not allow another)",
+        ));
+    }
+    let (host, port) = match authority.rsplit_once(':') {
+        Some((host, port)) => (
+            host,
+            port.parse::<u16>()
+                .map_err(|_| bad("the port is not a number"))?,
+        ),
+        None => (authority, 8182),
+    };
+    if host.is_empty() {
+        return Err(bad("no host"));
+    }
+    Ok((host.trim_matches(['[', ']']).to_owned(), port, ssl))
+}
+
+impl Gremlin {
+    /// Builds the pool; connections are opened on first use and re-opened after an outage.
+    pub async fn connect(url: &str, pool_size: u32) -> StoreResult<Self> {
+        let (host, port, ssl) = parse_url(url)?;
+        let options = ConnectionOptions::builder()
+            .host(host)
+            .port(port)
+            .ssl(ssl)
+            .pool_size(pool_size)
+            .pool_connection_timeout(Some(Duration::from_secs(5)))
+            .build();
+        let client = GremlinClient::connect(options)
+            .await
+            .map_err(|e| StoreError::Unavailable(format!("JanusGraph at {url}: {e}")))?;
+        Ok(Self {
+            client,
+            url: url.to_owned(),
+        })
+    }
+
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    /// Runs `script` with `params` as binding `p` and parses its JSON answer; re-runs it
+    /// when it lost a lock race (the server rolled the whole transaction back, so a re-run
+    /// cannot double anything).
+    pub async fn call<T: DeserializeOwned>(
+        &self,
+        script: &str,
+        params: &serde_json::Value,
+    ) -> StoreResult<T> {
+        let binding = params.to_string();
+        let mut last = String::new();
+        for attempt in 0..ATTEMPTS {
+            match self.eval(script, Some(&binding), CALL_TIMEOUT).await {
+                Ok(text) => return parse_answer(&text),
+                Err(Failure::Store(e)) => return Err(e),
+                Err(Failure::Contention(message)) => {
+                    last = message;
+                    let jitter = rand::random_range(0..20u64);
+                    let backoff = 10u64 << attempt.min(6);
+                    tokio::time::sleep(Duration::from_millis(backoff + jitter)).await;
+                }
+            }
+        }
+        Err(StoreError::Unavailable(format!(
+            "write contention did not clear after {ATTEMPTS} attempts: {last}"
+        )))
+    }
+
+    /// Runs a script without bindings (schema steps), answering its text result.
+    pub async fn run_plain(&self, script: &str, timeout: Duration) -> StoreResult<String> {
+        self.eval(script, None, timeout).await.map_err(|f| match f {
+            Failure::Store(e) => e,
+            Failure::Contention(m) => StoreError::Unavailable(m),
+        })
+    }
+
+    async fn eval(
+        &self,
+        script: &str,
+        binding: Option<&String>,
+        timeout: Duration,
+    ) -> Result<String, Failure> {
+        let run = async {
+            let bindings: Vec<(&str, &dyn gremlin_client::ToGValue)> = match binding {
+                Some(b) => vec![("p", b)],
+                None => Vec::new(),
+            };
+            let mut results = self.client.execute(script, &bindings).await?;
+            let mut text = None;
+            while let Some(value) = results.next().await {
+                if text.is_none() {
+                    text = Some(value?);
+                }
+            }
+            Ok::<_, GremlinError>(text)
+        };
+        match tokio::time::timeout(timeout, run).await {
+            Err(_) => Err(Failure::Store(StoreError::Unavailable(format!(
+                "JanusGraph did not answer within {timeout:?}"
+            )))),
+            Ok(Err(e)) => Err(classify(e)),
+            Ok(Ok(None)) => Ok(String::new()),
+            Ok(Ok(Some(GValue::String(s)))) => Ok(s),
+            Ok(Ok(Some(other))) => Ok(format!("{other:?}")),
+        }
+    }
+}
+
+fn parse_answer<T: DeserializeOwned>(text: &str) -> StoreResult<T> {
+    serde_json::from_str(text).map_err(|e| {
+        StoreError::Internal(format!(
+            "unexpected answer from JanusGraph ({e}): {text:.200}"
+        ))
+    })
+}
+
+/// Script errors all arrive as code 597 (598 is the server's own time-out): tell them
+/// apart by message.
+fn classify(e: GremlinError) -> Failure {
+    match e {
+        GremlinError::Request((code, message)) => {
+            let contention = [
+                "Lock expired",
+                "Deadlock",
+                "LockConflict",
+                "LockTimeout",
+                "Lock timeout",
+                "TemporaryLockingException",
+                "PermanentLockingException",
+                "Could not commit transaction due to exception during persistence",
+            ];
+            if message.contains("violates a uniqueness constraint") {
+                Failure::Store(StoreError::Conflict(
+                    "a value that must be unique is already stored".into(),
+                ))
+            } else if contention.iter().any(|c| message.contains(c)) {
+                Failure::Contention(message)
+            } else if code == 598 {
+                Failure::Store(StoreError::Unavailable(format!(
+                    "JanusGraph timed out: {message}"
+                )))
+            } else {
+                Failure::Store(StoreError::Internal(format!(
+                    "JanusGraph refused a script (code {code}): {message}"
+                )))
+            }
+        }
+        GremlinError::Serde(e) => Failure::Store(StoreError::Internal(format!(
+            "unreadable answer from JanusGraph: {e}"
+        ))),
+        // Connection refused, closed socket, pool time-out: the server is away.
+        other => Failure::Store(StoreError::Unavailable(format!(
+            "JanusGraph unreachable: {other}"
+        ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn urls_give_host_port_and_tls() {
+        assert_eq!(
+            parse_url("ws://127.0.0.1:8182/gremlin").unwrap(),
+            ("127.0.0.1".into(), 8182, false)
+        );
+        assert_eq!(
+            parse_url("wss://jg.example:443/gremlin").unwrap(),
+            ("jg.example".into(), 443, true)
+        );
+        assert_eq!(
+            parse_url("ws://janusgraph").unwrap(),
+            ("janusgraph".into(), 8182, false)
+        );
+        for bad in [
+            "http://x:1/gremlin",
+            "ws://x:1/other",
+            "ws://:1/gremlin",
+            "ws://x:y/gremlin",
+        ] {
+            assert!(parse_url(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn errors_are_classified_by_message() {
+        let req = |m: &str| GremlinError::Request((597, m.to_owned()));
+        assert!(matches!(
+            classify(req(
+                "Adding this property for key [~T$SchemaName] and value [x] violates a uniqueness constraint [cpByNum]"
+            )),
+            Failure::Store(StoreError::Conflict(_))
+        ));
+        assert!(matches!(
+            classify(req("Deadlock was detected")),
+            Failure::Contention(_)
+        ));
+        assert!(matches!(
+            classify(req("No such property: foo")),
+            Failure::Store(StoreError::Internal(_))
+        ));
+        assert!(matches!(
+            classify(GremlinError::Generic("Async pool timeout".into())),
+            Failure::Store(StoreError::Unavailable(_))
+        ));
+    }
+}

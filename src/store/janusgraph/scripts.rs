@@ -1,0 +1,30 @@
+//! The constant script texts: the shared prelude followed by one operation. Constant
+//! text means the server compiles each once and serves it from its cache afterwards.
+
+macro_rules! with_prelude {
+    ($file:literal) => {
+        concat!(
+            include_str!("scripts/prelude.groovy"),
+            "\n",
+            include_str!(concat!("scripts/", $file))
+        )
+    };
+}
+
+pub const CP_CREATE: &str = with_prelude!("cp_create.groovy");
+pub const CP_GET: &str = with_prelude!("cp_get.groovy");
+pub const CP_LIST: &str = with_prelude!("cp_list.groovy");
+pub const CP_UPDATE: &str = with_prelude!("cp_update.groovy");
+pub const CP_STATUS: &str = with_prelude!("cp_status.groovy");
+pub const CP_DELETE: &str = with_prelude!("cp_delete.groovy");
+pub const CP_CHANGES: &str = with_prelude!("cp_changes.groovy");
+pub const AUDIT_APPEND: &str = with_prelude!("audit_append.groovy");
+pub const AUDIT_LIST: &str = with_prelude!("audit_list.groovy");
+pub const KEY_CREATE: &str = with_prelude!("key_create.groovy");
+pub const KEY_READ: &str = with_prelude!("key_read.groovy");
+pub const KEY_REVOKE: &str = with_prelude!("key_revoke.groovy");
+pub const MIGRATION_RECORD: &str = with_prelude!("migration_record.groovy");
+/// Runs before any schema exists, so without the prelude's helpers and without bindings.
+pub const MIGRATIONS_APPLIED: &str = include_str!("scripts/migrations_applied.groovy");
+/// The cheapest round trip that proves the graph is open.
+pub const PING: &str = "graph.isOpen()";

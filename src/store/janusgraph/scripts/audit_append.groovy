@@ -1,0 +1,2 @@
+audit(d.entry)
+answer([ok: true])

@@ -1,0 +1,2 @@
+v = findCp(d.id)
+answer(v == null ? null : cpOut(v))

@@ -1,0 +1,9 @@
+KEY_KEYS = ['key_id', 'name', 'role', 'prefix', 'created_us', 'revoked_us'] as String[]
+v = g.V().has('api_key', 'key_id', d.id).has('ns', ns).hasNot('revoked_us').tryNext().orElse(null)
+if (v == null) { return answer([error: 'not_found']) }
+v.property('revoked_us', d.revoked_us as long)
+d.audit.detail = answer([name: v.value('name')])
+audit(d.audit)
+m = [:]
+v.properties(KEY_KEYS).each { m[it.key()] = it.value() }
+answer(m)
