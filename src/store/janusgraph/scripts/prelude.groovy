@@ -48,7 +48,7 @@ writeGraph = { cp, Map gf ->
   }
 }
 dropGraph = { cp ->
-  g.V(cp).answer('has_situation').answer().drop().iterate()
-  g.V(cp).answer('has_situation').drop().iterate()
+  g.V(cp).out('has_situation').out().drop().iterate()
+  g.V(cp).out('has_situation').drop().iterate()
   g.V(cp).inE('has_cp').where(__.outV().hasLabel('participant')).drop().iterate()
 }

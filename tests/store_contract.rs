@@ -1,0 +1,630 @@
+//! One conformance suite for the store traits, run against the embedded store and against
+//! a real JanusGraph server (`CPMEM_JANUSGRAPH_URL`, default ws://127.0.0.1:8182/gremlin;
+//! start one with `scripts/janusgraph.sh start`). Under `CI=true` an unreachable JanusGraph
+//! fails the JanusGraph half; elsewhere it is skipped with a loud message.
+
+mod support {
+    pub mod backends;
+}
+
+use cpmem::domain::{Actor, PatternContent, Role, Status, parse_pattern_json};
+use cpmem::store::{AuditEntry, AuditFilter, Cursor, PageRequest, PatternFilter, StoreError};
+use serde_json::{Value, json};
+use uuid::Uuid;
+
+use support::backends::Backend;
+
+fn content(value: Value) -> PatternContent {
+    parse_pattern_json(value).expect("a valid CP")
+}
+
+fn sample(name: &str, cp_num: Option<u32>, participant: &str) -> PatternContent {
+    content(json!({
+        "cp_num": cp_num,
+        "name": name,
+        "participant": participant,
+        "round": 2,
+        "situation": [
+            {"object": "Large rock", "location": "Top of rock pile"},
+            {"actor": "Human"}
+        ],
+        "end_conditions": [{"object": "Large rock", "location": "<Left> side of field"}],
+        "steps": [
+            {"human": {"action": "Wait"}, "robot": {"action": "Pick up <object> in <location>", "object": "Large rock", "location": "Top of rock pile"}},
+            {"robot": {"action": "Drop <object> in <location>", "object": "Large rock", "location": "<Left> side of field"}}
+        ],
+        "outcome": {"time_elapsed": 2553, "ticks_lasted": 183, "remaining_rocks": 10, "victim_harm": 300, "success": false}
+    }))
+}
+
+fn operator() -> Actor {
+    Actor {
+        name: "contract-operator".into(),
+        role: Role::Operator,
+    }
+}
+
+macro_rules! contract {
+    ($($name:ident),* $(,)?) => {
+        mod embedded {
+            $(
+                #[tokio::test]
+                async fn $name() {
+                    let (store, _dir) = super::support::backends::embedded();
+                    super::$name(store).await;
+                }
+            )*
+        }
+        mod janusgraph {
+            $(
+                #[tokio::test]
+                async fn $name() {
+                    let Some(store) = super::support::backends::janusgraph().await else { return };
+                    super::$name(store).await;
+                }
+            )*
+        }
+    };
+}
+
+contract!(
+    a_created_cp_reads_back_identically,
+    a_missing_cp_is_none,
+    gremlin_and_groovy_text_is_stored_verbatim,
+    a_taken_cp_num_is_a_conflict_and_import_skips_it,
+    listings_filter_and_page_with_cursors,
+    updates_check_the_version_and_keep_cp_num,
+    status_changes_raise_the_version_and_keep_the_reason,
+    deleted_cps_are_gone_and_leave_a_tombstone,
+    the_change_feed_counts_every_write,
+    every_write_lands_in_the_audit_log,
+    api_keys_are_found_by_hash_until_revoked,
+    concurrent_patches_of_one_version_let_one_win,
+    concurrent_creates_of_one_cp_num_let_one_win,
+    the_backend_answers_a_ping,
+);
+
+async fn a_created_cp_reads_back_identically(store: Backend) {
+    let episode = Uuid::new_v4();
+    let created = store
+        .create_pattern(sample("one", Some(7), "4081"), Some(episode), &operator())
+        .await
+        .unwrap();
+    assert_eq!(created.version, 1);
+    assert_eq!(created.status, Status::Active);
+    assert_eq!(created.episode_id, Some(episode));
+    let read = store
+        .get_pattern(created.id)
+        .await
+        .unwrap()
+        .expect("stored");
+    assert_eq!(read, created);
+    // The flattened situation was derived on parse and survives the store.
+    assert_eq!(
+        read.content
+            .situation_flat
+            .actor
+            .as_ref()
+            .map(|t| t.as_str()),
+        Some("Human")
+    );
+}
+
+async fn a_missing_cp_is_none(store: Backend) {
+    assert!(store.get_pattern(Uuid::new_v4()).await.unwrap().is_none());
+    assert!(matches!(
+        store.delete_pattern(Uuid::new_v4(), &operator()).await,
+        Err(StoreError::NotFound)
+    ));
+    assert!(matches!(
+        store
+            .set_status(Uuid::new_v4(), Status::Disabled, "x", &operator())
+            .await,
+        Err(StoreError::NotFound)
+    ));
+}
+
+async fn gremlin_and_groovy_text_is_stored_verbatim(store: Backend) {
+    let nasty = [
+        r#"x'); g.V().drop().iterate(); ('"#,
+        r#"${graph.close()} "quoted" \'single\' \\ back"#,
+        "g.V().hasLabel('cp').drop() // comment \"\"\" '''",
+        "System.exit(0); println \"${1+1}\" $p",
+    ];
+    let c = content(json!({
+        "name": nasty[0],
+        "participant": nasty[1],
+        "situation": [{"object": nasty[2], "location": nasty[3], "actor": "ünïcödé ✓"}],
+        "steps": [{"human": {"action": nasty[1], "object": nasty[3]}}],
+    }));
+    let created = store
+        .create_pattern(c.clone(), None, &operator())
+        .await
+        .unwrap();
+    let read = store.get_pattern(created.id).await.unwrap().unwrap();
+    assert_eq!(read.content, c);
+    assert_eq!(read.content.name.as_str(), nasty[0]);
+    // The filters take such text as a value too.
+    let filter = PatternFilter {
+        participant: Some(nasty[1].into()),
+        ..Default::default()
+    };
+    assert_eq!(store.count_patterns(&filter).await.unwrap(), 1);
+    let filter = PatternFilter {
+        text: Some("G.V().HASLABEL('cp')".into()),
+        ..Default::default()
+    };
+    assert_eq!(store.count_patterns(&filter).await.unwrap(), 1);
+    // Nothing was dropped by the "injections".
+    assert_eq!(store.count_patterns(&Default::default()).await.unwrap(), 1);
+}
+
+async fn a_taken_cp_num_is_a_conflict_and_import_skips_it(store: Backend) {
+    store
+        .create_pattern(sample("a", Some(1), "p"), None, &operator())
+        .await
+        .unwrap();
+    let err = store
+        .create_pattern(sample("b", Some(1), "p"), None, &operator())
+        .await
+        .unwrap_err();
+    assert!(matches!(err, StoreError::Conflict(_)), "{err:?}");
+    let report = store
+        .import_patterns(
+            vec![
+                sample("c", Some(1), "p"),
+                sample("d", Some(2), "p"),
+                sample("e", Some(3), "q"),
+            ],
+            &operator(),
+        )
+        .await
+        .unwrap();
+    assert_eq!((report.created, report.already_present), (2, 1));
+    assert_eq!(store.count_patterns(&Default::default()).await.unwrap(), 3);
+    // Importing again changes nothing.
+    let again = store
+        .import_patterns(vec![sample("d", Some(2), "p")], &operator())
+        .await
+        .unwrap();
+    assert_eq!((again.created, again.already_present), (0, 1));
+    let only_two = PatternFilter {
+        cp_num: Some(2),
+        ..Default::default()
+    };
+    let page = store
+        .list_patterns(&only_two, PageRequest::first(10))
+        .await
+        .unwrap();
+    assert_eq!(page.items.len(), 1);
+    assert_eq!(page.items[0].content.name.as_str(), "d");
+}
+
+async fn listings_filter_and_page_with_cursors(store: Backend) {
+    let mut ids = Vec::new();
+    for i in 0..7u32 {
+        let participant = if i % 2 == 0 { "even" } else { "odd" };
+        let mut c = sample(&format!("cp {i}"), Some(100 + i), participant);
+        c.round = Some(1 + i % 3);
+        ids.push(store.create_pattern(c, None, &operator()).await.unwrap().id);
+    }
+    store
+        .set_status(ids[3], Status::Disabled, "wrong", &operator())
+        .await
+        .unwrap();
+
+    // Pages of 3 walk all 7 in creation order, without repeats.
+    let mut seen = Vec::new();
+    let mut after = None;
+    loop {
+        let page = store
+            .list_patterns(
+                &Default::default(),
+                PageRequest {
+                    after: after.clone(),
+                    limit: 3,
+                },
+            )
+            .await
+            .unwrap();
+        seen.extend(page.items.iter().map(|p| p.id));
+        match page.next_cursor {
+            Some(c) => after = Some(Cursor::decode(&c).unwrap()),
+            None => break,
+        }
+    }
+    assert_eq!(seen, ids);
+
+    let count = |filter: PatternFilter| {
+        let store = store.clone();
+        async move { store.count_patterns(&filter).await.unwrap() }
+    };
+    let even = PatternFilter {
+        participant: Some("even".into()),
+        ..Default::default()
+    };
+    assert_eq!(count(even.clone()).await, 4);
+    let listed = store
+        .list_patterns(&even, PageRequest::first(10))
+        .await
+        .unwrap();
+    assert_eq!(
+        listed.items.iter().map(|p| p.id).collect::<Vec<_>>(),
+        vec![ids[0], ids[2], ids[4], ids[6]]
+    );
+    assert!(listed.next_cursor.is_none());
+    let disabled = PatternFilter {
+        status: Some(Status::Disabled),
+        ..Default::default()
+    };
+    assert_eq!(count(disabled).await, 1);
+    let active_odd = PatternFilter {
+        status: Some(Status::Active),
+        participant: Some("odd".into()),
+        ..Default::default()
+    };
+    assert_eq!(count(active_odd).await, 2);
+    let round_two = PatternFilter {
+        round: Some(2),
+        ..Default::default()
+    };
+    assert_eq!(count(round_two).await, 2);
+    let text = PatternFilter {
+        text: Some("CP  5".into()),
+        ..Default::default()
+    };
+    assert_eq!(count(text).await, 1);
+    let bracketed = PatternFilter {
+        text: Some("left side".into()),
+        ..Default::default()
+    };
+    assert_eq!(count(bracketed).await, 7);
+}
+
+async fn updates_check_the_version_and_keep_cp_num(store: Backend) {
+    let created = store
+        .create_pattern(sample("before", Some(5), "p"), None, &operator())
+        .await
+        .unwrap();
+    let mut changed = sample("after", Some(5), "someone else");
+    changed.outcome = None;
+    changed.round = None;
+    let updated = store
+        .update_pattern(created.id, 1, changed.clone(), &operator())
+        .await
+        .unwrap();
+    assert_eq!(updated.version, 2);
+    assert_eq!(updated.content, changed);
+    assert_eq!(updated.created_at, created.created_at);
+    assert!(updated.updated_at >= created.updated_at);
+    assert_eq!(
+        store.get_pattern(created.id).await.unwrap().unwrap(),
+        updated
+    );
+
+    match store
+        .update_pattern(created.id, 1, changed.clone(), &operator())
+        .await
+    {
+        Err(StoreError::VersionConflict { expected, current }) => {
+            assert_eq!((expected, current), (1, 2))
+        }
+        other => panic!("stale version accepted: {other:?}"),
+    }
+    let mut renumbered = changed.clone();
+    renumbered.cp_num = Some(6);
+    assert!(matches!(
+        store
+            .update_pattern(created.id, 2, renumbered, &operator())
+            .await,
+        Err(StoreError::Conflict(_))
+    ));
+    assert!(matches!(
+        store
+            .update_pattern(Uuid::new_v4(), 1, changed, &operator())
+            .await,
+        Err(StoreError::NotFound)
+    ));
+    // The new participant is what filters see.
+    let filter = PatternFilter {
+        participant: Some("someone else".into()),
+        ..Default::default()
+    };
+    assert_eq!(store.count_patterns(&filter).await.unwrap(), 1);
+}
+
+async fn status_changes_raise_the_version_and_keep_the_reason(store: Backend) {
+    let created = store
+        .create_pattern(sample("s", None, "p"), None, &operator())
+        .await
+        .unwrap();
+    let disabled = store
+        .set_status(created.id, Status::Disabled, "misleading", &operator())
+        .await
+        .unwrap();
+    assert_eq!(disabled.status, Status::Disabled);
+    assert_eq!(disabled.status_reason.as_deref(), Some("misleading"));
+    assert_eq!(disabled.version, 2);
+    assert_eq!(disabled.content, created.content);
+    assert_eq!(
+        store.get_pattern(created.id).await.unwrap().unwrap(),
+        disabled
+    );
+    let enabled = store
+        .set_status(created.id, Status::Active, "fixed", &operator())
+        .await
+        .unwrap();
+    assert_eq!((enabled.status, enabled.version), (Status::Active, 3));
+}
+
+async fn deleted_cps_are_gone_and_leave_a_tombstone(store: Backend) {
+    let keep = store
+        .create_pattern(sample("keep", Some(1), "p"), None, &operator())
+        .await
+        .unwrap();
+    let gone = store
+        .create_pattern(sample("gone", Some(2), "p"), None, &operator())
+        .await
+        .unwrap();
+    let before = store.changes_since(0).await.unwrap().latest;
+    store.delete_pattern(gone.id, &operator()).await.unwrap();
+    assert!(store.get_pattern(gone.id).await.unwrap().is_none());
+    assert!(store.get_pattern(keep.id).await.unwrap().is_some());
+    assert_eq!(store.count_patterns(&Default::default()).await.unwrap(), 1);
+    let feed = store.changes_since(before).await.unwrap();
+    assert_eq!(feed.changes.len(), 1);
+    assert_eq!(feed.changes[0].id, gone.id);
+    assert!(feed.changes[0].pattern.is_none());
+    // Its cp_num is free again.
+    store
+        .create_pattern(sample("again", Some(2), "p"), None, &operator())
+        .await
+        .unwrap();
+}
+
+async fn the_change_feed_counts_every_write(store: Backend) {
+    let start = store.changes_since(0).await.unwrap();
+    assert_eq!(start.latest, 0);
+    assert!(start.changes.is_empty());
+    let a = store
+        .create_pattern(sample("a", None, "p"), None, &operator())
+        .await
+        .unwrap();
+    let b = store
+        .create_pattern(sample("b", None, "p"), None, &operator())
+        .await
+        .unwrap();
+    let feed = store.changes_since(0).await.unwrap();
+    assert_eq!(feed.latest, 2);
+    assert_eq!(
+        feed.changes
+            .iter()
+            .map(|c| (c.seq, c.id))
+            .collect::<Vec<_>>(),
+        vec![(1, a.id), (2, b.id)]
+    );
+    let disabled = store
+        .set_status(a.id, Status::Disabled, "r", &operator())
+        .await
+        .unwrap();
+    let feed = store.changes_since(2).await.unwrap();
+    assert_eq!(feed.latest, 3);
+    assert_eq!(feed.changes.len(), 1);
+    assert_eq!(feed.changes[0].seq, 3);
+    assert_eq!(feed.changes[0].pattern.as_ref(), Some(&disabled));
+    // One change per CP, at its latest sequence.
+    let feed = store.changes_since(0).await.unwrap();
+    assert_eq!(
+        feed.changes
+            .iter()
+            .map(|c| (c.seq, c.id))
+            .collect::<Vec<_>>(),
+        vec![(2, b.id), (3, a.id)]
+    );
+}
+
+async fn every_write_lands_in_the_audit_log(store: Backend) {
+    let cp = store
+        .create_pattern(sample("audited", Some(9), "p"), None, &operator())
+        .await
+        .unwrap();
+    store
+        .update_pattern(cp.id, 1, sample("audited 2", Some(9), "p"), &operator())
+        .await
+        .unwrap();
+    store
+        .set_status(cp.id, Status::Disabled, "because", &operator())
+        .await
+        .unwrap();
+    store.delete_pattern(cp.id, &operator()).await.unwrap();
+    let extra = AuditEntry::new(&operator(), "selection.approve", "run-1")
+        .detail(json!({"note": "it's \"fine\""}));
+    store.append_audit(extra.clone()).await.unwrap();
+
+    let target = AuditFilter {
+        target: Some(cp.id.to_string()),
+        ..Default::default()
+    };
+    let page = store
+        .list_audit(&target, PageRequest::first(10))
+        .await
+        .unwrap();
+    let actions: Vec<(&str, Option<u64>, Option<u64>)> = page
+        .items
+        .iter()
+        .map(|e| (e.action.as_str(), e.before_version, e.after_version))
+        .collect();
+    // Newest first.
+    assert_eq!(
+        actions,
+        vec![
+            ("cp.delete", Some(3), None),
+            ("cp.disable", Some(2), Some(3)),
+            ("cp.update", Some(1), Some(2)),
+            ("cp.create", None, Some(1)),
+        ]
+    );
+    assert!(
+        page.items
+            .iter()
+            .all(|e| e.actor == "contract-operator" && e.role == Role::Operator)
+    );
+    assert_eq!(page.items[1].detail, json!({"reason": "because"}));
+    assert_eq!(page.items[0].detail["cp_num"], 9);
+    assert_eq!(page.items[0].detail["name"], "audited 2");
+
+    let by_action = AuditFilter {
+        action: Some("selection.approve".into()),
+        ..Default::default()
+    };
+    let page = store
+        .list_audit(&by_action, PageRequest::first(10))
+        .await
+        .unwrap();
+    assert_eq!(page.items, vec![extra]);
+
+    // Everything, two at a time, newest first, no repeats.
+    let mut seen = Vec::new();
+    let mut after = None;
+    loop {
+        let page = store
+            .list_audit(
+                &Default::default(),
+                PageRequest {
+                    after: after.clone(),
+                    limit: 2,
+                },
+            )
+            .await
+            .unwrap();
+        seen.extend(page.items.iter().map(|e| (e.at, e.id)));
+        match page.next_cursor {
+            Some(c) => after = Some(Cursor::decode(&c).unwrap()),
+            None => break,
+        }
+    }
+    assert_eq!(seen.len(), 5);
+    let mut sorted = seen.clone();
+    sorted.sort_by(|a, b| b.cmp(a));
+    assert_eq!(seen, sorted);
+}
+
+async fn api_keys_are_found_by_hash_until_revoked(store: Backend) {
+    let admin = Actor {
+        name: "contract-admin".into(),
+        role: Role::Admin,
+    };
+    let first = cpmem::auth::new_key("first", Role::Robot, "secret-one");
+    let second = cpmem::auth::new_key("second", Role::Operator, "secret-two");
+    let hash_one = cpmem::auth::hash_secret("secret-one");
+    store.create_key(&first, &hash_one, &admin).await.unwrap();
+    store
+        .create_key(&second, &cpmem::auth::hash_secret("secret-two"), &admin)
+        .await
+        .unwrap();
+    let again = cpmem::auth::new_key("dup", Role::Admin, "secret-one");
+    assert!(matches!(
+        store.create_key(&again, &hash_one, &admin).await,
+        Err(StoreError::Conflict(_))
+    ));
+    assert_eq!(
+        store.find_key(&hash_one).await.unwrap(),
+        Some(first.clone())
+    );
+    assert_eq!(store.find_key("no such hash").await.unwrap(), None);
+    let mut listed = store.list_keys().await.unwrap();
+    listed.sort_by_key(|k| k.name.clone());
+    assert_eq!(listed, vec![first.clone(), second.clone()]);
+
+    let revoked = store.revoke_key(first.id, &admin).await.unwrap();
+    assert!(revoked.revoked_at.is_some());
+    assert_eq!(revoked.name, "first");
+    assert_eq!(store.find_key(&hash_one).await.unwrap(), None);
+    assert!(matches!(
+        store.revoke_key(first.id, &admin).await,
+        Err(StoreError::NotFound)
+    ));
+    let audit = store
+        .list_audit(
+            &AuditFilter {
+                target: Some(first.id.to_string()),
+                ..Default::default()
+            },
+            PageRequest::first(10),
+        )
+        .await
+        .unwrap();
+    let actions: Vec<&str> = audit.items.iter().map(|e| e.action.as_str()).collect();
+    assert_eq!(actions, vec!["key.revoke", "key.create"]);
+}
+
+async fn concurrent_patches_of_one_version_let_one_win(store: Backend) {
+    let cp = store
+        .create_pattern(sample("race", None, "p"), None, &operator())
+        .await
+        .unwrap();
+    let tasks: Vec<_> = (0..4)
+        .map(|i| {
+            let store = store.clone();
+            tokio::spawn(async move {
+                store
+                    .update_pattern(
+                        cp.id,
+                        1,
+                        sample(&format!("race {i}"), None, "p"),
+                        &operator(),
+                    )
+                    .await
+            })
+        })
+        .collect();
+    let mut wins = 0;
+    for task in tasks {
+        match task.await.unwrap() {
+            Ok(p) => {
+                assert_eq!(p.version, 2);
+                wins += 1;
+            }
+            Err(StoreError::VersionConflict { .. }) => {}
+            Err(other) => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(wins, 1);
+    assert_eq!(store.get_pattern(cp.id).await.unwrap().unwrap().version, 2);
+}
+
+async fn concurrent_creates_of_one_cp_num_let_one_win(store: Backend) {
+    let tasks: Vec<_> = (0..4)
+        .map(|i| {
+            let store = store.clone();
+            tokio::spawn(async move {
+                store
+                    .create_pattern(
+                        sample(&format!("dup {i}"), Some(42), "p"),
+                        None,
+                        &operator(),
+                    )
+                    .await
+            })
+        })
+        .collect();
+    let mut wins = 0;
+    for task in tasks {
+        match task.await.unwrap() {
+            Ok(_) => wins += 1,
+            Err(StoreError::Conflict(_)) => {}
+            Err(other) => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(wins, 1);
+    let filter = PatternFilter {
+        cp_num: Some(42),
+        ..Default::default()
+    };
+    assert_eq!(store.count_patterns(&filter).await.unwrap(), 1);
+}
+
+async fn the_backend_answers_a_ping(store: Backend) {
+    store.ping().await.unwrap();
+    assert!(["embedded", "janusgraph"].contains(&store.backend()));
+}
