@@ -54,6 +54,9 @@ pub fn test_settings(data_dir: &std::path::Path) -> Settings {
             env.push((key, value));
         }
     }
+    // On JanusGraph each test app gets a namespace of its own: a fresh store, as on disk.
+    let namespace = format!("test-{}", uuid::Uuid::new_v4().simple());
+    env.push(("janusgraph.namespace", namespace));
     Settings::from_layers(None, &env, &[]).expect("test settings are valid")
 }
 
