@@ -4,7 +4,7 @@
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
-use super::{admin, cps, health};
+use super::{admin, cps, health, robot, study};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -18,11 +18,16 @@ use super::{admin, cps, health};
         health::health, health::ready, health::metrics,
         cps::create_cp, cps::list_cps, cps::get_cp, cps::patch_cp, cps::disable_cp, cps::enable_cp, cps::delete_cp,
         admin::list_audit, admin::create_key, admin::list_keys, admin::revoke_key, admin::import,
+        robot::open_episode, robot::episode_match, robot::stateless_match, robot::report_reward,
+        robot::add_episode_cp, robot::report_outcome, robot::put_preload, robot::get_preload,
+        study::study_rounds, study::import_outcomes,
     ),
-    modifiers(&BearerKeys),
+    modifiers(&BearerKeys, &AuthErrors),
     tags(
         (name = "cps", description = "Collaboration patterns"),
         (name = "admin", description = "Audit log, keys, import"),
+        (name = "robot", description = "Episodes, tick match, rewards, outcomes, preload pins"),
+        (name = "study", description = "Per-round comparison of study conditions"),
         (name = "health", description = "Liveness, readiness, metrics"),
     )
 )]
@@ -42,9 +47,56 @@ impl Modify for BearerKeys {
     }
 }
 
+/// Every route behind a key can answer 401 and 403; documented once here rather than on
+/// each handler, so no handler can forget them.
+struct AuthErrors;
+
+impl Modify for AuthErrors {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::{ContentBuilder, Ref, ResponseBuilder};
+        let error = |description: &str| {
+            ResponseBuilder::new()
+                .description(description)
+                .content(
+                    "application/json",
+                    ContentBuilder::new()
+                        .schema(Some(Ref::from_schema_name("ErrorBody")))
+                        .build(),
+                )
+                .build()
+        };
+        for item in openapi.paths.paths.values_mut() {
+            let operations = [
+                &mut item.get,
+                &mut item.put,
+                &mut item.post,
+                &mut item.delete,
+                &mut item.patch,
+            ];
+            for operation in operations.into_iter().flatten() {
+                if operation.security.is_none() {
+                    continue;
+                }
+                let responses = &mut operation.responses.responses;
+                responses
+                    .entry("401".into())
+                    .or_insert_with(|| error("No valid API key").into());
+                responses
+                    .entry("403".into())
+                    .or_insert_with(|| error("The key's role may not do this").into());
+            }
+        }
+    }
+}
+
+/// The OpenAPI document of every route.
+pub fn document() -> utoipa::openapi::OpenApi {
+    ApiDoc::openapi()
+}
+
 /// The document as YAML, as checked in at `openapi.yaml`.
 pub fn yaml() -> String {
-    ApiDoc::openapi()
+    document()
         .to_yaml()
         .expect("the OpenAPI document serializes")
 }

@@ -12,11 +12,18 @@ use super::scripts;
 use crate::store::{StoreError, StoreResult};
 
 /// The steps compiled into this binary, in order. Never edit one once released.
-pub const STEPS: &[(u32, &str, &str)] = &[(
-    1,
-    "0001_schema",
-    include_str!("../../../migrations/janusgraph/0001_schema.groovy"),
-)];
+pub const STEPS: &[(u32, &str, &str)] = &[
+    (
+        1,
+        "0001_schema",
+        include_str!("../../../migrations/janusgraph/0001_schema.groovy"),
+    ),
+    (
+        2,
+        "0002_episodes",
+        include_str!("../../../migrations/janusgraph/0002_episodes.groovy"),
+    ),
+];
 
 #[derive(Debug, Deserialize)]
 struct Recorded {

@@ -12,6 +12,7 @@
 //! isolated data sets (test runs, tenants). Other stores on JanusGraph (episodes, runs) add
 //! their scripts under `scripts/`, a migration step, and call [`Gremlin::call`].
 
+mod episodes;
 pub mod gremlin;
 pub mod migrate;
 mod scripts;
@@ -87,11 +88,11 @@ impl JanusGraphStore {
     }
 }
 
-fn micros(t: DateTime<Utc>) -> i64 {
+pub(crate) fn micros(t: DateTime<Utc>) -> i64 {
     t.timestamp_micros()
 }
 
-fn from_micros(us: i64) -> DateTime<Utc> {
+pub(crate) fn from_micros(us: i64) -> DateTime<Utc> {
     DateTime::from_timestamp_micros(us).unwrap_or_default()
 }
 
@@ -158,7 +159,7 @@ fn graph_form(c: &PatternContent) -> StoreResult<Value> {
     }))
 }
 
-fn audit_props(entry: &AuditEntry) -> Value {
+pub(crate) fn audit_props(entry: &AuditEntry) -> Value {
     json!({
         "audit_id": entry.id.to_string(),
         "at_us": micros(entry.at),
@@ -174,7 +175,7 @@ fn audit_props(entry: &AuditEntry) -> Value {
 
 /// What the scripts answer for a `cp` vertex.
 #[derive(Debug, Deserialize)]
-struct CpRow {
+pub(crate) struct CpRow {
     cp_id: String,
     status: String,
     status_reason: Option<String>,
@@ -187,7 +188,7 @@ struct CpRow {
 }
 
 impl CpRow {
-    fn into_pattern(self) -> StoreResult<Pattern> {
+    pub(crate) fn into_pattern(self) -> StoreResult<Pattern> {
         let id = self.cp_id;
         let corrupt = |what: &str| StoreError::Internal(format!("stored CP {id}: bad {what}"));
         Ok(Pattern {

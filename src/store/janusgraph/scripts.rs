@@ -23,6 +23,15 @@ pub const AUDIT_LIST: &str = with_prelude!("audit_list.groovy");
 pub const KEY_CREATE: &str = with_prelude!("key_create.groovy");
 pub const KEY_READ: &str = with_prelude!("key_read.groovy");
 pub const KEY_REVOKE: &str = with_prelude!("key_revoke.groovy");
+pub const EPISODE_CREATE: &str = with_prelude!("episode_create.groovy");
+pub const EPISODE_READ: &str = with_prelude!("episode_read.groovy");
+pub const EPISODE_CPS: &str = with_prelude!("episode_cps.groovy");
+pub const EPISODE_OUTCOME: &str = with_prelude!("episode_outcome.groovy");
+pub const PRELOAD_PINS: &str = with_prelude!("preload_pins.groovy");
+pub const SELECTION_ACTIVE: &str = with_prelude!("selection_active.groovy");
+pub const REWARD_ADD: &str = with_prelude!("reward_add.groovy");
+pub const REWARD_TABLE: &str = with_prelude!("reward_table.groovy");
+pub const ROUNDS_IMPORT: &str = with_prelude!("rounds_import.groovy");
 pub const MIGRATION_RECORD: &str = with_prelude!("migration_record.groovy");
 /// Runs before any schema exists, so without the prelude's helpers and without bindings.
 pub const MIGRATIONS_APPLIED: &str = include_str!("scripts/migrations_applied.groovy");
