@@ -32,6 +32,11 @@ fn settings(dir: &std::path::Path) -> Settings {
             env.push((key, value));
         }
     }
+    // On JanusGraph a fresh namespace is the fresh store each round needs.
+    env.push((
+        "janusgraph.namespace",
+        format!("bench-{}", uuid::Uuid::new_v4().simple()),
+    ));
     Settings::from_layers(None, &env, &[]).expect("valid settings")
 }
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite, as the README's test command and .ci/run run it. It fetches what
-# the tests need itself (the encoder's weights), so a fresh clone needs nothing else.
+# the tests need itself (the encoder's weights, a JanusGraph server from Maven Central), so
+# a fresh clone needs nothing else.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -9,6 +10,18 @@ step() { printf '\n== %s\n' "$*"; }
 step "model weights (cpmem model fetch: a no-op when present)"
 cargo run --quiet -- model fetch
 
-step "cargo test (embedded store)"
+step "JanusGraph server (scripts/janusgraph.sh start; stopped again on exit)"
+export CPMEM_JANUSGRAPH_URL="${CPMEM_JANUSGRAPH_URL:-ws://127.0.0.1:8182/gremlin}"
+scripts/janusgraph.sh start
+trap 'scripts/janusgraph.sh stop' EXIT
+
+step "cargo test (embedded store; the conformance suite also on JanusGraph)"
 cargo test --all-targets --no-fail-fast
 cargo test --doc
+
+step "cargo test: the HTTP suite with CPMEM_STORE=janusgraph"
+CPMEM_STORE=janusgraph cargo test --test api --no-fail-fast
+
+step "JanusGraph outage: stop and restart the server under a running service (alone)"
+CPMEM_JANUSGRAPH_OUTAGE_TEST=1 cargo test --test api -- --exact \
+  janusgraph::a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself

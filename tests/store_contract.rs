@@ -7,7 +7,9 @@ mod support {
     pub mod backends;
 }
 
+use cpmem::domain::Outcome;
 use cpmem::domain::{Actor, PatternContent, Role, Status, parse_pattern_json};
+use cpmem::store::episodes::{EpisodeOutcome, ImportedRound, NewEpisode, PreloadSource};
 use cpmem::store::{AuditEntry, AuditFilter, Cursor, PageRequest, PatternFilter, StoreError};
 use serde_json::{Value, json};
 use uuid::Uuid;
@@ -82,6 +84,8 @@ contract!(
     concurrent_patches_of_one_version_let_one_win,
     concurrent_creates_of_one_cp_num_let_one_win,
     the_backend_answers_a_ping,
+    an_episode_outcome_fills_its_cps_once,
+    pins_rewards_and_imported_rounds_persist,
 );
 
 async fn a_created_cp_reads_back_identically(store: Backend) {
@@ -627,4 +631,182 @@ async fn concurrent_creates_of_one_cp_num_let_one_win(store: Backend) {
 async fn the_backend_answers_a_ping(store: Backend) {
     store.ping().await.unwrap();
     assert!(["embedded", "janusgraph"].contains(&store.backend()));
+}
+
+async fn an_episode_outcome_fills_its_cps_once(store: Backend) {
+    let robot = Actor {
+        name: "contract-robot".into(),
+        role: Role::Robot,
+    };
+    let preload = vec![Uuid::new_v4()];
+    let episode = store
+        .create_episode(
+            NewEpisode {
+                participant: "4081".into(),
+                round: 2,
+                condition: Some("memory".into()),
+                preload: preload.clone(),
+                preload_source: PreloadSource::Pin,
+                selection_id: None,
+            },
+            &robot,
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        store.get_episode(episode.id).await.unwrap(),
+        Some(episode.clone())
+    );
+    assert_eq!(episode.preload, preload);
+    assert!(store.get_episode(Uuid::new_v4()).await.unwrap().is_none());
+
+    let mut with_ticks = sample("in episode", None, "4081");
+    with_ticks.outcome = Some(Outcome {
+        time_elapsed: 1,
+        ticks_lasted: 77,
+        remaining_rocks: 1,
+        victim_harm: 1,
+        success: false,
+    });
+    let mut without = sample("in episode too", None, "4081");
+    without.outcome = None;
+    let a = store
+        .create_pattern(with_ticks, Some(episode.id), &robot)
+        .await
+        .unwrap();
+    let b = store
+        .create_pattern(without, Some(episode.id), &robot)
+        .await
+        .unwrap();
+    let other = store
+        .create_pattern(sample("elsewhere", None, "4081"), None, &robot)
+        .await
+        .unwrap();
+    let outcome = Outcome {
+        time_elapsed: 2100,
+        ticks_lasted: 300,
+        remaining_rocks: 0,
+        victim_harm: 0,
+        success: true,
+    };
+    let done = store
+        .record_outcome(episode.id, outcome, &robot)
+        .await
+        .unwrap();
+    assert_eq!(
+        done.outcome,
+        Some(EpisodeOutcome {
+            time_elapsed: Some(2100),
+            remaining_rocks: Some(0),
+            victim_harm: Some(0),
+            success: Some(true),
+        })
+    );
+    assert!(done.outcome_at.is_some());
+    let a = store.get_pattern(a.id).await.unwrap().unwrap();
+    let b = store.get_pattern(b.id).await.unwrap().unwrap();
+    assert_eq!((a.version, b.version), (2, 2));
+    // A CP keeps its own ticks_lasted; one without an outcome takes the round's.
+    assert_eq!(a.content.outcome.unwrap().ticks_lasted, 77);
+    assert_eq!(a.content.outcome.unwrap().time_elapsed, 2100);
+    assert_eq!(b.content.outcome, Some(outcome));
+    assert_eq!(store.get_pattern(other.id).await.unwrap().unwrap(), other);
+    assert!(matches!(
+        store.record_outcome(episode.id, outcome, &robot).await,
+        Err(StoreError::Conflict(_))
+    ));
+    assert!(matches!(
+        store.record_outcome(Uuid::new_v4(), outcome, &robot).await,
+        Err(StoreError::NotFound)
+    ));
+    let finished = store.finished_episodes().await.unwrap();
+    assert_eq!(finished, vec![done]);
+    let audit = store
+        .list_audit(
+            &AuditFilter {
+                action: Some("cp.outcome".into()),
+                ..Default::default()
+            },
+            PageRequest::first(10),
+        )
+        .await
+        .unwrap();
+    assert_eq!(audit.items.len(), 2);
+}
+
+async fn pins_rewards_and_imported_rounds_persist(store: Backend) {
+    assert!(store.preload_pins().await.unwrap().is_empty());
+    assert!(store.active_selection().await.unwrap().is_none());
+    let pins = vec![Uuid::new_v4(), Uuid::new_v4()];
+    store.set_preload_pins(&pins, &operator()).await.unwrap();
+    assert_eq!(store.preload_pins().await.unwrap(), pins);
+    store
+        .set_preload_pins(&pins[1..], &operator())
+        .await
+        .unwrap();
+    assert_eq!(store.preload_pins().await.unwrap(), pins[1..].to_vec());
+    let audit = store
+        .list_audit(
+            &AuditFilter {
+                action: Some("preload.pin".into()),
+                ..Default::default()
+            },
+            PageRequest::first(10),
+        )
+        .await
+        .unwrap();
+    assert_eq!(audit.items.len(), 2);
+    assert_eq!(audit.items[0].detail["before"].as_array().unwrap().len(), 2);
+
+    let cp = Uuid::new_v4();
+    assert_eq!(store.add_reward("s1", cp, 1.0).await.unwrap().n, 1);
+    let stat = store.add_reward("s1", cp, 0.5).await.unwrap();
+    assert_eq!((stat.n, stat.sum), (2, 1.5));
+    store.add_reward("s2", cp, -1.0).await.unwrap();
+    let table = store.reward_table().await.unwrap();
+    assert_eq!(table.len(), 2);
+    assert_eq!(table["s1"][&cp].n, 2);
+    assert_eq!(table["s2"][&cp].sum, -1.0);
+
+    let round = |participant: &str, round: u32, success: Option<bool>| ImportedRound {
+        participant: participant.into(),
+        condition: "C1".into(),
+        round,
+        outcome: EpisodeOutcome {
+            time_elapsed: Some(3000),
+            remaining_rocks: None,
+            victim_harm: Some(100),
+            success,
+        },
+    };
+    let report = store
+        .import_rounds(
+            vec![round("p1", 1, Some(true)), round("p1", 2, None)],
+            &operator(),
+        )
+        .await
+        .unwrap();
+    assert_eq!((report.created, report.already_present), (2, 0));
+    let again = store
+        .import_rounds(
+            vec![round("p1", 2, None), round("p2", 1, Some(false))],
+            &operator(),
+        )
+        .await
+        .unwrap();
+    assert_eq!((again.created, again.already_present), (1, 1));
+    let finished = store.finished_episodes().await.unwrap();
+    let keys: Vec<(String, u32)> = finished
+        .iter()
+        .map(|e| (e.participant.clone(), e.round))
+        .collect();
+    assert_eq!(keys.len(), 3);
+    assert!(keys.contains(&("p2".into(), 1)));
+    assert!(finished.iter().all(|e| e.source == "import"));
+    let p1r2 = finished
+        .iter()
+        .find(|e| e.participant == "p1" && e.round == 2)
+        .unwrap();
+    assert_eq!(p1r2.outcome.unwrap().remaining_rocks, None);
+    assert_eq!(p1r2.outcome.unwrap().success, None);
 }

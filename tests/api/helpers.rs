@@ -36,6 +36,11 @@ pub struct TestApp {
 
 /// Settings for a test instance: the store named by `CPMEM_STORE` (embedded by default).
 pub fn test_settings(data_dir: &std::path::Path) -> Settings {
+    test_settings_with(data_dir, &[])
+}
+
+/// The same with some settings overridden (e.g. `("store", "janusgraph".into())`).
+pub fn test_settings_with(data_dir: &std::path::Path, overrides: &[(&str, String)]) -> Settings {
     let mut env: Vec<(&str, String)> = vec![
         ("bind", "127.0.0.1:0".into()),
         ("data_dir", data_dir.display().to_string()),
@@ -55,12 +60,16 @@ pub fn test_settings(data_dir: &std::path::Path) -> Settings {
     // On JanusGraph each test app gets a namespace of its own: a fresh store, as on disk.
     let namespace = format!("test-{}", uuid::Uuid::new_v4().simple());
     env.push(("janusgraph.namespace", namespace));
-    Settings::from_layers(None, &env, &[]).expect("test settings are valid")
+    Settings::from_layers(None, &env, overrides).expect("test settings are valid")
 }
 
 pub async fn spawn_app() -> TestApp {
+    spawn_app_with(&[]).await
+}
+
+pub async fn spawn_app_with(overrides: &[(&str, String)]) -> TestApp {
     let dir = tempfile::tempdir().expect("temp dir");
-    let settings = test_settings(dir.path());
+    let settings = test_settings_with(dir.path(), overrides);
     if std::env::var_os("TEST_LOG").is_some() {
         cpmem::telemetry::init(&settings.log, settings.log_format);
     }

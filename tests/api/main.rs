@@ -7,6 +7,7 @@ mod cps;
 mod durability;
 mod health;
 mod helpers;
+mod janusgraph;
 mod openapi;
 mod robot;
 mod validation;

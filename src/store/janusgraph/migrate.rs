@@ -52,7 +52,8 @@ async fn recorded(gremlin: &Gremlin) -> StoreResult<Vec<Recorded>> {
 }
 
 pub async fn status(gremlin: &Gremlin) -> StoreResult<Status> {
-    let done = recorded(gremlin).await?;
+    let mut done = recorded(gremlin).await?;
+    done.sort_by_key(|r| r.version);
     let mut status = Status {
         applied: done.iter().map(|r| r.name.clone()).collect(),
         pending: Vec::new(),
@@ -79,9 +80,19 @@ pub async fn apply(gremlin: &Gremlin) -> StoreResult<usize> {
     if done.lock().is_ok_and(|d| d.contains(gremlin.url())) {
         return Ok(0);
     }
+    let ran = apply_steps(gremlin, STEPS).await?;
+    if let Ok(mut d) = done.lock() {
+        d.insert(gremlin.url().to_owned());
+    }
+    Ok(ran)
+}
+
+/// [`apply`] for a given list of steps, without the per-process memo (tests use it to
+/// check how a broken or edited step is refused).
+pub async fn apply_steps(gremlin: &Gremlin, steps: &[(u32, &str, &str)]) -> StoreResult<usize> {
     let recorded = recorded(gremlin).await?;
     let mut ran = 0;
-    for (version, name, script) in STEPS {
+    for (version, name, script) in steps {
         let sum = checksum(script);
         if let Some(r) = recorded.iter().find(|r| r.version == *version) {
             if r.checksum != sum {
@@ -116,9 +127,6 @@ pub async fn apply(gremlin: &Gremlin) -> StoreResult<usize> {
             )
             .await?;
         ran += 1;
-    }
-    if let Ok(mut d) = done.lock() {
-        d.insert(gremlin.url().to_owned());
     }
     Ok(ran)
 }

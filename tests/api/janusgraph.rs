@@ -1,0 +1,173 @@
+//! The service on JanusGraph next to the embedded store, and through a JanusGraph outage.
+//! These start apps on both stores whatever `CPMEM_STORE` says; without a JanusGraph
+//! server they are skipped loudly (and fail under `CI=true`).
+
+use std::time::Duration;
+
+use cpmem::domain::Role;
+use reqwest::Method;
+use serde_json::Value;
+
+use crate::helpers::{TestApp, error_of, sample_cp, spawn_app_with};
+
+fn janusgraph_url() -> String {
+    std::env::var("CPMEM_JANUSGRAPH_URL").unwrap_or_else(|_| "ws://127.0.0.1:8182/gremlin".into())
+}
+
+/// Whether a JanusGraph server answers; panics instead under `CI=true`.
+async fn janusgraph_answers() -> bool {
+    let url = janusgraph_url();
+    let answer = async {
+        let gremlin = cpmem::store::janusgraph::Gremlin::connect(&url, 1).await?;
+        gremlin
+            .run_plain("graph.isOpen()", Duration::from_secs(5))
+            .await
+    }
+    .await;
+    match answer {
+        Ok(_) => true,
+        Err(why) if std::env::var("CI").is_ok_and(|v| v == "true") => {
+            panic!("CI=true and JanusGraph at {url} is unavailable: {why}")
+        }
+        Err(why) => {
+            eprintln!(
+                "\n!!!!!!!! SKIPPED: no JanusGraph at {url} ({why}).\n\
+                 !!!!!!!! Start one with scripts/janusgraph.sh start (CI=true makes this a failure).\n"
+            );
+            false
+        }
+    }
+}
+
+async fn spawn_on(store: &str) -> TestApp {
+    spawn_app_with(&[
+        ("store", store.into()),
+        ("janusgraph.url", janusgraph_url()),
+    ])
+    .await
+}
+
+/// The parts of a CP's JSON that do not depend on where or when it was stored.
+fn portable(mut cp: Value) -> Value {
+    let object = cp.as_object_mut().expect("a CP is an object");
+    for key in ["id", "created_at", "updated_at"] {
+        assert!(object.remove(key).is_some(), "{key} missing");
+    }
+    cp
+}
+
+async fn all_cps(app: &TestApp) -> Vec<Value> {
+    let response = app.get("/v1/cps?limit=500", Role::Operator).await;
+    assert_eq!(response.status(), 200);
+    let body: Value = response.json().await.unwrap();
+    assert!(body["next_cursor"].is_null(), "more than one page");
+    body["items"].as_array().unwrap().clone()
+}
+
+#[tokio::test]
+async fn a_janusgraph_cp_and_an_embedded_cp_read_back_identically() {
+    if !janusgraph_answers().await {
+        return;
+    }
+    let embedded = spawn_on("embedded").await;
+    let graph = spawn_on("janusgraph").await;
+    assert_eq!(graph.store.backend(), "janusgraph");
+    assert_eq!(embedded.store.backend(), "embedded");
+
+    // One CP through the API on both.
+    let mut read = Vec::new();
+    for app in [&embedded, &graph] {
+        let created = app.create_cp(&sample_cp()).await;
+        let id = created["id"].as_str().unwrap();
+        let response = app.get(&format!("/v1/cps/{id}"), Role::Operator).await;
+        assert_eq!(response.status(), 200);
+        let body: Value = response.json().await.unwrap();
+        assert_eq!(body, created);
+        read.push(portable(body));
+    }
+    assert_eq!(read[0], read[1]);
+
+    // The whole study on both: every CP reads back the same, by cp_num.
+    for app in [&embedded, &graph] {
+        let summary = app.import_study().await;
+        assert_eq!(summary["created"], 209, "{summary}");
+    }
+    let by_num = |cps: Vec<Value>| {
+        let mut cps: Vec<Value> = cps
+            .into_iter()
+            .filter(|cp| !cp["cp_num"].is_null())
+            .map(portable)
+            .collect();
+        cps.sort_by_key(|cp| cp["cp_num"].as_u64());
+        cps
+    };
+    let from_embedded = by_num(all_cps(&embedded).await);
+    let from_graph = by_num(all_cps(&graph).await);
+    assert_eq!(from_embedded.len(), 209);
+    assert_eq!(from_embedded, from_graph);
+}
+
+async fn ready(app: &TestApp) -> (u16, Value) {
+    let response = app
+        .request(Method::GET, "/ready", None)
+        .send()
+        .await
+        .unwrap();
+    let status = response.status().as_u16();
+    (status, response.json().await.unwrap())
+}
+
+fn janusgraph_script(command: &str) {
+    let status = std::process::Command::new("scripts/janusgraph.sh")
+        .arg(command)
+        .status()
+        .expect("scripts/janusgraph.sh runs");
+    assert!(status.success(), "scripts/janusgraph.sh {command} failed");
+}
+
+/// Stops and restarts the shared server, so only with `CPMEM_JANUSGRAPH_OUTAGE_TEST=1`
+/// (and a server that scripts/janusgraph.sh manages).
+#[tokio::test]
+async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
+    if !std::env::var("CPMEM_JANUSGRAPH_OUTAGE_TEST").is_ok_and(|v| v == "1") {
+        eprintln!(
+            "outage test not run: set CPMEM_JANUSGRAPH_OUTAGE_TEST=1 (it restarts the server)"
+        );
+        return;
+    }
+    if !janusgraph_answers().await {
+        return;
+    }
+    let app = spawn_on("janusgraph").await;
+    let before = app.create_cp(&sample_cp()).await;
+    let id = before["id"].as_str().unwrap().to_owned();
+    assert_eq!(ready(&app).await.0, 200);
+
+    janusgraph_script("stop");
+    let (status, body) = ready(&app).await;
+    assert_eq!(status, 503, "{body}");
+    assert_eq!(body["status"], "unavailable");
+    assert_eq!(body["store"], "janusgraph");
+    let response = app.post_json("/v1/cps", Role::Robot, &sample_cp()).await;
+    assert_eq!(response.headers()["retry-after"], "5");
+    let (status, code, _) = error_of(response).await;
+    assert_eq!((status, code.as_str()), (503, "unavailable"));
+
+    janusgraph_script("start");
+    // No restart of the service: its pool reconnects on its own.
+    let mut recovered = false;
+    for _ in 0..60 {
+        if ready(&app).await.0 == 200 {
+            recovered = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+    assert!(recovered, "/ready stayed 503 after JanusGraph came back");
+    // What was acknowledged before the outage is still there, and writes work again.
+    let response = app.get(&format!("/v1/cps/{id}"), Role::Operator).await;
+    assert_eq!(response.status(), 200);
+    assert_eq!(response.json::<Value>().await.unwrap(), before);
+    let after = app.create_cp(&sample_cp()).await;
+    assert_ne!(after["id"], before["id"]);
+}

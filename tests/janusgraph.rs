@@ -1,0 +1,188 @@
+//! What only the JanusGraph store has: the paper's graph after `cpmem import`, counted
+//! with Gremlin, and the schema migrations. Needs a server (`scripts/janusgraph.sh start`,
+//! `CPMEM_JANUSGRAPH_URL`); skipped loudly without one, failed under `CI=true`.
+
+mod support {
+    pub mod backends;
+}
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use cpmem::store::StoreError;
+use cpmem::store::janusgraph::{JanusGraphStore, migrate};
+use serde_json::{Value, json};
+
+use support::backends::{fresh_namespace, janusgraph_settings, janusgraph_store, janusgraph_url};
+
+const STUDY_FILE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/co-learning/raw-data.json"
+);
+
+/// Vertex and edge counts of one namespace's CP graphs, by label.
+const COUNTS: &str = r#"
+d = new groovy.json.JsonSlurper().parseText(p)
+cps = { g.V().has('cp', 'ns', d.ns) }
+groovy.json.JsonOutput.toJson([
+  cp: cps().count().next(),
+  situation: cps().out('has_situation').count().next(),
+  actions: cps().out('has_situation').out().groupCount().by(T.label).next(),
+  action_edges: cps().out('has_situation').outE().groupCount().by(T.label).next(),
+  has_cp_from: cps().inE('has_cp').outV().groupCount().by(T.label).next(),
+  robot: g.V().has('robot', 'ns', d.ns).count().next(),
+  participant: g.V().has('participant', 'ns', d.ns).count().next(),
+])
+"#;
+
+#[tokio::test]
+async fn cpmem_import_of_the_study_gives_the_graph_the_data_describes() {
+    if janusgraph_store().await.is_none() {
+        return;
+    }
+    let namespace = fresh_namespace();
+    let run = || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_cpmem"))
+            .args(["import", STUDY_FILE])
+            .env("CPMEM_STORE", "janusgraph")
+            .env("CPMEM_JANUSGRAPH_URL", janusgraph_url())
+            .env("CPMEM_JANUSGRAPH_NAMESPACE", &namespace)
+            .env("CPMEM_LOG", "warn")
+            .output()
+            .expect("cpmem runs")
+    };
+    let first = run();
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    assert!(
+        first.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    assert!(
+        stdout.contains("imported 209 CPs (0 already present)"),
+        "{stdout}"
+    );
+    let again = run();
+    assert!(
+        String::from_utf8_lossy(&again.stdout).contains("imported 0 CPs (209 already present)")
+    );
+
+    // What the graph must hold, from the parsed study.
+    let bytes = std::fs::read(STUDY_FILE).expect("the study file");
+    let parsed = cpmem::importer::parse_study(&bytes).expect("the study parses");
+    let n = parsed.patterns.len() as u64;
+    let mut actions: BTreeMap<String, u64> = BTreeMap::new();
+    let mut action_edges: BTreeMap<String, u64> = BTreeMap::new();
+    let mut participants = BTreeSet::new();
+    let mut with_participant = 0;
+    for cp in &parsed.patterns {
+        if let Some(p) = &cp.participant {
+            participants.insert(p.as_str().to_owned());
+            with_participant += 1;
+        }
+        for (k, step) in cp.steps.iter().enumerate() {
+            for (side, action) in [("human", &step.human), ("robot", &step.robot)] {
+                if action.is_some() {
+                    *actions.entry(format!("{side}_action")).or_default() += 1;
+                    *action_edges
+                        .entry(format!("has_{side}_action_{k}"))
+                        .or_default() += 1;
+                }
+            }
+        }
+    }
+
+    let store = JanusGraphStore::open(&janusgraph_settings(&namespace))
+        .await
+        .expect("store opens");
+    let counts: Value = store.call(COUNTS, json!({})).await.expect("counts");
+    assert_eq!(counts["cp"], 209);
+    assert_eq!(counts["cp"], n);
+    assert_eq!(counts["situation"], n);
+    assert_eq!(counts["actions"], json!(actions));
+    assert_eq!(counts["action_edges"], json!(action_edges));
+    assert!(action_edges.len() > 2, "{action_edges:?}");
+    assert_eq!(
+        counts["has_cp_from"],
+        json!({"robot": n, "participant": with_participant})
+    );
+    assert_eq!(counts["robot"], 1);
+    assert_eq!(counts["participant"], participants.len());
+}
+
+#[tokio::test]
+async fn migrations_run_once_and_a_broken_or_edited_step_stops_with_its_name() {
+    let Some(store) = janusgraph_store().await else {
+        return;
+    };
+    let gremlin = store.gremlin();
+    let status = migrate::status(gremlin).await.unwrap();
+    assert!(status.pending.is_empty(), "{status:?}");
+    for (_, name, _) in migrate::STEPS {
+        assert!(status.applied.contains(&(*name).to_owned()), "{name}");
+    }
+    // A second run is a no-op, in this process and in a new one.
+    assert_eq!(
+        migrate::apply_steps(gremlin, migrate::STEPS).await.unwrap(),
+        0
+    );
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cpmem"))
+        .arg("migrate")
+        .env("CPMEM_STORE", "janusgraph")
+        .env("CPMEM_JANUSGRAPH_URL", janusgraph_url())
+        .env("CPMEM_LOG", "warn")
+        .output()
+        .expect("cpmem runs");
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("ran 0 step(s)"));
+
+    let broken = [(
+        9001,
+        "9001_broken",
+        "throw new IllegalStateException('broken on purpose')",
+    )];
+    let err = migrate::apply_steps(gremlin, &broken)
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("9001_broken") && err.contains("broken on purpose"),
+        "{err}"
+    );
+    let status = migrate::status(gremlin).await.unwrap();
+    assert!(!status.applied.contains(&"9001_broken".to_owned()));
+
+    let edited = [(1, "0001_schema", "// someone edited an applied step")];
+    let err = migrate::apply_steps(gremlin, &edited)
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("changed after it was applied"), "{err}");
+}
+
+#[tokio::test]
+async fn the_schema_refuses_what_no_migration_declared() {
+    let Some(store) = janusgraph_store().await else {
+        return;
+    };
+    let typo = r#"
+d = new groovy.json.JsonSlurper().parseText(p)
+graph.addVertex(T.label, 'cp', 'ns', d.ns, 'cp_nmu', 1)
+'written'
+"#;
+    let err = store.call::<Value>(typo, json!({})).await.unwrap_err();
+    assert!(
+        matches!(&err, StoreError::Internal(m) if m.contains("cp_nmu")),
+        "{err:?}"
+    );
+    let label = r#"
+d = new groovy.json.JsonSlurper().parseText(p)
+graph.addVertex(T.label, 'cpp', 'ns', d.ns)
+'written'
+"#;
+    assert!(store.call::<Value>(label, json!({})).await.is_err());
+    assert_eq!(
+        store.count_patterns(&Default::default()).await.unwrap(),
+        0,
+        "nothing of the refused scripts stayed"
+    );
+}
