@@ -8,8 +8,8 @@ mod support {
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use cpmem::store::StoreError;
 use cpmem::store::janusgraph::{JanusGraphStore, migrate};
+use cpmem::store::{PatternStore, StoreError};
 use serde_json::{Value, json};
 
 use support::backends::{fresh_namespace, janusgraph_settings, janusgraph_store, janusgraph_url};

@@ -34,13 +34,9 @@ pub struct TestApp {
     _dir: tempfile::TempDir,
 }
 
-/// Settings for a test instance: the store named by `CPMEM_STORE` (embedded by default).
-pub fn test_settings(data_dir: &std::path::Path) -> Settings {
-    test_settings_with(data_dir, &[])
-}
-
-/// The same with some settings overridden (e.g. `("store", "janusgraph".into())`).
-pub fn test_settings_with(data_dir: &std::path::Path, overrides: &[(&str, String)]) -> Settings {
+/// Settings for a test instance: the store named by `CPMEM_STORE` (embedded by default),
+/// with `overrides` on top (e.g. `("store", "janusgraph".into())`).
+pub fn test_settings(data_dir: &std::path::Path, overrides: &[(&str, String)]) -> Settings {
     let mut env: Vec<(&str, String)> = vec![
         ("bind", "127.0.0.1:0".into()),
         ("data_dir", data_dir.display().to_string()),
@@ -69,7 +65,7 @@ pub async fn spawn_app() -> TestApp {
 
 pub async fn spawn_app_with(overrides: &[(&str, String)]) -> TestApp {
     let dir = tempfile::tempdir().expect("temp dir");
-    let settings = test_settings_with(dir.path(), overrides);
+    let settings = test_settings(dir.path(), overrides);
     if std::env::var_os("TEST_LOG").is_some() {
         cpmem::telemetry::init(&settings.log, settings.log_format);
     }

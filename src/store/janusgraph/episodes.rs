@@ -151,7 +151,7 @@ impl JanusGraphStore {
         struct Answer {
             error: Option<String>,
         }
-        let answer: Answer = self.call(scripts::EPISODE_OUTCOME, params).await?;
+        let answer: Answer = self.write(scripts::EPISODE_OUTCOME, params).await?;
         match answer.error.as_deref() {
             None => Ok(Some(())),
             Some("moved") => Ok(None),
@@ -201,7 +201,7 @@ impl EpisodeStore for JanusGraphStore {
             },
             "audit": audit_props(&audit),
         });
-        let _: Value = self.call(scripts::EPISODE_CREATE, params).await?;
+        let _: Value = self.write(scripts::EPISODE_CREATE, params).await?;
         Ok(episode)
     }
 
@@ -241,7 +241,7 @@ impl EpisodeStore for JanusGraphStore {
             "set": serde_json::to_string(cps).map_err(|e| StoreError::Internal(e.to_string()))?,
             "audit": audit_props(&audit),
         });
-        let _: Value = self.call(scripts::PRELOAD_PINS, params).await?;
+        let _: Value = self.write(scripts::PRELOAD_PINS, params).await?;
         Ok(())
     }
 
@@ -273,7 +273,7 @@ impl EpisodeStore for JanusGraphStore {
             sum: f64,
         }
         let row: Row = self
-            .call(
+            .write(
                 scripts::REWARD_ADD,
                 json!({ "state": state, "cp": cp.to_string(), "reward": reward }),
             )
@@ -344,7 +344,7 @@ impl EpisodeStore for JanusGraphStore {
             already_present: usize,
         }
         let row: Row = self
-            .call(
+            .write(
                 scripts::ROUNDS_IMPORT,
                 json!({ "rounds": rounds, "audit": audit_props(&audit) }),
             )

@@ -21,7 +21,13 @@ const CALL_TIMEOUT: Duration = Duration::from_secs(15);
 /// Schema steps may build indexes; the server's own limit is 30 s.
 pub const MIGRATION_TIMEOUT: Duration = Duration::from_secs(45);
 /// Writes that lose a lock race (BerkeleyJE SERIALIZABLE) are re-run this many times.
-const ATTEMPTS: u32 = 8;
+const ATTEMPTS: u32 = 12;
+
+/// One write at a time from this process. BerkeleyJE's SERIALIZABLE isolation (needed for
+/// the unique indexes) locks key ranges, so concurrent writers, even to different
+/// namespaces, deadlock each other often; queueing them here is cheaper than the retries.
+/// Writers in other processes still meet the retry loop.
+static WRITE_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 #[derive(Clone)]
 pub struct Gremlin {
@@ -110,7 +116,7 @@ impl Gremlin {
                 Err(Failure::Contention(message)) => {
                     last = message;
                     let jitter = rand::random_range(0..20u64);
-                    let backoff = 10u64 << attempt.min(6);
+                    let backoff = (10u64 << attempt.min(6)).min(500);
                     tokio::time::sleep(Duration::from_millis(backoff + jitter)).await;
                 }
             }
@@ -118,6 +124,16 @@ impl Gremlin {
         Err(StoreError::Unavailable(format!(
             "write contention did not clear after {ATTEMPTS} attempts: {last}"
         )))
+    }
+
+    /// [`Gremlin::call`] for a script that writes: queued behind this process's other writes.
+    pub async fn call_write<T: DeserializeOwned>(
+        &self,
+        script: &str,
+        params: &serde_json::Value,
+    ) -> StoreResult<T> {
+        let _one_writer = WRITE_LOCK.lock().await;
+        self.call(script, params).await
     }
 
     /// Runs a script without bindings (schema steps), answering its text result.

@@ -116,7 +116,7 @@ pub async fn apply_steps(gremlin: &Gremlin, steps: &[(u32, &str, &str)]) -> Stor
             })?;
         tracing::info!(migration = name, answer = %answer, "JanusGraph migration step done");
         let _: serde_json::Value = gremlin
-            .call(
+            .call_write(
                 scripts::MIGRATION_RECORD,
                 &serde_json::json!({
                     "version": version,

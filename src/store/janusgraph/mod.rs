@@ -75,16 +75,30 @@ impl JanusGraphStore {
         &self.gremlin
     }
 
-    /// Runs a script from another module of this store family with `ns` added to `params`.
+    /// Runs a reading script (of this or another store on JanusGraph) with `ns` added to
+    /// `params`.
     pub async fn call<T: serde::de::DeserializeOwned>(
         &self,
         script: &str,
-        mut params: Value,
+        params: Value,
     ) -> StoreResult<T> {
+        self.gremlin.call(script, &self.with_ns(params)).await
+    }
+
+    /// [`JanusGraphStore::call`] for a script that writes.
+    pub async fn write<T: serde::de::DeserializeOwned>(
+        &self,
+        script: &str,
+        params: Value,
+    ) -> StoreResult<T> {
+        self.gremlin.call_write(script, &self.with_ns(params)).await
+    }
+
+    fn with_ns(&self, mut params: Value) -> Value {
         if let Value::Object(map) = &mut params {
             map.insert("ns".into(), Value::String(self.ns.clone()));
         }
-        self.gremlin.call(script, &params).await
+        params
     }
 }
 
@@ -348,7 +362,7 @@ impl PatternStore for JanusGraphStore {
         let cp_num = content.cp_num;
         let (entry, pattern) = self.new_cp(content, episode_id, actor)?;
         let results: Vec<CreateResult> = self
-            .call(scripts::CP_CREATE, json!({ "cps": [entry] }))
+            .write(scripts::CP_CREATE, json!({ "cps": [entry] }))
             .await?;
         match results.first() {
             Some(CreateResult {
@@ -379,7 +393,7 @@ impl PatternStore for JanusGraphStore {
             .map(|c| self.new_cp(c, None, actor).map(|(entry, _)| entry))
             .collect::<StoreResult<Vec<_>>>()?;
         let results: Vec<CreateResult> = self
-            .call(scripts::CP_CREATE, json!({ "cps": entries }))
+            .write(scripts::CP_CREATE, json!({ "cps": entries }))
             .await?;
         let already_present = results.iter().filter(|r| r.conflict.is_some()).count();
         Ok(ImportReport {
@@ -451,7 +465,7 @@ impl PatternStore for JanusGraphStore {
             "audit": audit_props(&audit),
         });
         match self
-            .call::<Outcome<CpRow>>(scripts::CP_UPDATE, params)
+            .write::<Outcome<CpRow>>(scripts::CP_UPDATE, params)
             .await?
         {
             Outcome::Done(row) => row.into_pattern(),
@@ -482,7 +496,7 @@ impl PatternStore for JanusGraphStore {
             "audit": audit_props(&audit),
         });
         match self
-            .call::<Outcome<CpRow>>(scripts::CP_STATUS, params)
+            .write::<Outcome<CpRow>>(scripts::CP_STATUS, params)
             .await?
         {
             Outcome::Done(row) => row.into_pattern(),
@@ -494,7 +508,7 @@ impl PatternStore for JanusGraphStore {
         let audit = AuditEntry::new(actor, "cp.delete", id.to_string());
         let params = json!({ "id": id.to_string(), "audit": audit_props(&audit) });
         match self
-            .call::<Outcome<Value>>(scripts::CP_DELETE, params)
+            .write::<Outcome<Value>>(scripts::CP_DELETE, params)
             .await?
         {
             Outcome::Done(_) => Ok(()),
@@ -558,7 +572,7 @@ fn filter_params(filter: &PatternFilter) -> Value {
 impl AuditStore for JanusGraphStore {
     async fn append_audit(&self, entry: AuditEntry) -> StoreResult<()> {
         let _: Value = self
-            .call(
+            .write(
                 scripts::AUDIT_APPEND,
                 json!({ "entry": audit_props(&entry) }),
             )
@@ -618,7 +632,7 @@ impl KeyStore for JanusGraphStore {
             "audit": audit_props(&audit),
         });
         match self
-            .call::<Outcome<Value>>(scripts::KEY_CREATE, params)
+            .write::<Outcome<Value>>(scripts::KEY_CREATE, params)
             .await
         {
             Ok(Outcome::Done(_)) => Ok(()),
@@ -651,7 +665,7 @@ impl KeyStore for JanusGraphStore {
             "audit": audit_props(&audit),
         });
         match self
-            .call::<Outcome<KeyRow>>(scripts::KEY_REVOKE, params)
+            .write::<Outcome<KeyRow>>(scripts::KEY_REVOKE, params)
             .await?
         {
             Outcome::Done(row) => row.into_key(),
