@@ -510,6 +510,322 @@ paths:
       security:
       - api_key:
         - operator
+  /v1/cps/{id}/similar:
+    get:
+      tags:
+      - training
+      summary: The CPs nearest a CP in the latest succeeded run's graph-embedding space.
+      operationId: similar_cps
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      - name: k
+        in: query
+        description: How many neighbours, 1..=50 (default 5).
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+      responses:
+        '200':
+          description: Nearest CPs, nearest first
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Similar'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No run yet, or the CP was not in it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/episodes:
+    post:
+      tags:
+      - robot
+      summary: 'Open an episode: the answer carries the memory to preload.'
+      operationId: open_episode
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/OpenEpisode'
+        required: true
+      responses:
+        '201':
+          description: Opened
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/OpenedEpisode'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad participant, round or condition
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/episodes/{id}/cps:
+    post:
+      tags:
+      - robot
+      summary: |-
+        Store a CP the human defined during the episode (either input shape); it is
+        linked to the episode, its participant and round.
+      operationId: add_episode_cp
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/PatternInputShape'
+        required: true
+      responses:
+        '201':
+          description: Stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Pattern'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such episode
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: cp_num already stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Invalid CP
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/episodes/{id}/match:
+    post:
+      tags:
+      - robot
+      summary: |-
+        Which CPs hold in this tick's situation, with the episode's preload first and,
+        given `state`, which CP to start.
+      operationId: episode_match
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/EpisodeMatchRequest'
+        required: true
+      responses:
+        '200':
+          description: CPs that hold, best first
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MatchResponse'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such episode
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Malformed facts; `field` names the culprit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/episodes/{id}/outcome:
+    post:
+      tags:
+      - robot
+      summary: Report how the round ended; the episode's CPs get the outcome too.
+      operationId: report_outcome
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Outcome'
+        required: true
+      responses:
+        '200':
+          description: Recorded
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Episode'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such episode
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The episode already has an outcome
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad outcome
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/episodes/{id}/reward:
+    post:
+      tags:
+      - robot
+      summary: Report a reward for a CP in a state; the statistics serve every episode and robot.
+      operationId: report_reward
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/RewardReport'
+        required: true
+      responses:
+        '200':
+          description: The CP's statistics in this state
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RewardStats'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such episode
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad CP, state or reward
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
   /v1/import:
     post:
       tags:
@@ -553,6 +869,60 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Not a list of CPs
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - admin
+  /v1/import-outcomes:
+    post:
+      tags:
+      - study
+      summary: |-
+        Import the earlier study's round outcomes (`data_aggregate_complete.csv`) as
+        episodes of conditions C1/C2/C3. Idempotent; all rows or none.
+      operationId: import_outcomes
+      requestBody:
+        content:
+          text/csv:
+            schema:
+              type: string
+        required: true
+      responses:
+        '200':
+          description: Imported
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/OutcomeImport'
+        '400':
+          description: Not a CSV
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not text/csv
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A column is missing or a value is bad; `field` names the column
           content:
             application/json:
               schema:
@@ -670,6 +1040,512 @@ paths:
       security:
       - api_key:
         - admin
+  /v1/match:
+    post:
+      tags:
+      - robot
+      summary: Which CPs hold in a situation, outside any episode (pinned CPs first).
+      operationId: stateless_match
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/MatchRequest'
+        required: true
+      responses:
+        '200':
+          description: CPs that hold, best first
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MatchResponse'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Malformed facts; `field` names the culprit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - robot
+  /v1/preload:
+    get:
+      tags:
+      - robot
+      summary: The pinned CPs (as stored; a pinned CP disabled since is not preloaded).
+      operationId: get_preload
+      responses:
+        '200':
+          description: The pins
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Preload'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+    put:
+      tags:
+      - robot
+      summary: Pin the CPs robots preload when no training selection is active.
+      operationId: put_preload
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Preload'
+        required: true
+      responses:
+        '200':
+          description: Pinned
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Preload'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Unknown or disabled CP; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/selection:
+    get:
+      tags:
+      - training
+      summary: The active selection, which run it came from and who activated it, and the history.
+      operationId: get_selection
+      responses:
+        '200':
+          description: Active selection and history
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SelectionView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/study/rounds:
+    get:
+      tags:
+      - study
+      summary: |-
+        Per condition and round: n, success rate, and mean/std of time elapsed,
+        remaining rocks and victim harm over the episodes with an outcome.
+      operationId: study_rounds
+      responses:
+        '200':
+          description: The table, by condition then round
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudyRounds'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs:
+    get:
+      tags:
+      - training
+      summary: Training runs, newest first.
+      operationId: list_runs
+      parameters:
+      - name: cursor
+        in: query
+        required: false
+        schema:
+          type: string
+      - name: limit
+        in: query
+        description: Page size, 1..=500 (default 50).
+        required: false
+        schema:
+          type: integer
+          minimum: 0
+      responses:
+        '200':
+          description: A page of runs
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunPage'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+    post:
+      tags:
+      - training
+      summary: |-
+        Request a training run (optionally with `epochs`, `seed`, `k`); it runs in the
+        background, one at a time.
+      operationId: create_run
+      requestBody:
+        description: Optional overrides; an empty body trains with the defaults
+        content:
+          application/json:
+            schema:
+              oneOf:
+              - $ref: '#/components/schemas/RunOverrides'
+              - type: 'null'
+      responses:
+        '202':
+          description: Queued
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: A run is already queued or running and the service refuses a second
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad override
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: Training cannot run here (e.g. no encoder model)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}:
+    get:
+      tags:
+      - training
+      summary: |-
+        One run: status, progress (phase, epoch, loss, accuracy), timings, and when done its
+        clusters, selection and plots.
+      operationId: get_run
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      responses:
+        '200':
+          description: The run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}/activate:
+    post:
+      tags:
+      - training
+      summary: Make a succeeded run's selection the one new episodes preload.
+      operationId: activate_run
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      responses:
+        '200':
+          description: Active
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Activation'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not succeeded, rejected, or its CP was disabled meanwhile
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}/cancel:
+    post:
+      tags:
+      - training
+      summary: Cancel a queued or running run; a running one stops within an epoch and activates nothing.
+      operationId: cancel_run
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      responses:
+        '202':
+          description: Cancelled, or asked to stop
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The run has already finished
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}/plots/{name}:
+    get:
+      tags:
+      - training
+      summary: |-
+        A succeeded run's plot: `loss.svg` (loss and accuracy per epoch) or `clusters.svg`
+        (t-SNE of the graph embeddings by cluster, the selected CP marked).
+      operationId: get_plot
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      - name: name
+        in: path
+        description: '`loss.svg` or `clusters.svg`'
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: SVG
+          content:
+            image/svg+xml:
+              schema:
+                type: string
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run or plot
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
+  /v1/training-runs/{id}/reject:
+    post:
+      tags:
+      - training
+      summary: Turn down a succeeded run's selection, with a reason.
+      operationId: reject_run
+      parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          format: uuid
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Rejection'
+        required: true
+      responses:
+        '200':
+          description: Rejected
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunView'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not succeeded, or it is the active selection
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Reason missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
 components:
   schemas:
     Action:
@@ -698,6 +1574,62 @@ components:
           type:
           - string
           - 'null'
+      additionalProperties: false
+    Activation:
+      type: object
+      description: 'The selection robots get: which run it came from and who made it active.'
+      required:
+      - id
+      - run_id
+      - cps
+      - activated_by
+      - activated_at
+      properties:
+        activated_at:
+          type: string
+          format: date-time
+        activated_by:
+          type: string
+          description: '`auto` or the operator who approved it.'
+        cps:
+          type: array
+          items:
+            type: string
+            format: uuid
+        deactivated_at:
+          type:
+          - string
+          - 'null'
+          format: date-time
+          description: When a later activation replaced it (history entries only).
+        id:
+          type: string
+          format: uuid
+        run_id:
+          type: string
+          format: uuid
+        selected:
+          type:
+          - object
+          - 'null'
+          description: The run's `selected` document (cluster, rule, ...).
+    AgentState:
+      type: object
+      description: The agent's small state, the key of the reward statistics.
+      required:
+      - progress_quartile
+      - contributed_more
+      - human_standing_still
+      properties:
+        contributed_more:
+          $ref: '#/components/schemas/Contributor'
+        human_standing_still:
+          type: boolean
+        progress_quartile:
+          type: integer
+          format: int32
+          description: Progress quartile of the task, 1..=4.
+          minimum: 0
       additionalProperties: false
     ApiKey:
       type: object
@@ -805,6 +1737,25 @@ components:
           - 'null'
           example: Large rock
       additionalProperties: false
+    ConditionTruthDoc:
+      type: object
+      required:
+      - condition
+      properties:
+        condition:
+          $ref: '#/components/schemas/Condition'
+        fact:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+    Contributor:
+      type: string
+      description: Who has contributed more to the task so far.
+      enum:
+      - human
+      - robot
+      - equal
     CreatedKey:
       type: object
       required:
@@ -816,6 +1767,115 @@ components:
         secret:
           type: string
           description: The secret, shown this once; only its hash is stored.
+    Episode:
+      type: object
+      required:
+      - id
+      - participant
+      - round
+      - source
+      - preload
+      - preload_source
+      - created_at
+      properties:
+        condition:
+          type:
+          - string
+          - 'null'
+          description: Study condition, e.g. `memory`, `control`, or `C1`..`C3` for imported rounds.
+        created_at:
+          type: string
+          format: date-time
+        id:
+          type: string
+          format: uuid
+        outcome:
+          oneOf:
+          - $ref: '#/components/schemas/EpisodeOutcome'
+          - type: 'null'
+        outcome_at:
+          type:
+          - string
+          - 'null'
+          format: date-time
+        participant:
+          type: string
+        preload:
+          type: array
+          items:
+            type: string
+            format: uuid
+          description: The CPs handed to the robot at the start.
+        preload_source:
+          $ref: '#/components/schemas/PreloadSource'
+        round:
+          type: integer
+          format: int32
+          minimum: 0
+        selection_id:
+          type:
+          - string
+          - 'null'
+          format: uuid
+          description: The selection the preload came from, if any.
+        source:
+          type: string
+          description: '`robot` (opened by a robot) or `import` (an earlier study''s round).'
+    EpisodeMatchRequest:
+      type: object
+      description: 'A tick inside an episode: may carry what the agent executes and its state.'
+      required:
+      - facts
+      properties:
+        executing_cp:
+          type:
+          - string
+          - 'null'
+          format: uuid
+          description: The CP the agent is executing, if any.
+        explain:
+          type: boolean
+        facts:
+          type: array
+          items:
+            $ref: '#/components/schemas/FactInput'
+        limit:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+        state:
+          oneOf:
+          - $ref: '#/components/schemas/AgentState'
+            description: The agent's state; with it the answer carries a `decision`.
+          - type: 'null'
+      additionalProperties: false
+    EpisodeOutcome:
+      type: object
+      description: How an episode's round ended; imported rounds may miss values (`NA`).
+      properties:
+        remaining_rocks:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          minimum: 0
+        success:
+          type:
+          - boolean
+          - 'null'
+        time_elapsed:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          minimum: 0
+        victim_harm:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          minimum: 0
     ErrorBody:
       type: object
       required:
@@ -839,6 +1899,25 @@ components:
           description: The JSON path of the offending field, when one is to blame.
         message:
           type: string
+    FactInput:
+      type: object
+      description: 'One observed thing, e.g. `{"object": "Large rock", "location": ["Top of rock pile", "Rock pile"]}`.'
+      properties:
+        actor:
+          type:
+          - string
+          - 'null'
+          example: Human
+        location:
+          oneOf:
+          - $ref: '#/components/schemas/LocationInput'
+          - type: 'null'
+        object:
+          type:
+          - string
+          - 'null'
+          example: Large rock
+      additionalProperties: false
     Health:
       type: object
       required:
@@ -878,6 +1957,136 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Skipped'
+    LocationInput:
+      oneOf:
+      - type: string
+      - type: array
+        items:
+          type: string
+      description: 'A location as the agent sends it: one name, or every area the thing is in.'
+    MatchItem:
+      type: object
+      required:
+      - cp
+      - score
+      - preloaded
+      - end_conditions_hold
+      properties:
+        conditions:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/ConditionTruthDoc'
+          description: 'With `explain`: per condition, the index of the fact that satisfied it or null.'
+        cp:
+          $ref: '#/components/schemas/Pattern'
+        end_conditions_hold:
+          type: boolean
+        preloaded:
+          type: boolean
+        score:
+          type: number
+          format: double
+          description: Ordering key, higher first.
+    MatchRequest:
+      type: object
+      description: One tick's observations.
+      required:
+      - facts
+      properties:
+        explain:
+          type: boolean
+          description: Add a per-condition truth table to each match, and `near_misses`.
+        facts:
+          type: array
+          items:
+            $ref: '#/components/schemas/FactInput'
+        limit:
+          type:
+          - integer
+          - 'null'
+          description: Most matches to return (default 100); `total` counts them all.
+          minimum: 0
+      additionalProperties: false
+    MatchResponse:
+      type: object
+      description: '`MatchAnswer` as OpenAPI sees it.'
+      required:
+      - matches
+      - total
+      - index_seq
+      properties:
+        decision:
+          type:
+          - string
+          - 'null'
+          description: '`continue`, `stop`, `start <id>` or `none` (episode match with `state` or `executing_cp`).'
+        decision_scores:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/UcbScore'
+        index_seq:
+          type: integer
+          format: int64
+          minimum: 0
+        matches:
+          type: array
+          items:
+            $ref: '#/components/schemas/MatchItem'
+          description: |-
+            CPs that hold, best first: preloaded/pinned, then success, then fewer
+            remaining rocks, then more conditions.
+        near_misses:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/NearMissDoc'
+          description: 'With `explain`: CPs of which some condition held but not all.'
+        total:
+          type: integer
+          description: How many CPs hold (before `limit`).
+          minimum: 0
+    NearMissDoc:
+      type: object
+      required:
+      - cp_id
+      - name
+      - conditions
+      properties:
+        conditions:
+          type: array
+          items:
+            $ref: '#/components/schemas/ConditionTruthDoc'
+        cp_id:
+          type: string
+          format: uuid
+        name:
+          type: string
+    Neighbour:
+      type: object
+      required:
+      - cp
+      - name
+      - cluster
+      - distance
+      properties:
+        cluster:
+          type: integer
+          format: int32
+          minimum: 0
+        cp:
+          type: string
+          format: uuid
+        distance:
+          type: number
+          format: float
+          description: Euclidean distance of the graph embeddings.
+        name:
+          type: string
     NewKey:
       type: object
       required:
@@ -889,6 +2098,56 @@ components:
         role:
           $ref: '#/components/schemas/Role'
       additionalProperties: false
+    OpenEpisode:
+      type: object
+      required:
+      - participant
+      - round
+      properties:
+        condition:
+          type:
+          - string
+          - 'null'
+          description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
+          example: memory
+        participant:
+          type: string
+          example: '4081'
+        round:
+          type: integer
+          format: int32
+          description: Round number, from 1.
+          minimum: 0
+      additionalProperties: false
+    OpenedEpisode:
+      type: object
+      required:
+      - id
+      - participant
+      - round
+      - preload
+      - selection
+      properties:
+        condition:
+          type:
+          - string
+          - 'null'
+        id:
+          type: string
+          format: uuid
+        participant:
+          type: string
+        preload:
+          type: array
+          items:
+            $ref: '#/components/schemas/Pattern'
+          description: 'The memory to preload: each CP in full.'
+        round:
+          type: integer
+          format: int32
+          minimum: 0
+        selection:
+          $ref: '#/components/schemas/SelectionInfo'
     Outcome:
       type: object
       description: How the round in which the CP was used ended.
@@ -920,6 +2179,29 @@ components:
           format: int32
           minimum: 0
       additionalProperties: false
+    OutcomeImport:
+      type: object
+      required:
+      - read
+      - created
+      - already_present
+      - missing_values
+      properties:
+        already_present:
+          type: integer
+          description: Rounds already imported before.
+          minimum: 0
+        created:
+          type: integer
+          minimum: 0
+        missing_values:
+          type: integer
+          description: '`NA` values among the imported columns (stored as missing).'
+          minimum: 0
+        read:
+          type: integer
+          description: Rows read from the CSV.
+          minimum: 0
     Pattern:
       allOf:
       - $ref: '#/components/schemas/PatternContent'
@@ -1141,6 +2423,91 @@ components:
           items:
             $ref: '#/components/schemas/Step'
       additionalProperties: false
+    Preload:
+      type: object
+      required:
+      - cps
+      properties:
+        cps:
+          type: array
+          items:
+            type: string
+            format: uuid
+          description: CP ids, in order; each must be an active CP.
+      additionalProperties: false
+    PreloadSource:
+      type: string
+      description: Where an episode's preload came from.
+      enum:
+      - selection
+      - pin
+      - control
+      - none
+    Rejection:
+      type: object
+      required:
+      - reason
+      properties:
+        reason:
+          type: string
+      additionalProperties: false
+    Review:
+      type: object
+      description: An operator's verdict on a succeeded run's selection.
+      required:
+      - decision
+      - by
+      - at
+      properties:
+        at:
+          type: string
+          format: date-time
+        by:
+          type: string
+        decision:
+          type: string
+          description: '`activated` or `rejected`.'
+        reason:
+          type:
+          - string
+          - 'null'
+    RewardReport:
+      type: object
+      required:
+      - cp
+      - state
+      - reward
+      properties:
+        cp:
+          type: string
+          format: uuid
+        reward:
+          type: number
+          format: double
+          description: Any finite number; higher is better.
+        state:
+          $ref: '#/components/schemas/AgentState'
+      additionalProperties: false
+    RewardStats:
+      type: object
+      required:
+      - cp
+      - state
+      - n
+      - mean
+      properties:
+        cp:
+          type: string
+          format: uuid
+        mean:
+          type: number
+          format: double
+        n:
+          type: integer
+          format: int64
+          minimum: 0
+        state:
+          type: string
     Role:
       type: string
       description: 'Roles are ordered: each one may do everything the ones below it may.'
@@ -1148,6 +2515,201 @@ components:
       - robot
       - operator
       - admin
+    RoundRow:
+      type: object
+      required:
+      - condition
+      - round
+      - n
+      - success_missing
+      - time_elapsed
+      - remaining_rocks
+      - victim_harm
+      properties:
+        condition:
+          type: string
+        n:
+          type: integer
+          description: Episodes with an outcome in this condition and round.
+          minimum: 0
+        remaining_rocks:
+          $ref: '#/components/schemas/Summary'
+        round:
+          type: integer
+          format: int32
+          minimum: 0
+        success_missing:
+          type: integer
+          description: Episodes whose success is missing (`NA`), left out of the rate.
+          minimum: 0
+        success_rate:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Wins over the episodes whose success is known; `null` when none is.
+        time_elapsed:
+          $ref: '#/components/schemas/Summary'
+        victim_harm:
+          $ref: '#/components/schemas/Summary'
+    RunOverrides:
+      type: object
+      description: What a request may change about the recipe; the rest is DESIGN.md's.
+      properties:
+        epochs:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: Epochs per training (default 2000).
+          minimum: 0
+        k:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: Clusters (default 5).
+          minimum: 0
+        seed:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: Base seed (default 0); the consensus runs derive theirs from it.
+          minimum: 0
+      additionalProperties: false
+    RunPage:
+      type: object
+      required:
+      - items
+      properties:
+        items:
+          type: array
+          items:
+            $ref: '#/components/schemas/RunView'
+        next_cursor:
+          type:
+          - string
+          - 'null'
+    RunProgress:
+      type: object
+      description: Where a run is; updated as it goes.
+      required:
+      - phase
+      - training
+      - trainings
+      - epoch
+      - epochs
+      properties:
+        accuracy:
+          type:
+          - number
+          - 'null'
+          format: float
+        epoch:
+          type: integer
+          format: int32
+          minimum: 0
+        epochs:
+          type: integer
+          format: int32
+          minimum: 0
+        loss:
+          type:
+          - number
+          - 'null'
+          format: float
+        phase:
+          type: string
+          description: '`queued`, `loading`, `embedding`, `training`, `clustering`, `selecting`, `done`.'
+        training:
+          type: integer
+          format: int32
+          description: Which of the consensus trainings is running (from 1).
+          minimum: 0
+        trainings:
+          type: integer
+          format: int32
+          minimum: 0
+    RunStatus:
+      type: string
+      enum:
+      - queued
+      - running
+      - succeeded
+      - failed
+      - cancelled
+    RunView:
+      allOf:
+      - $ref: '#/components/schemas/TrainingRun'
+      - type: object
+        required:
+        - plots
+        properties:
+          plots:
+            type: object
+            description: '`name -> URL` of the run''s SVG plots, once it succeeded.'
+            additionalProperties:
+              type: string
+            propertyNames:
+              type: string
+      description: 'A run as the API shows it: the stored run, its freshest progress, links to its plots.'
+    SelectionInfo:
+      type: object
+      required:
+      - source
+      properties:
+        run_id:
+          type:
+          - string
+          - 'null'
+        selection_id:
+          type:
+          - string
+          - 'null'
+          format: uuid
+        source:
+          $ref: '#/components/schemas/PreloadSource'
+          description: |-
+            `selection` (a training run's active selection), `pin` (the operator's
+            pins), `control` or `none`.
+    SelectionView:
+      type: object
+      required:
+      - history
+      properties:
+        active:
+          oneOf:
+          - $ref: '#/components/schemas/Activation'
+            description: What new episodes preload now; `null` until a run is activated.
+          - type: 'null'
+        history:
+          type: array
+          items:
+            $ref: '#/components/schemas/Activation'
+          description: Every activation, newest first.
+    Similar:
+      type: object
+      required:
+      - cp
+      - run_id
+      - cluster
+      - neighbours
+      properties:
+        cluster:
+          type: integer
+          format: int32
+          minimum: 0
+        cp:
+          type: string
+          format: uuid
+        neighbours:
+          type: array
+          items:
+            $ref: '#/components/schemas/Neighbour'
+        run_id:
+          type: string
+          format: uuid
     Skipped:
       type: object
       description: An element of the file that was not imported, and why.
@@ -1295,6 +2857,151 @@ components:
           format: int32
           minimum: 0
       additionalProperties: false
+    StudyRounds:
+      type: object
+      required:
+      - rounds
+      properties:
+        rounds:
+          type: array
+          items:
+            $ref: '#/components/schemas/RoundRow'
+    Summary:
+      type: object
+      description: |-
+        Mean and sample standard deviation (n − 1, as a spreadsheet's STDEV) of the
+        values present; `missing` counts the `NA`s left out.
+      required:
+      - n
+      - missing
+      properties:
+        mean:
+          type:
+          - number
+          - 'null'
+          format: double
+        missing:
+          type: integer
+          minimum: 0
+        n:
+          type: integer
+          minimum: 0
+        std:
+          type:
+          - number
+          - 'null'
+          format: double
+    TrainingRun:
+      type: object
+      required:
+      - id
+      - status
+      - trigger
+      - requested_by
+      - overrides
+      - progress
+      - created_at
+      - timings
+      - selected_cps
+      properties:
+        change_seq:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: The store's change counter when the run read its CPs (`min_new_cps` counts from it).
+          minimum: 0
+        cps:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: How many active CPs it trained on.
+          minimum: 0
+        created_at:
+          type: string
+          format: date-time
+        finished_at:
+          type:
+          - string
+          - 'null'
+          format: date-time
+        id:
+          type: string
+          format: uuid
+        overrides:
+          $ref: '#/components/schemas/RunOverrides'
+        progress:
+          $ref: '#/components/schemas/RunProgress'
+        reason:
+          type:
+          - string
+          - 'null'
+          description: Why a run failed or was cancelled (`interrupted` after a crash or restart).
+        requested_by:
+          type: string
+        result:
+          type:
+          - object
+          - 'null'
+          description: |-
+            When succeeded: the same document as `cpmem train --json` (clusters, per-seed picks,
+            `selected`, ...).
+        review:
+          oneOf:
+          - $ref: '#/components/schemas/Review'
+          - type: 'null'
+        selected_cps:
+          type: array
+          items:
+            type: string
+            format: uuid
+          description: The CP(s) it selected.
+        started_at:
+          type:
+          - string
+          - 'null'
+          format: date-time
+        status:
+          $ref: '#/components/schemas/RunStatus'
+        timings:
+          type: object
+          description: Phase timings in seconds.
+        trigger:
+          $ref: '#/components/schemas/Trigger'
+    Trigger:
+      type: string
+      description: Who asked for the run.
+      enum:
+      - manual
+      - schedule
+      - cli
+    UcbScore:
+      type: object
+      required:
+      - cp
+      - n
+      - mean
+      properties:
+        cp:
+          type: string
+          format: uuid
+        mean:
+          type: number
+          format: double
+        n:
+          type: integer
+          format: int64
+          description: Rewards reported for this CP in this state.
+          minimum: 0
+        ucb:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            `mean + √2·√(ln N / n)` with N the rewards of all candidates in this state;
+            `null` for an untried CP, which goes first.
   securitySchemes:
     api_key:
       type: http
@@ -1305,5 +3012,11 @@ tags:
   description: Collaboration patterns
 - name: admin
   description: Audit log, keys, import
+- name: robot
+  description: Episodes, tick match, rewards, outcomes, preload pins
+- name: study
+  description: Per-round comparison of study conditions
 - name: health
   description: Liveness, readiness, metrics
+- name: training
+  description: Training runs, activation, the active selection

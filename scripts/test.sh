@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The whole test suite, as the README's test command and .ci/run run it. It fetches what
-# the tests need itself (the encoder's weights, a JanusGraph server from Maven Central), so
-# a fresh clone needs nothing else.
+# The whole test suite, as the README's test command and .ci/run run it. It fetches and
+# starts what the tests need itself (the encoder's weights, a JanusGraph server), so a fresh
+# clone needs nothing else.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -25,3 +25,6 @@ CPMEM_STORE=janusgraph cargo test --test api --no-fail-fast
 step "JanusGraph outage: stop and restart the server under a running service (alone)"
 CPMEM_JANUSGRAPH_OUTAGE_TEST=1 cargo test --test api -- --exact \
   janusgraph::a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself
+
+step "Python client against a live cpmem"
+scripts/python-client-test.sh

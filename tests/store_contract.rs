@@ -736,7 +736,6 @@ async fn an_episode_outcome_fills_its_cps_once(store: Backend) {
 
 async fn pins_rewards_and_imported_rounds_persist(store: Backend) {
     assert!(store.preload_pins().await.unwrap().is_empty());
-    assert!(store.active_selection().await.unwrap().is_none());
     let pins = vec![Uuid::new_v4(), Uuid::new_v4()];
     store.set_preload_pins(&pins, &operator()).await.unwrap();
     assert_eq!(store.preload_pins().await.unwrap(), pins);

@@ -1,4 +1,4 @@
--- Robot episodes and the earlier study's rounds, preload pins, training selections,
+-- Robot episodes and the earlier study's rounds, preload pins and
 -- reward statistics per (state, CP).
 CREATE TABLE episodes (
     id              TEXT PRIMARY KEY,
@@ -26,16 +26,6 @@ CREATE TABLE preload_pins (
     position INTEGER PRIMARY KEY,
     cp_id    TEXT NOT NULL
 );
-
--- Selections written by training runs; at most one is active.
-CREATE TABLE selections (
-    id           TEXT PRIMARY KEY,
-    run_id       TEXT,
-    cps          TEXT NOT NULL,
-    active       INTEGER NOT NULL DEFAULT 0,
-    activated_us INTEGER
-);
-CREATE UNIQUE INDEX selections_one_active ON selections (active) WHERE active = 1;
 
 CREATE TABLE reward_stats (
     state  TEXT NOT NULL,

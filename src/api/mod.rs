@@ -9,6 +9,7 @@ pub mod extract;
 pub mod health;
 pub mod openapi;
 pub mod robot;
+pub mod runs;
 pub mod state;
 pub mod study;
 
@@ -53,6 +54,17 @@ pub fn router(state: AppState) -> Router {
             get(robot::get_preload).put(robot::put_preload),
         )
         .route("/v1/study/rounds", get(study::study_rounds))
+        .route("/v1/cps/{id}/similar", get(runs::similar_cps))
+        .route(
+            "/v1/training-runs",
+            get(runs::list_runs).post(runs::create_run),
+        )
+        .route("/v1/training-runs/{id}", get(runs::get_run))
+        .route("/v1/training-runs/{id}/plots/{name}", get(runs::get_plot))
+        .route("/v1/training-runs/{id}/cancel", post(runs::cancel_run))
+        .route("/v1/training-runs/{id}/activate", post(runs::activate_run))
+        .route("/v1/training-runs/{id}/reject", post(runs::reject_run))
+        .route("/v1/selection", get(runs::get_selection))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_operator,

@@ -6,6 +6,7 @@ use metrics_exporter_prometheus::PrometheusHandle;
 
 use crate::auth::Authenticator;
 use crate::config::Settings;
+use crate::jobs::Jobs;
 use crate::matching::LiveMemory;
 use crate::store::Store;
 
@@ -17,4 +18,6 @@ pub struct AppState {
     pub metrics: PrometheusHandle,
     /// What the tick path reads instead of the store.
     pub memory: Arc<LiveMemory>,
+    /// The training queue.
+    pub jobs: Jobs,
 }

@@ -1,5 +1,5 @@
 //! What the robot endpoints keep beside the CPs: episodes and their outcomes, the
-//! operator's preload pins, the active selection (written by training), reward
+//! operator's preload pins, reward
 //! statistics per (state, CP), and the earlier study's rounds.
 
 use std::collections::HashMap;
@@ -25,16 +25,6 @@ pub enum PreloadSource {
     Control,
     /// Nothing selected or pinned (or all of it disabled).
     None,
-}
-
-/// A training run's choice of CPs, once activated.
-#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
-pub struct Selection {
-    pub id: Uuid,
-    /// The training run that produced it.
-    pub run_id: Option<String>,
-    pub cps: Vec<Uuid>,
-    pub activated_at: Option<DateTime<Utc>>,
 }
 
 /// How an episode's round ended; imported rounds may miss values (`NA`).
@@ -130,9 +120,6 @@ pub trait EpisodeStore: Send + Sync {
     async fn preload_pins(&self) -> StoreResult<Vec<Uuid>>;
 
     async fn set_preload_pins(&self, cps: &[Uuid], actor: &Actor) -> StoreResult<()>;
-
-    /// The selection robots get now; `None` until training activates one.
-    async fn active_selection(&self) -> StoreResult<Option<Selection>>;
 
     async fn add_reward(&self, state: &str, cp: Uuid, reward: f64) -> StoreResult<RewardStat>;
 

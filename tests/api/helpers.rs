@@ -34,9 +34,9 @@ pub struct TestApp {
     _dir: tempfile::TempDir,
 }
 
-/// Settings for a test instance: the store named by `CPMEM_STORE` (embedded by default),
-/// with `overrides` on top (e.g. `("store", "janusgraph".into())`).
-pub fn test_settings(data_dir: &std::path::Path, overrides: &[(&str, String)]) -> Settings {
+/// Settings for a test instance: the store named by `CPMEM_STORE` (embedded by default).
+/// [`test_settings`] with extra settings, e.g. `("training.activation", "auto")`.
+pub fn test_settings_with(data_dir: &std::path::Path, extra: &[(&str, &str)]) -> Settings {
     let mut env: Vec<(&str, String)> = vec![
         ("bind", "127.0.0.1:0".into()),
         ("data_dir", data_dir.display().to_string()),
@@ -56,16 +56,18 @@ pub fn test_settings(data_dir: &std::path::Path, overrides: &[(&str, String)]) -
     // On JanusGraph each test app gets a namespace of its own: a fresh store, as on disk.
     let namespace = format!("test-{}", uuid::Uuid::new_v4().simple());
     env.push(("janusgraph.namespace", namespace));
-    Settings::from_layers(None, &env, overrides).expect("test settings are valid")
+    let extra: Vec<(&str, String)> = extra.iter().map(|(k, v)| (*k, (*v).to_owned())).collect();
+    Settings::from_layers(None, &env, &extra).expect("test settings are valid")
 }
 
 pub async fn spawn_app() -> TestApp {
     spawn_app_with(&[]).await
 }
 
-pub async fn spawn_app_with(overrides: &[(&str, String)]) -> TestApp {
+/// The service with extra settings (see [`test_settings_with`]).
+pub async fn spawn_app_with(extra: &[(&str, &str)]) -> TestApp {
     let dir = tempfile::tempdir().expect("temp dir");
-    let settings = test_settings(dir.path(), overrides);
+    let settings = test_settings_with(dir.path(), extra);
     if std::env::var_os("TEST_LOG").is_some() {
         cpmem::telemetry::init(&settings.log, settings.log_format);
     }

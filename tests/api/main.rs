@@ -10,4 +10,5 @@ mod helpers;
 mod janusgraph;
 mod openapi;
 mod robot;
+mod training;
 mod validation;

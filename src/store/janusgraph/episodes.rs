@@ -1,4 +1,4 @@
-//! [`EpisodeStore`] on JanusGraph: `episode`, `preload`, `selection` and `reward` vertices
+//! [`EpisodeStore`] on JanusGraph: `episode`, `preload` and `reward` vertices
 //! (migration `0002_episodes`).
 
 use async_trait::async_trait;
@@ -10,7 +10,7 @@ use super::{CpRow, JanusGraphStore, audit_props, from_micros, micros, scripts};
 use crate::domain::{Actor, Outcome};
 use crate::store::episodes::{
     Episode, EpisodeOutcome, EpisodeStore, ImportedRound, NewEpisode, PreloadSource, RewardStat,
-    RewardTable, RoundImportReport, Selection,
+    RewardTable, RoundImportReport,
 };
 use crate::store::{AuditEntry, StoreError, StoreResult};
 
@@ -243,27 +243,6 @@ impl EpisodeStore for JanusGraphStore {
         });
         let _: Value = self.write(scripts::PRELOAD_PINS, params).await?;
         Ok(())
-    }
-
-    async fn active_selection(&self) -> StoreResult<Option<Selection>> {
-        #[derive(Deserialize)]
-        struct Row {
-            selection_id: String,
-            run_id: Option<String>,
-            cps: String,
-            activated_us: Option<i64>,
-        }
-        let row: Option<Row> = self.call(scripts::SELECTION_ACTIVE, json!({})).await?;
-        row.map(|r| {
-            Ok(Selection {
-                id: Uuid::parse_str(&r.selection_id)
-                    .map_err(|_| StoreError::Internal("stored selection: bad id".into()))?,
-                run_id: r.run_id,
-                cps: uuid_list(&r.cps, "selection")?,
-                activated_at: r.activated_us.map(from_micros),
-            })
-        })
-        .transpose()
     }
 
     async fn add_reward(&self, state: &str, cp: Uuid, reward: f64) -> StoreResult<RewardStat> {

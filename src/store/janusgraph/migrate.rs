@@ -23,6 +23,11 @@ pub const STEPS: &[(u32, &str, &str)] = &[
         "0002_episodes",
         include_str!("../../../migrations/janusgraph/0002_episodes.groovy"),
     ),
+    (
+        3,
+        "0003_training_runs",
+        include_str!("../../../migrations/janusgraph/0003_training_runs.groovy"),
+    ),
 ];
 
 #[derive(Debug, Deserialize)]

@@ -15,6 +15,7 @@
 mod episodes;
 pub mod gremlin;
 pub mod migrate;
+mod runs;
 mod scripts;
 
 use async_trait::async_trait;
