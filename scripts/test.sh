@@ -10,10 +10,22 @@ step() { printf '\n== %s\n' "$*"; }
 step "model weights (cpmem model fetch: a no-op when present)"
 cargo run --quiet -- model fetch
 
-step "cargo test (embedded store)"
+step "JanusGraph server (scripts/janusgraph.sh start; stopped again on exit)"
+export CPMEM_JANUSGRAPH_URL="${CPMEM_JANUSGRAPH_URL:-ws://127.0.0.1:8182/gremlin}"
+scripts/janusgraph.sh start
+trap 'scripts/janusgraph.sh stop' EXIT
+
+step "cargo test (embedded store; the conformance suite also on JanusGraph)"
 # (benches are not run here: `cargo bench` runs them; clippy --all-targets compiles them)
 cargo test --lib --bins --tests --no-fail-fast
 cargo test --doc
+
+step "cargo test: the HTTP suite with CPMEM_STORE=janusgraph"
+CPMEM_STORE=janusgraph cargo test --test api --no-fail-fast
+
+step "JanusGraph outage: stop and restart the server under a running service (alone)"
+CPMEM_JANUSGRAPH_OUTAGE_TEST=1 cargo test --test api -- --exact \
+  janusgraph::a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself
 
 step "Python client against a live cpmem"
 scripts/python-client-test.sh

@@ -7,6 +7,7 @@
 
 pub mod embedded;
 pub mod episodes;
+pub mod janusgraph;
 pub mod page;
 pub mod runs;
 

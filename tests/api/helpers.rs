@@ -53,6 +53,9 @@ pub fn test_settings_with(data_dir: &std::path::Path, extra: &[(&str, &str)]) ->
             env.push((key, value));
         }
     }
+    // On JanusGraph each test app gets a namespace of its own: a fresh store, as on disk.
+    let namespace = format!("test-{}", uuid::Uuid::new_v4().simple());
+    env.push(("janusgraph.namespace", namespace));
     let extra: Vec<(&str, String)> = extra.iter().map(|(k, v)| (*k, (*v).to_owned())).collect();
     Settings::from_layers(None, &env, &extra).expect("test settings are valid")
 }

@@ -1,0 +1,195 @@
+//! [`RunStore`] on JanusGraph: `training_run` vertices holding each run as a JSON document,
+//! `run_plot` vertices, `activation` vertices as the selection history (migration 0003).
+
+use async_trait::async_trait;
+use serde::Deserialize;
+use serde_json::{Value, json};
+use uuid::Uuid;
+
+use super::{JanusGraphStore, audit_props, from_micros, micros, scripts};
+use crate::domain::{Activation, Actor, RunStatus, TrainingRun};
+use crate::store::runs::RunStore;
+use crate::store::{AuditEntry, Cursor, Page, PageRequest, StoreError, StoreResult};
+
+fn decode<T: serde::de::DeserializeOwned>(doc: &str) -> StoreResult<T> {
+    serde_json::from_str(doc)
+        .map_err(|e| StoreError::Internal(format!("stored document unreadable: {e}")))
+}
+
+fn encode<T: serde::Serialize>(value: &T) -> StoreResult<String> {
+    serde_json::to_string(value).map_err(|e| StoreError::Internal(e.to_string()))
+}
+
+#[derive(Debug, Deserialize)]
+struct RunRow {
+    created_us: i64,
+    run_id: String,
+    doc: String,
+}
+
+#[derive(Debug, Deserialize)]
+struct Answer {
+    error: Option<String>,
+}
+
+impl JanusGraphStore {
+    async fn write_run(&self, params: Value) -> StoreResult<()> {
+        let answer: Answer = self.write(scripts::RUN_WRITE, params).await?;
+        match answer.error.as_deref() {
+            None => Ok(()),
+            Some("not_found") => Err(StoreError::NotFound),
+            Some("conflict") => Err(StoreError::Conflict("this run is already stored".into())),
+            Some(other) => Err(StoreError::Internal(format!("run write refused: {other}"))),
+        }
+    }
+
+    async fn runs(&self, params: Value) -> StoreResult<Vec<RunRow>> {
+        self.call(scripts::RUN_READ, params).await
+    }
+
+    async fn activations(&self, active: bool) -> StoreResult<Vec<Activation>> {
+        #[derive(Deserialize)]
+        struct Row {
+            doc: String,
+            deactivated_us: Option<i64>,
+        }
+        let rows: Vec<Row> = self
+            .call(scripts::ACTIVATIONS, json!({ "active": active }))
+            .await?;
+        rows.into_iter()
+            .map(|row| {
+                let mut activation: Activation = decode(&row.doc)?;
+                activation.deactivated_at = row.deactivated_us.map(from_micros);
+                Ok(activation)
+            })
+            .collect()
+    }
+}
+
+fn run_params(run: &TrainingRun) -> StoreResult<Value> {
+    Ok(json!({
+        "id": run.id.to_string(),
+        "status": run.status.as_str(),
+        "doc": encode(run)?,
+        "created_us": micros(run.created_at),
+    }))
+}
+
+#[async_trait]
+impl RunStore for JanusGraphStore {
+    async fn create_run(&self, run: &TrainingRun, actor: &Actor) -> StoreResult<()> {
+        let mut params = run_params(run)?;
+        params["create"] = json!(true);
+        let audit = AuditEntry::new(actor, "run.request", run.id.to_string())
+            .detail(json!({ "trigger": run.trigger, "overrides": run.overrides }));
+        params["audit"] = audit_props(&audit);
+        self.write_run(params).await
+    }
+
+    async fn save_run(&self, run: &TrainingRun) -> StoreResult<()> {
+        self.write_run(run_params(run)?).await
+    }
+
+    async fn get_run(&self, id: Uuid) -> StoreResult<TrainingRun> {
+        let rows = self.runs(json!({ "id": id.to_string() })).await?;
+        decode(&rows.first().ok_or(StoreError::NotFound)?.doc)
+    }
+
+    async fn list_runs(&self, page: PageRequest) -> StoreResult<Page<TrainingRun>> {
+        let mut params = json!({ "limit": page.limit + 1 });
+        if let Some(cursor) = &page.after {
+            params["after_key"] = json!(cursor.key);
+            params["after_id"] = json!(cursor.id);
+        }
+        let mut rows = self.runs(params).await?;
+        let more = rows.len() > page.limit;
+        rows.truncate(page.limit);
+        let next_cursor = more.then(|| rows.last()).flatten().map(|row| {
+            Cursor {
+                key: row.created_us,
+                id: row.run_id.clone(),
+            }
+            .encode()
+        });
+        let items = rows
+            .iter()
+            .map(|row| decode(&row.doc))
+            .collect::<StoreResult<Vec<TrainingRun>>>()?;
+        Ok(Page { items, next_cursor })
+    }
+
+    async fn latest_succeeded_run(&self) -> StoreResult<Option<TrainingRun>> {
+        let rows = self.runs(json!({ "succeeded": true, "limit": 1 })).await?;
+        rows.first().map(|row| decode(&row.doc)).transpose()
+    }
+
+    async fn interrupt_unfinished(&self) -> StoreResult<u64> {
+        let rows = self.runs(json!({ "unfinished": true })).await?;
+        for row in &rows {
+            let mut run: TrainingRun = decode(&row.doc)?;
+            run.finish(RunStatus::Failed, Some("interrupted".into()));
+            self.save_run(&run).await?;
+        }
+        Ok(rows.len() as u64)
+    }
+
+    async fn save_plot(&self, run: Uuid, name: &str, svg: &str) -> StoreResult<()> {
+        let _: Value = self
+            .write(
+                scripts::PLOT,
+                json!({ "run": run.to_string(), "name": name, "svg": svg }),
+            )
+            .await?;
+        Ok(())
+    }
+
+    async fn get_plot(&self, run: Uuid, name: &str) -> StoreResult<String> {
+        let svg: Option<String> = self
+            .call(
+                scripts::PLOT,
+                json!({ "run": run.to_string(), "name": name }),
+            )
+            .await?;
+        svg.ok_or(StoreError::NotFound)
+    }
+
+    async fn activate(
+        &self,
+        activation: &Activation,
+        run: &TrainingRun,
+        actor: &Actor,
+    ) -> StoreResult<()> {
+        let mut params = run_params(run)?;
+        params["activation"] = json!({
+            "activation_id": activation.id.to_string(),
+            "run_id": activation.run_id.to_string(),
+            "doc": encode(activation)?,
+            "activated_us": micros(activation.activated_at),
+        });
+        params["cps"] = json!(encode(&activation.cps)?);
+        params["audit"] = audit_props(&AuditEntry::new(
+            actor,
+            "selection.activate",
+            run.id.to_string(),
+        ));
+        self.write_run(params).await
+    }
+
+    async fn reject(&self, run: &TrainingRun, actor: &Actor) -> StoreResult<()> {
+        let reason = run.review.as_ref().and_then(|r| r.reason.clone());
+        let mut params = run_params(run)?;
+        params["audit"] = audit_props(
+            &AuditEntry::new(actor, "run.reject", run.id.to_string())
+                .detail(json!({ "reason": reason })),
+        );
+        self.write_run(params).await
+    }
+
+    async fn active_activation(&self) -> StoreResult<Option<Activation>> {
+        Ok(self.activations(true).await?.into_iter().next())
+    }
+
+    async fn activation_history(&self) -> StoreResult<Vec<Activation>> {
+        self.activations(false).await
+    }
+}
