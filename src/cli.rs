@@ -1,4 +1,4 @@
-//! The `cpmem` command line: serve, import, keys, embed, model, openapi.
+//! The `cpmem` command line: serve, import, keys, embed, model, train, openapi.
 
 use std::path::PathBuf;
 
@@ -62,12 +62,40 @@ pub enum Command {
     /// Manage the sentence encoder's model files.
     #[command(subcommand)]
     Model(ModelCommand),
+    /// Train the RGCN on the stored active CPs, cluster, and select the CP to preload.
+    Train(TrainArgs),
     /// Print the OpenAPI document (YAML).
     Openapi {
         /// Write to this file instead of stdout.
         #[arg(long)]
         output: Option<PathBuf>,
     },
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    #[arg(long, default_value_t = 2000)]
+    pub epochs: usize,
+    /// Base seed; the consensus runs derive theirs from it.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Clusters.
+    #[arg(long, default_value_t = 5)]
+    pub k: usize,
+    /// Trainings for the consensus rule; 1 applies the paper's rule to one run.
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
+    /// `correct`, or `notebook` to reproduce the published notebook's edge wiring.
+    #[arg(long, default_value = "correct", value_parser = parse_wiring)]
+    pub wiring: crate::ml::graph::Wiring,
+    /// Print one JSON object instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_wiring(raw: &str) -> Result<crate::ml::graph::Wiring, String> {
+    crate::ml::graph::Wiring::parse(raw)
+        .ok_or_else(|| format!("unknown wiring {raw:?}; one of correct, notebook"))
 }
 
 #[derive(Debug, Subcommand)]
@@ -147,6 +175,11 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
                 None => encoder::fetch_model(&settings.model_dir),
             }
         }
+        Command::Train(args) => {
+            let settings = cli.settings(&[])?;
+            telemetry::init("warn", settings.log_format);
+            train(&settings, args).await
+        }
         Command::Openapi { output } => {
             let yaml = api::openapi::yaml();
             match output {
@@ -192,6 +225,47 @@ async fn import(settings: &Settings, file: &std::path::Path) -> anyhow::Result<(
         );
     }
     Ok(())
+}
+
+async fn train(settings: &Settings, args: &TrainArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.epochs > 0, "--epochs must be at least 1");
+    anyhow::ensure!(args.k > 0, "--k must be at least 1");
+    anyhow::ensure!(args.runs > 0, "--runs must be at least 1");
+    let store = open_store(settings).await?;
+    let filter = crate::store::PatternFilter {
+        status: Some(crate::domain::Status::Active),
+        ..Default::default()
+    };
+    let mut patterns = Vec::new();
+    let mut page = crate::store::PageRequest::first(crate::store::page::MAX_PAGE);
+    loop {
+        let got = store.list_patterns(&filter, page.clone()).await?;
+        patterns.extend(got.items);
+        let Some(next) = got.next_cursor else { break };
+        page = crate::store::PageRequest {
+            after: Some(crate::store::Cursor::decode(&next).map_err(|_| anyhow::anyhow!("bad cursor"))?),
+            limit: crate::store::page::MAX_PAGE,
+        };
+    }
+    anyhow::ensure!(
+        !patterns.is_empty(),
+        "no active CPs in the store; import some first (cpmem import FILE)"
+    );
+    let config = crate::ml::run::TrainConfig {
+        epochs: args.epochs,
+        seed: args.seed,
+        k: args.k,
+        runs: args.runs,
+        wiring: args.wiring,
+        ..Default::default()
+    };
+    let model_dir = settings.model_dir.clone();
+    let data_dir = settings.data_dir.clone();
+    let json = args.json;
+    tokio::task::spawn_blocking(move || {
+        crate::ml::train_cli::run_train(&patterns, &model_dir, &data_dir, &config, json)
+    })
+    .await?
 }
 
 async fn keys(settings: &Settings, command: &KeysCommand) -> anyhow::Result<()> {

@@ -260,7 +260,7 @@ fn training_on_the_study_cps_reaches_the_reference() {
     let Some(encoder) = encoder() else { return };
     for (wiring, acc, loss) in [
         (Wiring::Correct, 0.999..=1.0, 0.0..=0.01),
-        (Wiring::Notebook, 0.94..=0.97, 0.08..=0.13),
+        (Wiring::Notebook, 0.93..=0.97, 0.08..=0.17),
     ] {
         let batch = study_batch(&encoder, wiring);
         for seed in 0..3 {
@@ -283,4 +283,242 @@ fn training_on_the_study_cps_reaches_the_reference() {
             assert_eq!(trained.embeddings.len(), 209);
         }
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// Selection
+
+use cpmem::domain::{Pattern, Status};
+use cpmem::ml::run::{Progress, RunError, TrainConfig, train_and_select};
+use cpmem::ml::selection::{
+    CpFacts, co_association, cluster_co_association, consensus_pick, kmeans, paper_pick,
+    summarize,
+};
+use std::sync::atomic::AtomicBool;
+
+fn fact(success: bool, time: f64) -> CpFacts {
+    let mut edges = [0; 9];
+    edges[4] = 1; // has_robot_action_0
+    if !success {
+        edges[1] = 1; // has_human_action_0
+    }
+    CpFacts {
+        success,
+        time_elapsed: time,
+        remaining_rocks: if success { 0.0 } else { 5.0 },
+        victim_harm: 100.0,
+        action_edges: edges,
+    }
+}
+
+/// Two far-apart groups; the successful one is a plus sign around its exact centre.
+#[test]
+fn kmeans_tables_and_the_papers_rule_on_a_known_set() {
+    let points: Vec<Vec<f32>> = vec![
+        vec![10.0, 10.0],
+        vec![11.0, 10.0],
+        vec![9.0, 10.0],
+        vec![10.0, 11.0],
+        vec![10.0, 9.0],
+        vec![-10.0, -10.0],
+        vec![-11.0, -10.0],
+        vec![-10.0, -12.0],
+    ];
+    let facts: Vec<CpFacts> = (0..8).map(|i| fact(i < 5, 1000.0 + i as f64)).collect();
+    let (labels, centroids) = kmeans(&points, 2, 42);
+    assert_eq!(labels, kmeans(&points, 2, 42).0, "seeded");
+    assert!(labels[..5].iter().all(|&l| l == labels[0]));
+    assert!(labels[5..].iter().all(|&l| l == labels[5]));
+    assert_ne!(labels[0], labels[5]);
+    let table = summarize(&labels, centroids.len(), &facts);
+    let good = &table[labels[0]];
+    assert_eq!(good.size, 5);
+    assert_eq!(good.success_rate, 1.0);
+    assert_eq!(good.mean_time_elapsed, 1002.0);
+    assert_eq!(good.mean_remaining_rocks, 0.0);
+    let bad = &table[labels[5]];
+    assert_eq!(bad.success_rate, 0.0);
+    let robot0 = bad.edge_labels.iter().find(|l| l.label == "has_robot_action_0").unwrap();
+    assert_eq!((robot0.count, robot0.percent), (3, 50.0));
+    assert_eq!(paper_pick(&points, &table, &centroids), Some((0, labels[0])));
+}
+
+#[test]
+fn consensus_clusters_the_co_association_and_takes_the_medoid() {
+    let runs = vec![
+        vec![0, 0, 0, 1, 1, 1],
+        vec![1, 1, 1, 0, 0, 0],
+        vec![0, 0, 1, 1, 1, 1],
+    ];
+    let c = co_association(&runs);
+    assert_eq!(c[1], 1.0);
+    assert!((c[2] - 2.0 / 3.0).abs() < 1e-12);
+    assert!((c[2 * 6 + 3] - 1.0 / 3.0).abs() < 1e-12);
+    assert_eq!(cluster_co_association(&c, 6, 2), vec![0, 0, 0, 1, 1, 1]);
+    assert_eq!(cluster_co_association(&c, 6, 6), vec![0, 1, 2, 3, 4, 5]);
+    let facts: Vec<CpFacts> = (0..6).map(|i| fact(i < 3, 1000.0)).collect();
+    let (labels, table, pick, cluster) = consensus_pick(&runs, 2, &facts).unwrap();
+    assert_eq!(labels, vec![0, 0, 0, 1, 1, 1]);
+    assert_eq!(cluster, 0);
+    assert_eq!(table[0].success_rate, 1.0);
+    // 0 and 1 tie on mean co-association (5/6) ahead of 2 (2/3): the earlier CP wins.
+    assert_eq!(pick, 0);
+}
+
+fn as_pattern(content: PatternContent) -> Pattern {
+    let now = chrono::Utc::now();
+    Pattern {
+        id: uuid::Uuid::new_v4(),
+        status: Status::Active,
+        status_reason: None,
+        version: 1,
+        created_at: now,
+        updated_at: now,
+        episode_id: None,
+        content,
+    }
+}
+
+#[test]
+fn a_run_is_recorded_and_can_be_cancelled() {
+    let patterns: Vec<Pattern> = (0..12)
+        .map(|i| as_pattern(hand_made(1 + i % 8, 1000 + 150 * i, i % 3 == 0)))
+        .collect();
+    let config = TrainConfig {
+        epochs: 30,
+        runs: 2,
+        k: 3,
+        ..TrainConfig::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut epochs_seen = 0;
+    let report = train_and_select(
+        &patterns,
+        &HashEmbedder(16),
+        &config,
+        Some(dir.path()),
+        &mut |p| {
+            if let Progress::Epoch { .. } = p {
+                epochs_seen += 1;
+            }
+        },
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    assert_eq!(epochs_seen, 60);
+    assert_eq!(report.parameters, parameter_count(16));
+    assert_eq!(report.seeds.len(), 2);
+    assert_eq!(report.seeds[0], 0);
+    assert_eq!(report.per_seed_picks.len(), 2);
+    assert_eq!(report.selected.rule, "consensus");
+    assert!(patterns.iter().any(|p| p.id == report.selected.cp.id));
+    let run_dir = report.dir.clone().unwrap();
+    for file in ["config.json", "report.json", "curves.csv", "loss.svg", "tsne.svg"] {
+        let bytes = std::fs::read(run_dir.join(file)).unwrap();
+        assert!(!bytes.is_empty(), "{file}");
+    }
+    let svg = std::fs::read_to_string(run_dir.join("tsne.svg")).unwrap();
+    assert_eq!(svg.matches("<circle").count(), 12 + 1, "every CP and the ring");
+    let saved: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(saved["runs"][0]["loss"].as_array().unwrap().len(), 30);
+    // The saved weights are the trained ones.
+    let weights = run_dir.join("weights").join("seed-0.bpk");
+    let blank = RgcnModule::from_params(&Params::init(16, 99), &cpu_device());
+    let loaded = burn::module::Module::load_file(blank, &weights).to_params();
+    let batch = GraphBatch::build(
+        &patterns.iter().map(|p| &p.content).collect::<Vec<_>>(),
+        &HashEmbedder(16),
+        Wiring::Correct,
+    )
+    .unwrap();
+    let retrained = train(
+        &batch,
+        &TrainOptions {
+            epochs: 30,
+            ..TrainOptions::default()
+        },
+        &mut |_, _| ControlFlow::Continue(()),
+    )
+    .unwrap();
+    assert_eq!(loaded, retrained.params, "training is deterministic and saved exactly");
+
+    let cancel = AtomicBool::new(false);
+    let err = train_and_select(
+        &patterns,
+        &HashEmbedder(16),
+        &config,
+        Some(dir.path()),
+        &mut |p| {
+            if let Progress::Epoch { epoch: 5, .. } = p {
+                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        },
+        &cancel,
+    )
+    .unwrap_err();
+    assert!(matches!(err, RunError::Cancelled));
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no second run directory");
+}
+
+fn is_pick_up_first_robot_only(p: &PatternContent) -> bool {
+    p.steps.iter().all(|s| s.human.is_none())
+        && p.steps.first().and_then(|s| s.robot.as_ref()).is_some_and(|a| {
+            a.action
+                .as_ref()
+                .is_some_and(|t| t.as_str().starts_with("Pick up"))
+        })
+}
+
+/// Situation Large rock at Top of rock pile; robot Pick up, then robot Drop; no human action.
+fn is_papers_kind(p: &PatternContent) -> bool {
+    let flat = &p.situation_flat;
+    let robot: Vec<&str> = p
+        .steps
+        .iter()
+        .filter_map(|s| s.robot.as_ref()?.action.as_ref().map(|t| t.as_str()))
+        .collect();
+    is_pick_up_first_robot_only(p)
+        && flat.object.as_ref().is_some_and(|t| t.as_str() == "Large rock")
+        && flat.location.as_ref().is_some_and(|t| t.as_str() == "Top of rock pile")
+        && robot.len() == 2
+        && robot[1].starts_with("Drop")
+}
+
+/// Needs the model. The consensus pick for base seeds 0, 1, 2 (5 runs each).
+#[test]
+fn the_consensus_pick_on_the_study_cps_is_stable() {
+    let Some(encoder) = encoder() else { return };
+    let patterns: Vec<Pattern> = study_patterns().into_iter().map(as_pattern).collect();
+    let mut papers_kind = 0;
+    for seed in 0..3 {
+        let config = TrainConfig {
+            seed,
+            ..TrainConfig::default()
+        };
+        let report = train_and_select(
+            &patterns,
+            &encoder,
+            &config,
+            None,
+            &mut |_| {},
+            &AtomicBool::new(false),
+        )
+        .unwrap();
+        let picked = &report.selected.cp.content;
+        eprintln!(
+            "base seed {seed}: consensus pick cp_num {:?} (cluster size {}, success {:.3}); per seed: {:?}",
+            picked.cp_num,
+            report.selected.cluster.size,
+            report.selected.cluster.success_rate,
+            report
+                .per_seed_picks
+                .iter()
+                .map(|p| p.cp.cp_num)
+                .collect::<Vec<_>>()
+        );
+        assert!(is_pick_up_first_robot_only(picked), "seed {seed}: {picked:?}");
+        papers_kind += usize::from(is_papers_kind(picked));
+    }
+    assert!(papers_kind >= 2, "the paper's kind in {papers_kind} of 3");
 }

@@ -7,6 +7,7 @@ pub mod plot;
 pub mod rgcn;
 pub mod run;
 pub mod selection;
+pub mod train_cli;
 
 use burn::tensor::Device;
 
