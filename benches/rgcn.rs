@@ -5,6 +5,7 @@
 //! `RGCN_BENCH_SEEDS=0,1,2` picks the seeds, `RGCN_BENCH_SCALES=10,100` the synthetic sizes.
 
 #[path = "../tests/support/cps.rs"]
+#[allow(dead_code)] // shared with tests/rgcn.rs; the bench needs only some of it
 mod cps;
 
 use std::ops::ControlFlow;
@@ -173,7 +174,9 @@ fn main() {
         }
     }
 
-    println!("time per epoch (forward + backward + Adam) on synthetic CPs from the study vocabulary:");
+    println!(
+        "time per epoch (forward + backward + Adam) on synthetic CPs from the study vocabulary:"
+    );
     let mut scales = vec![1];
     scales.extend(env_list("RGCN_BENCH_SCALES", &[10, 100]));
     for scale in scales {

@@ -243,7 +243,9 @@ async fn train(settings: &Settings, args: &TrainArgs) -> anyhow::Result<()> {
         patterns.extend(got.items);
         let Some(next) = got.next_cursor else { break };
         page = crate::store::PageRequest {
-            after: Some(crate::store::Cursor::decode(&next).map_err(|_| anyhow::anyhow!("bad cursor"))?),
+            after: Some(
+                crate::store::Cursor::decode(&next).map_err(|_| anyhow::anyhow!("bad cursor"))?,
+            ),
             limit: crate::store::page::MAX_PAGE,
         };
     }

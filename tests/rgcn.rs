@@ -49,14 +49,26 @@ fn hand_made(round: u32, time_elapsed: u32, success: bool) -> PatternContent {
         steps: vec![
             Step {
                 human: action("Move to <Object>", "Large rock", "Top of rock pile"),
-                robot: action("Pick up <object> in <location>", "Large rock", "Top of rock pile"),
+                robot: action(
+                    "Pick up <object> in <location>",
+                    "Large rock",
+                    "Top of rock pile",
+                ),
             },
             Step {
                 human: None,
-                robot: action("Drop <object> in <location>", "Large rock", "Left side of field"),
+                robot: action(
+                    "Drop <object> in <location>",
+                    "Large rock",
+                    "Left side of field",
+                ),
             },
             Step {
-                human: action("Break <object> in <location>", "Small rock", "Top of rock pile"),
+                human: action(
+                    "Break <object> in <location>",
+                    "Small rock",
+                    "Top of rock pile",
+                ),
                 robot: None,
             },
         ],
@@ -90,10 +102,21 @@ fn a_hand_made_cp_becomes_the_ontology_graph() {
     assert_eq!(batch.edges[5], e(7, 6, 0), "the second graph is offset");
     let messages = batch.messages();
     assert_eq!(messages.len(), 2 * (2 * 5 + 6));
-    assert!(messages.contains(&e(2, 0, 10)), "inverse of has_human_action_0");
-    assert!(messages.contains(&e(5, 0, 14)), "inverse of has_robot_action_1");
+    assert!(
+        messages.contains(&e(2, 0, 10)),
+        "inverse of has_human_action_0"
+    );
+    assert!(
+        messages.contains(&e(5, 0, 14)),
+        "inverse of has_robot_action_1"
+    );
     assert_eq!(messages.iter().filter(|m| m.rel == 18).count(), 12);
-    assert!(messages.iter().filter(|m| m.rel == 18).all(|m| m.src == m.dst));
+    assert!(
+        messages
+            .iter()
+            .filter(|m| m.rel == 18)
+            .all(|m| m.src == m.dst)
+    );
 
     // The same sentence is one text row; cp features are divided by their maxima.
     assert_eq!(batch.sentences.len(), 5);
@@ -109,7 +132,10 @@ fn a_hand_made_cp_becomes_the_ontology_graph() {
     assert_eq!(fb, [1.0, 1.0, 1.0, 1.0, 0.0, 1.0]);
 
     let nb = GraphBatch::build(&[&a, &b], &HashEmbedder(16), Wiring::Notebook).unwrap();
-    assert_eq!(nb.nodes, batch.nodes, "the notebook wiring changes edges only");
+    assert_eq!(
+        nb.nodes, batch.nodes,
+        "the notebook wiring changes edges only"
+    );
     assert_eq!(
         nb.edges[..5],
         [e(1, 0, 0), e(0, 2, 1), e(0, 2, 3), e(0, 4, 4), e(0, 4, 5)],
@@ -138,10 +164,7 @@ fn parameter_count_matches_the_design_and_burn() {
 fn max_rel_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
     let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
-    a.iter()
-        .zip(b)
-        .fold(0f32, |m, (x, y)| m.max((x - y).abs()))
-        / scale
+    a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
 }
 
 /// The hand-written backward pass gives burn autodiff's gradients, for every parameter, on
@@ -222,7 +245,6 @@ fn one_gradient_step_decreases_the_loss() {
     cpmem::ml::rgcn::Adam::new(&params, 1e-3).step(&mut params, &grads);
     let after = net.forward(&params).loss;
     assert!(after < before, "loss {before} → {after}");
-
 }
 
 #[test]
@@ -243,7 +265,10 @@ fn the_study_cps_give_the_papers_graph_counts() {
         }
         assert_eq!(classes[0], 209);
         assert_eq!(classes[1], 209);
-        assert!(classes.iter().all(|&c| c > 0), "all ten classes occur: {classes:?}");
+        assert!(
+            classes.iter().all(|&c| c > 0),
+            "all ten classes occur: {classes:?}"
+        );
     }
 }
 
@@ -278,8 +303,14 @@ fn training_on_the_study_cps_reaches_the_reference() {
                 last.accuracy,
                 trained.seconds
             );
-            assert!(acc.contains(&last.accuracy), "{wiring:?} seed {seed}: {last:?}");
-            assert!(loss.contains(&last.loss), "{wiring:?} seed {seed}: {last:?}");
+            assert!(
+                acc.contains(&last.accuracy),
+                "{wiring:?} seed {seed}: {last:?}"
+            );
+            assert!(
+                loss.contains(&last.loss),
+                "{wiring:?} seed {seed}: {last:?}"
+            );
             assert_eq!(trained.embeddings.len(), 209);
         }
     }
@@ -291,8 +322,7 @@ fn training_on_the_study_cps_reaches_the_reference() {
 use cpmem::domain::{Pattern, Status};
 use cpmem::ml::run::{Progress, RunError, TrainConfig, train_and_select};
 use cpmem::ml::selection::{
-    CpFacts, co_association, cluster_co_association, consensus_pick, kmeans, paper_pick,
-    summarize,
+    CpFacts, cluster_co_association, co_association, consensus_pick, kmeans, paper_pick, summarize,
 };
 use std::sync::atomic::AtomicBool;
 
@@ -338,9 +368,16 @@ fn kmeans_tables_and_the_papers_rule_on_a_known_set() {
     assert_eq!(good.mean_remaining_rocks, 0.0);
     let bad = &table[labels[5]];
     assert_eq!(bad.success_rate, 0.0);
-    let robot0 = bad.edge_labels.iter().find(|l| l.label == "has_robot_action_0").unwrap();
+    let robot0 = bad
+        .edge_labels
+        .iter()
+        .find(|l| l.label == "has_robot_action_0")
+        .unwrap();
     assert_eq!((robot0.count, robot0.percent), (3, 50.0));
-    assert_eq!(paper_pick(&points, &table, &centroids), Some((0, labels[0])));
+    assert_eq!(
+        paper_pick(&points, &table, &centroids),
+        Some((0, labels[0]))
+    );
 }
 
 #[test]
@@ -413,12 +450,22 @@ fn a_run_is_recorded_and_can_be_cancelled() {
     assert_eq!(report.selected.rule, "consensus");
     assert!(patterns.iter().any(|p| p.id == report.selected.cp.id));
     let run_dir = report.dir.clone().unwrap();
-    for file in ["config.json", "report.json", "curves.csv", "loss.svg", "tsne.svg"] {
+    for file in [
+        "config.json",
+        "report.json",
+        "curves.csv",
+        "loss.svg",
+        "tsne.svg",
+    ] {
         let bytes = std::fs::read(run_dir.join(file)).unwrap();
         assert!(!bytes.is_empty(), "{file}");
     }
     let svg = std::fs::read_to_string(run_dir.join("tsne.svg")).unwrap();
-    assert_eq!(svg.matches("<circle").count(), 12 + 1, "every CP and the ring");
+    assert_eq!(
+        svg.matches("<circle").count(),
+        12 + 1,
+        "every CP and the ring"
+    );
     let saved: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run_dir.join("report.json")).unwrap()).unwrap();
     assert_eq!(saved["runs"][0]["loss"].as_array().unwrap().len(), 30);
@@ -441,7 +488,10 @@ fn a_run_is_recorded_and_can_be_cancelled() {
         &mut |_, _| ControlFlow::Continue(()),
     )
     .unwrap();
-    assert_eq!(loaded, retrained.params, "training is deterministic and saved exactly");
+    assert_eq!(
+        loaded, retrained.params,
+        "training is deterministic and saved exactly"
+    );
 
     let cancel = AtomicBool::new(false);
     let err = train_and_select(
@@ -458,16 +508,23 @@ fn a_run_is_recorded_and_can_be_cancelled() {
     )
     .unwrap_err();
     assert!(matches!(err, RunError::Cancelled));
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no second run directory");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        1,
+        "no second run directory"
+    );
 }
 
 fn is_pick_up_first_robot_only(p: &PatternContent) -> bool {
     p.steps.iter().all(|s| s.human.is_none())
-        && p.steps.first().and_then(|s| s.robot.as_ref()).is_some_and(|a| {
-            a.action
-                .as_ref()
-                .is_some_and(|t| t.as_str().starts_with("Pick up"))
-        })
+        && p.steps
+            .first()
+            .and_then(|s| s.robot.as_ref())
+            .is_some_and(|a| {
+                a.action
+                    .as_ref()
+                    .is_some_and(|t| t.as_str().starts_with("Pick up"))
+            })
 }
 
 /// Situation Large rock at Top of rock pile; robot Pick up, then robot Drop; no human action.
@@ -479,8 +536,14 @@ fn is_papers_kind(p: &PatternContent) -> bool {
         .filter_map(|s| s.robot.as_ref()?.action.as_ref().map(|t| t.as_str()))
         .collect();
     is_pick_up_first_robot_only(p)
-        && flat.object.as_ref().is_some_and(|t| t.as_str() == "Large rock")
-        && flat.location.as_ref().is_some_and(|t| t.as_str() == "Top of rock pile")
+        && flat
+            .object
+            .as_ref()
+            .is_some_and(|t| t.as_str() == "Large rock")
+        && flat
+            .location
+            .as_ref()
+            .is_some_and(|t| t.as_str() == "Top of rock pile")
         && robot.len() == 2
         && robot[1].starts_with("Drop")
 }
@@ -517,7 +580,10 @@ fn the_consensus_pick_on_the_study_cps_is_stable() {
                 .map(|p| p.cp.cp_num)
                 .collect::<Vec<_>>()
         );
-        assert!(is_pick_up_first_robot_only(picked), "seed {seed}: {picked:?}");
+        assert!(
+            is_pick_up_first_robot_only(picked),
+            "seed {seed}: {picked:?}"
+        );
         papers_kind += usize::from(is_papers_kind(picked));
     }
     assert!(papers_kind >= 2, "the paper's kind in {papers_kind} of 3");

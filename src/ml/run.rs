@@ -16,9 +16,7 @@ use uuid::Uuid;
 
 use crate::domain::{Pattern, PatternContent};
 use crate::ml::encoder::EncoderError;
-use crate::ml::graph::{
-    GraphBatch, TextEmbedder, Wiring, action_sentence, situation_sentence,
-};
+use crate::ml::graph::{GraphBatch, TextEmbedder, Wiring, action_sentence, situation_sentence};
 use crate::ml::rgcn::{Eval, RgcnModule, TrainOptions, Trained, parameter_count, train};
 use crate::ml::selection::{
     ClusterSummary, CpFacts, consensus_pick, kmeans, paper_pick, summarize, tsne,
@@ -75,7 +73,12 @@ pub enum Progress {
         eval: Eval,
     },
     /// A training finished.
-    RunDone { run: usize, seed: u64, eval: Eval, seconds: f64 },
+    RunDone {
+        run: usize,
+        seed: u64,
+        eval: Eval,
+        seconds: f64,
+    },
     Selecting,
 }
 
@@ -284,7 +287,13 @@ pub fn train_and_select(
     let (clusters, pick, cluster, rule, labels) = if runs == 1 {
         let s = &summaries[0];
         let pick = cps.iter().position(|c| c.id == s.pick.cp.id).unwrap_or(0);
-        (s.clusters.clone(), pick, s.pick.cluster, "paper", s.labels.clone())
+        (
+            s.clusters.clone(),
+            pick,
+            s.pick.cluster,
+            "paper",
+            s.labels.clone(),
+        )
     } else {
         let all: Vec<Vec<usize>> = summaries.iter().map(|s| s.labels.clone()).collect();
         let (labels, table, pick, cluster) =

@@ -270,7 +270,12 @@ pub fn tsne(points: &[Vec<f32>], seed: u64) -> Vec<[f32; 2]> {
     if n < 5 {
         return points
             .iter()
-            .map(|p| [p.first().copied().unwrap_or(0.0), p.get(1).copied().unwrap_or(0.0)])
+            .map(|p| {
+                [
+                    p.first().copied().unwrap_or(0.0),
+                    p.get(1).copied().unwrap_or(0.0),
+                ]
+            })
             .collect();
     }
     let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;

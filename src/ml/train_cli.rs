@@ -140,14 +140,20 @@ fn print_report(out: &mut dyn Write, r: &RunReport) -> std::io::Result<()> {
             run.final_loss,
             run.final_accuracy,
             run.train_seconds,
-            run.pick.cp.cp_num.map_or_else(|| "-".into(), |n| n.to_string()),
+            run.pick
+                .cp
+                .cp_num
+                .map_or_else(|| "-".into(), |n| n.to_string()),
             run.pick.cluster
         )?;
     }
     writeln!(out, "\nclusters ({} rule):", r.selected.rule)?;
     print_table(out, &r.clusters)?;
     if r.runs.len() > 1 {
-        writeln!(out, "\nhow often each kind of CP was picked (paper's rule per seed):")?;
+        writeln!(
+            out,
+            "\nhow often each kind of CP was picked (paper's rule per seed):"
+        )?;
         for f in &r.pick_frequencies {
             writeln!(out, "  {}x  {}", f.count, f.kind)?;
         }

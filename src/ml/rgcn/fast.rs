@@ -12,6 +12,9 @@
 //! - the per-relation means are folded into fixed coefficients per (node, pair);
 //! - all buffers are allocated once.
 
+// Index loops over fixed-size rows read like the algebra and are what LLVM vectorises.
+#![allow(clippy::needless_range_loop)]
+
 use crate::ml::graph::{CP_FEATURES, GraphBatch, NODE_CLASSES, NodeInput, RELATIONS};
 
 use super::params::{HIDDEN, Params, ROOT, SLABS};
@@ -128,11 +131,7 @@ impl FastRgcn {
                 Some((_, w)) => *w += c,
                 None => l1_rows[dst].push((p, c)),
             }
-            l2_rows[dst].push(Message {
-                src,
-                slab,
-                coef: c,
-            });
+            l2_rows[dst].push(Message { src, slab, coef: c });
         }
         let mut cp_slabs: Vec<usize> = pairs
             .iter()
@@ -250,12 +249,12 @@ impl FastRgcn {
                     *zc += xk * w;
                 }
             }
-            let (arg, max) = z
-                .iter()
-                .enumerate()
-                .fold((0, f32::NEG_INFINITY), |(ai, am), (j, &v)| {
-                    if v > am { (j, v) } else { (ai, am) }
-                });
+            let (arg, max) =
+                z.iter()
+                    .enumerate()
+                    .fold((0, f32::NEG_INFINITY), |(ai, am), (j, &v)| {
+                        if v > am { (j, v) } else { (ai, am) }
+                    });
             let sum: f32 = z.iter().map(|v| (v - max).exp()).sum();
             let lse = max + sum.ln();
             loss += f64::from(lse - z[self.labels[i]]);
@@ -462,7 +461,14 @@ fn outer_add(gw: &mut [f32], x: &[f32], g: &[f32; H]) {
 
 /// One Adam update of a parameter array (plain indexed loop so it vectorises).
 #[inline(always)]
-fn adam_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], step: f32, inv_sqrt_bc2: f32) {
+fn adam_update(
+    p: &mut [f32],
+    g: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    step: f32,
+    inv_sqrt_bc2: f32,
+) {
     let n = p.len();
     let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
     for i in 0..n {

@@ -30,7 +30,11 @@ pub struct Params {
 
 /// 6D + (19·8D + 8D + 8) + (19·64 + 64 + 8) + 90.
 pub fn parameter_count(dim: usize) -> usize {
-    CP_FEATURES * dim + SLABS * dim * HIDDEN + HIDDEN + SLABS * HIDDEN * HIDDEN + HIDDEN
+    CP_FEATURES * dim
+        + SLABS * dim * HIDDEN
+        + HIDDEN
+        + SLABS * HIDDEN * HIDDEN
+        + HIDDEN
         + HIDDEN * NODE_CLASSES
         + NODE_CLASSES
 }
@@ -44,7 +48,11 @@ impl Params {
     /// root weights Glorot-uniform, RGCN biases zero (PyG's `RGCNConv`).
     pub fn init(dim: usize, seed: u64) -> Self {
         let mut rng = StdRng::seed_from_u64(seed);
-        let w_up = uniform(&mut rng, CP_FEATURES * dim, 1.0 / (CP_FEATURES as f32).sqrt());
+        let w_up = uniform(
+            &mut rng,
+            CP_FEATURES * dim,
+            1.0 / (CP_FEATURES as f32).sqrt(),
+        );
         let w1 = uniform(
             &mut rng,
             SLABS * dim * HIDDEN,

@@ -29,7 +29,10 @@ pub struct RgcnModule {
 }
 
 fn param<const D: usize>(v: &[f32], shape: [usize; D], device: &Device) -> Param<Tensor<D>> {
-    Param::from_tensor(Tensor::from_data(TensorData::new(v.to_vec(), shape), device))
+    Param::from_tensor(Tensor::from_data(
+        TensorData::new(v.to_vec(), shape),
+        device,
+    ))
 }
 
 fn to_vec<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
