@@ -8,7 +8,10 @@ pub mod error;
 pub mod extract;
 pub mod health;
 pub mod openapi;
+pub mod robot;
+pub mod runs;
 pub mod state;
+pub mod study;
 
 use std::time::{Duration, Instant};
 
@@ -30,6 +33,12 @@ const REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 pub fn router(state: AppState) -> Router {
     let robot = Router::new()
         .route("/v1/cps", post(cps::create_cp))
+        .route("/v1/episodes", post(robot::open_episode))
+        .route("/v1/episodes/{id}/match", post(robot::episode_match))
+        .route("/v1/match", post(robot::stateless_match))
+        .route("/v1/episodes/{id}/reward", post(robot::report_reward))
+        .route("/v1/episodes/{id}/cps", post(robot::add_episode_cp))
+        .route("/v1/episodes/{id}/outcome", post(robot::report_outcome))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_robot,
@@ -40,6 +49,22 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/cps/{id}/disable", post(cps::disable_cp))
         .route("/v1/cps/{id}/enable", post(cps::enable_cp))
         .route("/v1/audit", get(admin::list_audit))
+        .route(
+            "/v1/preload",
+            get(robot::get_preload).put(robot::put_preload),
+        )
+        .route("/v1/study/rounds", get(study::study_rounds))
+        .route("/v1/cps/{id}/similar", get(runs::similar_cps))
+        .route(
+            "/v1/training-runs",
+            get(runs::list_runs).post(runs::create_run),
+        )
+        .route("/v1/training-runs/{id}", get(runs::get_run))
+        .route("/v1/training-runs/{id}/plots/{name}", get(runs::get_plot))
+        .route("/v1/training-runs/{id}/cancel", post(runs::cancel_run))
+        .route("/v1/training-runs/{id}/activate", post(runs::activate_run))
+        .route("/v1/training-runs/{id}/reject", post(runs::reject_run))
+        .route("/v1/selection", get(runs::get_selection))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_operator,
@@ -49,6 +74,7 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/keys", get(admin::list_keys).post(admin::create_key))
         .route("/v1/keys/{id}", axum::routing::delete(admin::revoke_key))
         .route("/v1/import", post(admin::import))
+        .route("/v1/import-outcomes", post(study::import_outcomes))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_admin,

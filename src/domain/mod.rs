@@ -7,14 +7,19 @@ mod pattern;
 mod role;
 mod study;
 mod text;
+mod training;
 
 pub use input::{PatternInput, PatternPatch, from_json_value, parse_pattern_json};
 pub use pattern::{
-    Action, Condition, MAX_CONDITIONS, MAX_STEPS, Outcome, Pattern, PatternContent, Status, Step,
+    Action, Condition, MAX_CONDITIONS, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
+    PatternContent, Status, Step,
 };
 pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
 pub use text::{MAX_TEXT_CHARS, Text, normalize};
+pub use training::{
+    Activation, CpEmbedding, Review, RunOverrides, RunProgress, RunStatus, TrainingRun, Trigger,
+};
 
 /// A client's mistake in a CP, with the JSON path of the offending field.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

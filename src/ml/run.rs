@@ -164,6 +164,10 @@ pub struct RunReport {
     pub selected: Selected,
     pub runs: Vec<RunSummary>,
     pub cps: Vec<CpRef>,
+    /// Per CP (input order): its cluster under the selecting rule.
+    pub labels: Vec<usize>,
+    /// Per CP (input order): the first training's graph embedding.
+    pub embeddings: Vec<Vec<f32>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dir: Option<PathBuf>,
 }
@@ -343,6 +347,8 @@ pub fn train_and_select(
         pick_frequencies,
         runs: summaries,
         cps,
+        labels: labels.clone(),
+        embeddings: trained[0].embeddings.iter().map(|e| e.to_vec()).collect(),
         dir: None,
     };
     if let Some(root) = runs_dir {

@@ -2,7 +2,9 @@
 //! directory. CPs are kept as JSON documents beside the columns listings filter on;
 //! the learning code reads them through the same trait as the graph store.
 
+mod episodes;
 mod migrate;
+mod runs;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
