@@ -342,12 +342,9 @@ impl FastRgcn {
                 for k in 0..H {
                     axpy_slice(&mut gw[k * H..(k + 1) * H], m.coef * x[k], &dh);
                 }
-                let wt = &w2t[m.slab];
-                let mut da = [0f32; H];
-                for j in 0..H {
-                    axpy(&mut da, m.coef * dh[j], &wt[j * H..(j + 1) * H]);
-                }
-                axpy_slice(&mut b.da1[m.src * H..(m.src + 1) * H], 1.0, &da);
+                // da = W · dh, as a row times Wᵀ (the forward's kernel).
+                let da = row_times(&dh, &w2t[m.slab]);
+                axpy_slice(&mut b.da1[m.src * H..(m.src + 1) * H], m.coef, &da);
             }
         }
         // ReLU, then layer 1 into the pair products.
@@ -422,14 +419,17 @@ fn csr<T>(rows: Vec<Vec<T>>) -> (Vec<usize>, Vec<T>) {
 /// `x · W` for a row `x` of length `k` and `W` `[k][8]`.
 #[inline(always)]
 fn row_times(x: &[f32], w: &[f32]) -> [f32; H] {
-    let mut acc = [0f32; H];
-    for (xi, wr) in x.iter().zip(w.chunks_exact(H)) {
-        let wr: &[f32; H] = wr.try_into().expect("rows of 8");
-        for j in 0..H {
-            acc[j] += xi * wr[j];
+    // Two 4-wide halves per row: keeps LLVM vectorising along the 8 outputs (contiguous)
+    // rather than across rows (strided gathers, measured 3x slower).
+    let (rows, _) = w.as_chunks::<H>();
+    let (mut lo, mut hi) = ([0f32; 4], [0f32; 4]);
+    for (&xi, wr) in x.iter().zip(rows) {
+        for j in 0..4 {
+            lo[j] += xi * wr[j];
+            hi[j] += xi * wr[j + 4];
         }
     }
-    acc
+    [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
 }
 
 #[inline(always)]
@@ -451,10 +451,12 @@ fn axpy_slice(acc: &mut [f32], c: f32, x: &[f32; H]) {
 /// `G += xᵀ g` for `G` `[len(x)][8]`.
 #[inline(always)]
 fn outer_add(gw: &mut [f32], x: &[f32], g: &[f32; H]) {
-    for (xi, row) in x.iter().zip(gw.chunks_exact_mut(H)) {
-        let row: &mut [f32; H] = row.try_into().expect("rows of 8");
-        for j in 0..H {
-            row[j] += xi * g[j];
+    let (rows, _) = gw.as_chunks_mut::<H>();
+    for (&xi, row) in x.iter().zip(rows) {
+        let (lo, hi) = row.split_at_mut(4);
+        for j in 0..4 {
+            lo[j] += xi * g[j];
+            hi[j] += xi * g[j + 4];
         }
     }
 }
