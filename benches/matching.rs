@@ -55,10 +55,10 @@ fn vocab(study: &[PatternContent]) -> Vocab {
             (&c.location, &mut v.locations),
             (&c.actor, &mut v.actors),
         ] {
-            if let Some(t) = slot {
-                if !list.contains(&t.as_str().to_owned()) {
-                    list.push(t.as_str().to_owned());
-                }
+            if let Some(t) = slot
+                && !list.iter().any(|known| known == t.as_str())
+            {
+                list.push(t.as_str().to_owned());
             }
         }
     }

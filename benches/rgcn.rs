@@ -5,6 +5,7 @@
 //! `RGCN_BENCH_SEEDS=0,1,2` picks the seeds, `RGCN_BENCH_SCALES=10,100` the synthetic sizes.
 
 #[path = "../tests/support/cps.rs"]
+#[allow(dead_code)] // shared with tests/rgcn.rs; the bench needs only some of it
 mod cps;
 
 use std::ops::ControlFlow;

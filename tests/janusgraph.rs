@@ -3,6 +3,8 @@
 //! `CPMEM_JANUSGRAPH_URL`); skipped loudly without one, failed under `CI=true`.
 
 mod support {
+    // Shared with the conformance suite; this binary uses only the JanusGraph half.
+    #[allow(dead_code)]
     pub mod backends;
 }
 

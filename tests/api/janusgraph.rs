@@ -40,11 +40,8 @@ async fn janusgraph_answers() -> bool {
 }
 
 async fn spawn_on(store: &str) -> TestApp {
-    spawn_app_with(&[
-        ("store", store.into()),
-        ("janusgraph.url", janusgraph_url()),
-    ])
-    .await
+    let url = janusgraph_url();
+    spawn_app_with(&[("store", store), ("janusgraph.url", &url)]).await
 }
 
 /// The parts of a CP's JSON that do not depend on where or when it was stored.
