@@ -40,7 +40,9 @@ def test_match_returns_typed_cps_best_first(client):
     result = client.match(ROCK_ON_PILE, limit=1000)
     assert result.total == len(result.matches) > 0
     for m in result.matches:
-        assert any(c.object == "Large rock" for c in m.cp.situation)
+        for c in m.cp.situation:  # the one fact satisfies every condition
+            assert c.object in (None, "Large rock") and c.actor is None
+            assert c.location in (None, "Top of rock pile", "Rock pile")
         assert m.cp.steps, "a CP comes with its steps"
     scores = [m.score for m in result.matches]
     assert scores == sorted(scores, reverse=True)
