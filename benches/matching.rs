@@ -7,7 +7,7 @@ use std::collections::HashSet;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use cpmem::domain::{Condition, Pattern, PatternContent, Status, Text};
+use cpmem::domain::{Pattern, PatternContent, Status, Text};
 use cpmem::matching::{NormFact, Snapshot};
 use rand::rngs::StdRng;
 use rand::seq::IndexedRandom;
@@ -55,10 +55,10 @@ fn vocab(study: &[PatternContent]) -> Vocab {
             (&c.location, &mut v.locations),
             (&c.actor, &mut v.actors),
         ] {
-            if let Some(t) = slot {
-                if !list.contains(&t.as_str().to_owned()) {
-                    list.push(t.as_str().to_owned());
-                }
+            if let Some(t) = slot
+                && !list.contains(&t.as_str().to_owned())
+            {
+                list.push(t.as_str().to_owned());
             }
         }
     }
@@ -142,7 +142,6 @@ fn main() -> anyhow::Result<()> {
     let study = cpmem::importer::parse_study(&bytes)?.patterns;
     assert_eq!(study.len(), 209);
     let v = vocab(&study);
-    let _ = Condition::default();
 
     let patterns: Vec<Arc<Pattern>> = study.iter().cloned().map(pattern).collect();
     let started = Instant::now();
