@@ -1573,6 +1573,7 @@ components:
           - 'null'
           items:
             $ref: '#/components/schemas/UcbScore'
+          description: n, mean and UCB of the first `limit` candidates, in match order.
         index_seq:
           type: integer
           format: int64

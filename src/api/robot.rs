@@ -257,6 +257,7 @@ pub struct MatchResponse {
     near_misses: Option<Vec<NearMissDoc>>,
     /// `continue`, `stop`, `start <id>` or `none` (episode match with `state` or `executing_cp`).
     decision: Option<String>,
+    /// n, mean and UCB of the first `limit` candidates, in match order.
     decision_scores: Option<Vec<UcbScore>>,
 }
 
@@ -401,7 +402,11 @@ fn answer_tick(snapshot: &Snapshot, tick: Tick<'_>) -> ApiResult<Response> {
             let scores = ucb_scores(&holding, rewards.get(&agent.key()));
             let decision =
                 choose(&scores).map_or_else(|| "none".to_owned(), |cp| format!("start {cp}"));
-            (Some(decision), Some(scores))
+            // The scores of the candidates returned, not of every CP that holds.
+            (
+                Some(decision),
+                Some(scores.into_iter().take(limit).collect()),
+            )
         }
         (None, None) => (None, None),
     };
