@@ -70,6 +70,12 @@ end
 LUA
     wrk -t"$threads" -c"$connections" -d"${duration}s" -s "$work/tick.lua" "$base$path" | tail -n 1
 }
-run "POST /v1/match" "/v1/match" "{\"facts\": $facts, \"limit\": 20}"
+# The machine's ceiling for this stack: GET /health (no key, no body, no JSON).
+echo 'done = function(s, l, r) io.write(string.format("GET /health (baseline): %.0f req/s, p50 %.3f ms, p99 %.3f ms, p99.9 %.3f ms\n", s.requests / (s.duration / 1e6), l:percentile(50) / 1000, l:percentile(99) / 1000, l:percentile(99.9) / 1000)) end' > "$work/health.lua"
+wrk -t"$threads" -c"$connections" -d"${duration}s" -s "$work/health.lua" "$base/health" | tail -n 1
+small='[{"object":"Large rock","location":["Top of rock pile","Rock pile"]},
+ {"actor":"Human","location":"<Left> side of field"},{"actor":"Victim","location":"Bottom of rock pile"}]'
+run "POST /v1/match, 3 facts" "/v1/match" "{\"facts\": $small, \"limit\": 20}"
+run "POST /v1/match, 10 facts" "/v1/match" "{\"facts\": $facts, \"limit\": 20}"
 run "POST /v1/episodes/{id}/match + decision" "/v1/episodes/$episode/match" \
     "{\"facts\": $facts, \"limit\": 20, \"state\": {\"progress_quartile\": 2, \"contributed_more\": \"robot\", \"human_standing_still\": false}}"
