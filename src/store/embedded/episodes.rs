@@ -8,7 +8,7 @@ use super::{EmbeddedStore, from_micros, insert_audit, internal, load_pattern, mi
 use crate::domain::{Actor, Outcome, Pattern};
 use crate::store::episodes::{
     Episode, EpisodeOutcome, EpisodeStore, ImportedRound, NewEpisode, PreloadSource, RewardStat,
-    RewardTable, RoundImportReport, Selection,
+    RewardTable, RoundImportReport,
 };
 use crate::store::{AuditEntry, StoreError, StoreResult};
 
@@ -277,38 +277,6 @@ impl EpisodeStore for EmbeddedStore {
                 &AuditEntry::new(&actor, "preload.pin", "preload")
                     .detail(serde_json::json!({ "before": before, "after": cps })),
             )
-        })
-        .await
-    }
-
-    async fn active_selection(&self) -> StoreResult<Option<Selection>> {
-        self.read(|conn| {
-            let row = conn
-                .query_row(
-                    "SELECT id, run_id, cps, activated_us FROM selections WHERE active = 1",
-                    [],
-                    |r| {
-                        Ok((
-                            r.get::<_, String>(0)?,
-                            r.get::<_, Option<String>>(1)?,
-                            r.get::<_, String>(2)?,
-                            r.get::<_, Option<i64>>(3)?,
-                        ))
-                    },
-                )
-                .optional()
-                .map_err(internal)?;
-            row.map(|(id, run_id, cps, activated)| {
-                let corrupt =
-                    |what: &str| StoreError::Internal(format!("selection {id}: bad {what}"));
-                Ok(Selection {
-                    id: Uuid::parse_str(&id).map_err(|_| corrupt("id"))?,
-                    run_id,
-                    cps: serde_json::from_str(&cps).map_err(|_| corrupt("cps"))?,
-                    activated_at: activated.map(from_micros),
-                })
-            })
-            .transpose()
         })
         .await
     }

@@ -4,6 +4,7 @@
 
 mod episodes;
 mod migrate;
+mod runs;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
