@@ -309,8 +309,10 @@ async fn tick_matches_equal_a_brute_force_evaluation_over_all_stored_cps() {
     import_indexed(&app).await;
     // A few disabled CPs must never match.
     let mut cps = all_cps(&app).await;
+    let mut last_disabled = String::new();
     for cp in cps.iter().step_by(40) {
         let id = cp["id"].as_str().unwrap();
+        last_disabled = id.to_owned();
         let r = app
             .post_json(
                 &format!("/v1/cps/{id}/disable"),
@@ -323,9 +325,10 @@ async fn tick_matches_equal_a_brute_force_evaluation_over_all_stored_cps() {
     cps = all_cps(&app).await;
     let disabled = cps.iter().filter(|c| c["status"] == "disabled").count();
     assert_eq!((cps.len(), disabled), (209, 6));
+    // The index applies changes in order, so once the last disable is seen all are.
     let probe = cps
         .iter()
-        .find(|c| c["status"] == "disabled")
+        .find(|c| c["id"] == last_disabled.as_str())
         .unwrap()
         .clone();
     eventually("the index drops the disabled CPs", || async {
