@@ -456,10 +456,30 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
     )
     .await;
     assert_eq!(first["status"], "succeeded", "{first}");
+    // On a slow store the import may still have been running when that run read its CPs;
+    // the CPs imported after it rightly file one more run. Let those settle first.
+    let mut settled = runs(&app).await;
+    loop {
+        let newest = wait_for_run(
+            &app,
+            settled[0]["id"].as_str().unwrap(),
+            Duration::from_secs(900),
+        )
+        .await;
+        assert_eq!(newest["status"], "succeeded", "{newest}");
+        tokio::time::sleep(Duration::from_millis(2500)).await;
+        let now = runs(&app).await;
+        if now.len() == settled.len() {
+            break;
+        }
+        settled = now;
+    }
+    let filed = settled.len();
+    assert!(filed <= 2, "at most one catch-up run: {settled:?}");
 
     // nothing changed since: several ticks pass without a run
     tokio::time::sleep(Duration::from_millis(3500)).await;
-    assert_eq!(runs(&app).await.len(), 1, "no change, no run");
+    assert_eq!(runs(&app).await.len(), filed, "no change, no run");
 
     // two changes are below min_new_cps = 3 ...
     let listed: Value = app
@@ -483,7 +503,7 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
         .await;
     }
     tokio::time::sleep(Duration::from_millis(3500)).await;
-    assert_eq!(runs(&app).await.len(), 1, "two changes are not enough");
+    assert_eq!(runs(&app).await.len(), filed, "two changes are not enough");
     // ... the third one is
     app.post_json(
         &format!("/v1/cps/{}/disable", ids[2]),
@@ -492,7 +512,7 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
     )
     .await;
     let deadline = Instant::now() + Duration::from_secs(60);
-    while runs(&app).await.len() < 2 {
+    while runs(&app).await.len() < filed + 1 {
         assert!(
             Instant::now() < deadline,
             "three changes did not trigger a run"
