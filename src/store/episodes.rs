@@ -27,6 +27,28 @@ pub enum PreloadSource {
     None,
 }
 
+impl PreloadSource {
+    /// The stored spelling, the same as the JSON one.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Selection => "selection",
+            Self::Pin => "pin",
+            Self::Control => "control",
+            Self::None => "none",
+        }
+    }
+
+    pub fn parse(raw: &str) -> Option<Self> {
+        Some(match raw {
+            "selection" => Self::Selection,
+            "pin" => Self::Pin,
+            "control" => Self::Control,
+            "none" => Self::None,
+            _ => return None,
+        })
+    }
+}
+
 /// How an episode's round ended; imported rounds may miss values (`NA`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, ToSchema)]
 pub struct EpisodeOutcome {

@@ -16,25 +16,6 @@ const EPISODE_COLUMNS: &str =
     "id, participant, round, condition, source, preload, preload_source, selection_id,
      created_us, has_outcome, outcome_us, time_elapsed, remaining_rocks, victim_harm, success";
 
-fn source_str(source: PreloadSource) -> &'static str {
-    match source {
-        PreloadSource::Selection => "selection",
-        PreloadSource::Pin => "pin",
-        PreloadSource::Control => "control",
-        PreloadSource::None => "none",
-    }
-}
-
-fn parse_source(raw: &str) -> Option<PreloadSource> {
-    Some(match raw {
-        "selection" => PreloadSource::Selection,
-        "pin" => PreloadSource::Pin,
-        "control" => PreloadSource::Control,
-        "none" => PreloadSource::None,
-        _ => return None,
-    })
-}
-
 fn to_u32(v: Option<i64>) -> Option<u32> {
     v.and_then(|v| u32::try_from(v).ok())
 }
@@ -66,7 +47,7 @@ fn episode_from_row(row: &Row<'_>) -> rusqlite::Result<StoreResult<Episode>> {
             condition: condition.clone(),
             source: source.clone(),
             preload: serde_json::from_str(&preload).map_err(|_| corrupt("preload"))?,
-            preload_source: parse_source(&preload_source)
+            preload_source: PreloadSource::parse(&preload_source)
                 .ok_or_else(|| corrupt("preload_source"))?,
             selection_id: selection_id
                 .as_deref()
@@ -160,7 +141,7 @@ impl EpisodeStore for EmbeddedStore {
                     episode.round,
                     episode.condition,
                     json(&episode.preload)?,
-                    source_str(episode.preload_source),
+                    episode.preload_source.as_str(),
                     episode.selection_id.map(|s| s.to_string()),
                     micros(episode.created_at),
                 ],

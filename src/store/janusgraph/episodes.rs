@@ -17,25 +17,6 @@ use crate::store::{AuditEntry, StoreError, StoreResult};
 /// A CP of the episode changed between our read and the write: read and try again.
 const OUTCOME_ATTEMPTS: usize = 5;
 
-fn source_str(source: PreloadSource) -> &'static str {
-    match source {
-        PreloadSource::Selection => "selection",
-        PreloadSource::Pin => "pin",
-        PreloadSource::Control => "control",
-        PreloadSource::None => "none",
-    }
-}
-
-fn parse_source(raw: &str) -> Option<PreloadSource> {
-    Some(match raw {
-        "selection" => PreloadSource::Selection,
-        "pin" => PreloadSource::Pin,
-        "control" => PreloadSource::Control,
-        "none" => PreloadSource::None,
-        _ => return None,
-    })
-}
-
 fn uuid_list(raw: &str, what: &str) -> StoreResult<Vec<Uuid>> {
     serde_json::from_str(raw).map_err(|_| StoreError::Internal(format!("stored {what}: bad list")))
 }
@@ -76,7 +57,7 @@ impl EpisodeRow {
             condition: self.condition,
             source: self.source,
             preload: uuid_list(&self.preload, "episode preload")?,
-            preload_source: parse_source(&self.preload_source)
+            preload_source: PreloadSource::parse(&self.preload_source)
                 .ok_or_else(|| corrupt("preload_source"))?,
             selection_id: self
                 .selection_id
@@ -194,7 +175,7 @@ impl EpisodeStore for JanusGraphStore {
                 "condition": episode.condition,
                 "source": "robot",
                 "preload": serde_json::to_string(&episode.preload).map_err(|e| StoreError::Internal(e.to_string()))?,
-                "preload_source": source_str(episode.preload_source),
+                "preload_source": episode.preload_source.as_str(),
                 "selection_id": episode.selection_id.map(|s| s.to_string()),
                 "created_us": micros(episode.created_at),
                 "has_outcome": false,
