@@ -415,24 +415,15 @@ impl PatternStore for EmbeddedStore {
             );
             let mut stmt = conn.prepare_cached(&sql).map_err(internal)?;
             let params: Vec<&dyn ToSql> = values.iter().map(|v| v.as_ref() as &dyn ToSql).collect();
-            let mut items = stmt
+            let items = stmt
                 .query_map(params.as_slice(), pattern_from_row)
                 .map_err(internal)?
                 .map(|r| r.map_err(internal).and_then(|p| p))
                 .collect::<StoreResult<Vec<_>>>()?;
-            let next_cursor = if items.len() > page.limit {
-                items.truncate(page.limit);
-                items.last().map(|p| {
-                    Cursor {
-                        key: micros(p.created_at),
-                        id: p.id.to_string(),
-                    }
-                    .encode()
-                })
-            } else {
-                None
-            };
-            Ok(Page { items, next_cursor })
+            Ok(Page::from_overfetch(items, page.limit, |p| Cursor {
+                key: micros(p.created_at),
+                id: p.id.to_string(),
+            }))
         })
         .await
     }
@@ -688,18 +679,15 @@ impl AuditStore for EmbeddedStore {
             );
             let mut stmt = conn.prepare_cached(&sql).map_err(internal)?;
             let params: Vec<&dyn ToSql> = values.iter().map(|v| v.as_ref()).collect();
-            let mut items = stmt
+            let items = stmt
                 .query_map(params.as_slice(), audit_from_row)
                 .map_err(internal)?
                 .map(|r| r.map_err(internal).and_then(|e| e))
                 .collect::<StoreResult<Vec<_>>>()?;
-            let next_cursor = if items.len() > page.limit {
-                items.truncate(page.limit);
-                items.last().map(|e| Cursor { key: micros(e.at), id: e.id.to_string() }.encode())
-            } else {
-                None
-            };
-            Ok(Page { items, next_cursor })
+            Ok(Page::from_overfetch(items, page.limit, |e| Cursor {
+                key: micros(e.at),
+                id: e.id.to_string(),
+            }))
         })
         .await
     }

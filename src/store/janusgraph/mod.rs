@@ -422,23 +422,14 @@ impl PatternStore for JanusGraphStore {
             params["after_id"] = json!(cursor.id);
         }
         let rows: Vec<CpRow> = self.call(scripts::CP_LIST, params).await?;
-        let mut items = rows
+        let items = rows
             .into_iter()
             .map(CpRow::into_pattern)
             .collect::<StoreResult<Vec<_>>>()?;
-        let next_cursor = if items.len() > page.limit {
-            items.truncate(page.limit);
-            items.last().map(|p| {
-                Cursor {
-                    key: micros(p.created_at),
-                    id: p.id.to_string(),
-                }
-                .encode()
-            })
-        } else {
-            None
-        };
-        Ok(Page { items, next_cursor })
+        Ok(Page::from_overfetch(items, page.limit, |p| Cursor {
+            key: micros(p.created_at),
+            id: p.id.to_string(),
+        }))
     }
 
     async fn count_patterns(&self, filter: &PatternFilter) -> StoreResult<u64> {
@@ -596,23 +587,14 @@ impl AuditStore for JanusGraphStore {
             params["after_id"] = json!(cursor.id);
         }
         let rows: Vec<AuditRow> = self.call(scripts::AUDIT_LIST, params).await?;
-        let mut items = rows
+        let items = rows
             .into_iter()
             .map(AuditRow::into_entry)
             .collect::<StoreResult<Vec<_>>>()?;
-        let next_cursor = if items.len() > page.limit {
-            items.truncate(page.limit);
-            items.last().map(|e| {
-                Cursor {
-                    key: micros(e.at),
-                    id: e.id.to_string(),
-                }
-                .encode()
-            })
-        } else {
-            None
-        };
-        Ok(Page { items, next_cursor })
+        Ok(Page::from_overfetch(items, page.limit, |e| Cursor {
+            key: micros(e.at),
+            id: e.id.to_string(),
+        }))
     }
 }
 
