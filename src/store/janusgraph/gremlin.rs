@@ -136,6 +136,39 @@ impl Gremlin {
         self.call(script, params).await
     }
 
+    /// Has the server compile `scripts` (each starts with the prelude, which returns at once
+    /// for `p = "compile-only"`) so the first real requests do not wait for Groovy: a cold
+    /// compile takes 0.2 to 1 s each, and many at once on a busy machine can outlast
+    /// [`CALL_TIMEOUT`]. Once per server URL and process; the server keeps the classes.
+    pub async fn compile(&self, scripts: &[&str]) -> StoreResult<()> {
+        static COMPILED_ON: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+        let done = |list: &Vec<String>| list.iter().any(|u| u == &self.url);
+        if done(&COMPILED_ON.lock().expect("compiled-on list")) {
+            return Ok(());
+        }
+        let started = std::time::Instant::now();
+        let marker = "compile-only".to_owned();
+        futures::stream::iter(scripts)
+            .map(|script| self.eval(script, Some(&marker), MIGRATION_TIMEOUT))
+            .buffer_unordered(2)
+            .map(|result| {
+                result.map(drop).map_err(|f| match f {
+                    Failure::Store(e) => e,
+                    Failure::Contention(m) => StoreError::Unavailable(m),
+                })
+            })
+            .collect::<Vec<_>>()
+            .await
+            .into_iter()
+            .collect::<StoreResult<()>>()?;
+        tracing::debug!(scripts = scripts.len(), elapsed = ?started.elapsed(), "Gremlin scripts compiled");
+        let mut list = COMPILED_ON.lock().expect("compiled-on list");
+        if !done(&list) {
+            list.push(self.url.clone());
+        }
+        Ok(())
+    }
+
     /// Runs a script without bindings (schema steps), answering its text result.
     pub async fn run_plain(&self, script: &str, timeout: Duration) -> StoreResult<String> {
         self.eval(script, None, timeout).await.map_err(|f| match f {

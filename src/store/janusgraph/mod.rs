@@ -56,12 +56,13 @@ fn check_namespace(ns: &str) -> StoreResult<()> {
 }
 
 impl JanusGraphStore {
-    /// Connects and applies the pending schema migrations; fails when the server does not
+    /// Connects, applies the pending schema migrations and warms the server's script cache; fails when the server does not
     /// answer or a migration fails.
     pub async fn open(settings: &JanusGraphSettings) -> StoreResult<Self> {
         check_namespace(&settings.namespace)?;
         let gremlin = Gremlin::connect(&settings.url, settings.pool_size).await?;
         migrate::apply(&gremlin).await?;
+        gremlin.compile(scripts::WITH_PRELUDE).await?;
         Ok(Self {
             gremlin,
             ns: settings.namespace.clone(),

@@ -36,6 +36,35 @@ pub const RUN_READ: &str = with_prelude!("run_read.groovy");
 pub const PLOT: &str = with_prelude!("plot.groovy");
 pub const ACTIVATIONS: &str = with_prelude!("activations.groovy");
 pub const MIGRATION_RECORD: &str = with_prelude!("migration_record.groovy");
+/// Every script that starts with the prelude, for [`crate::store::janusgraph::Gremlin::compile`].
+pub const WITH_PRELUDE: &[&str] = &[
+    CP_CREATE,
+    CP_GET,
+    CP_LIST,
+    CP_UPDATE,
+    CP_STATUS,
+    CP_DELETE,
+    CP_CHANGES,
+    AUDIT_APPEND,
+    AUDIT_LIST,
+    KEY_CREATE,
+    KEY_READ,
+    KEY_REVOKE,
+    EPISODE_CREATE,
+    EPISODE_READ,
+    EPISODE_CPS,
+    EPISODE_OUTCOME,
+    PRELOAD_PINS,
+    REWARD_ADD,
+    REWARD_TABLE,
+    ROUNDS_IMPORT,
+    RUN_WRITE,
+    RUN_READ,
+    PLOT,
+    ACTIVATIONS,
+    MIGRATION_RECORD,
+];
+
 /// Runs before any schema exists, so without the prelude's helpers and without bindings.
 pub const MIGRATIONS_APPLIED: &str = include_str!("scripts/migrations_applied.groovy");
 /// The cheapest round trip that proves the graph is open.

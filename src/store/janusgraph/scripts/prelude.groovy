@@ -1,6 +1,8 @@
 // Shared head of every cpmem script. The one binding `p` is a JSON text holding every value
 // the script uses (never pasted into the script); the script answers with one JSON text, so
 // absent values (null) and number widths never reach the GraphSON layer of the client.
+// `p == 'compile-only'`: the store warming the server's script cache at start (nothing runs).
+if (p == 'compile-only') { return 'null' }
 d = new groovy.json.JsonSlurper().parseText(p)
 ns = d.ns
 answer = { x -> groovy.json.JsonOutput.toJson(x) }
