@@ -42,6 +42,50 @@ struct Message {
     coef: f32,
 }
 
+/// One slab's text pairs (a contiguous run of pair ids) with their sentence vectors as the
+/// columns of a `[dim][len]` matrix, so `dW_slab = Tᵀ · dP` is one row product per input
+/// channel instead of one rank-1 update of the whole slab per pair.
+struct TextBlock {
+    slab: usize,
+    pairs: std::ops::Range<usize>,
+    transposed: Vec<f32>,
+}
+
+impl TextBlock {
+    /// `pairs` must list text pairs first, grouped by slab.
+    fn group(pairs: &[Pair], text: &[f32], dim: usize) -> Vec<Self> {
+        let mut runs: Vec<(usize, std::ops::Range<usize>, Vec<usize>)> = Vec::new();
+        for (p, pair) in pairs.iter().enumerate() {
+            let Source::Text(sentence) = pair.source else {
+                break;
+            };
+            match runs.last_mut() {
+                Some((slab, range, sentences)) if *slab == pair.slab => {
+                    range.end = p + 1;
+                    sentences.push(sentence);
+                }
+                _ => runs.push((pair.slab, p..p + 1, vec![sentence])),
+            }
+        }
+        runs.into_iter()
+            .map(|(slab, pairs, sentences)| {
+                let k = sentences.len();
+                let mut transposed = vec![0.0; dim * k];
+                for (j, s) in sentences.into_iter().enumerate() {
+                    for (i, &x) in text[s * dim..(s + 1) * dim].iter().enumerate() {
+                        transposed[i * k + j] = x;
+                    }
+                }
+                Self {
+                    slab,
+                    pairs,
+                    transposed,
+                }
+            })
+            .collect()
+    }
+}
+
 /// Forward state, kept for the backward pass.
 struct Buffers {
     m_cp: Vec<f32>, // [cp_slabs][6][8]: W_up · W_r
@@ -49,7 +93,7 @@ struct Buffers {
     h1: Vec<f32>,   // [n][8] pre-activation
     a1: Vec<f32>,   // [n][8]
     h2: Vec<f32>,   // [n][8]
-    z: Vec<f32>,    // [n][10] logits, then dL/dz
+    z: Vec<f32>,    // [n][10] softmax, then dL/dz
     dh2: Vec<f32>,
     da1: Vec<f32>,
     dp: Vec<f32>,
@@ -64,6 +108,7 @@ pub struct FastRgcn {
     cp_feats: Vec<[f32; CP_FEATURES]>,
     labels: Vec<usize>,
     pairs: Vec<Pair>,
+    text_blocks: Vec<TextBlock>,
     /// Layer 1, CSR by destination: `(pair, coef)`.
     l1_start: Vec<usize>,
     l1: Vec<(usize, f32)>,
@@ -109,23 +154,31 @@ impl FastRgcn {
         }
         let coef = |dst: usize, slab: usize| 1.0 / indeg[dst * SLABS + slab] as f32;
 
-        let mut pair_ids = std::collections::HashMap::new();
-        let mut pairs = Vec::new();
+        // Pair ids in (text before cp, slab, source) order: each slab's text pairs are then
+        // one contiguous block, which the backward pass multiplies as one matrix.
+        let source_of = |src: usize| match batch.nodes[src].input {
+            NodeInput::Text(s) => Source::Text(s),
+            NodeInput::Cp(_) => Source::Cp(cp_index[src]),
+        };
+        let order_key = |source: Source, slab: usize| match source {
+            Source::Text(s) => (0u8, slab, s),
+            Source::Cp(c) => (1u8, slab, c),
+        };
+        let distinct: std::collections::BTreeMap<_, Pair> = msgs
+            .iter()
+            .map(|&(src, _, slab)| {
+                let source = source_of(src);
+                (order_key(source, slab), Pair { source, slab })
+            })
+            .collect();
+        let pair_ids: std::collections::HashMap<_, usize> =
+            distinct.keys().enumerate().map(|(i, k)| (*k, i)).collect();
+        let pairs: Vec<Pair> = distinct.into_values().collect();
+        let text_blocks = TextBlock::group(&pairs, &batch.text_features, dim);
         let mut l1_rows: Vec<Vec<(usize, f32)>> = vec![Vec::new(); n];
         let mut l2_rows: Vec<Vec<Message>> = vec![Vec::new(); n];
         for &(src, dst, slab) in &msgs {
-            let source = match batch.nodes[src].input {
-                NodeInput::Text(s) => Source::Text(s),
-                NodeInput::Cp(_) => Source::Cp(cp_index[src]),
-            };
-            let key = match source {
-                Source::Text(s) => (0, s, slab),
-                Source::Cp(c) => (1, c, slab),
-            };
-            let p = *pair_ids.entry(key).or_insert_with(|| {
-                pairs.push(Pair { source, slab });
-                pairs.len() - 1
-            });
+            let p = pair_ids[&order_key(source_of(src), slab)];
             let c = coef(dst, slab);
             match l1_rows[dst].iter_mut().find(|(q, _)| *q == p) {
                 Some((_, w)) => *w += c,
@@ -155,6 +208,7 @@ impl FastRgcn {
             cp_feats,
             labels: batch.labels(),
             pairs,
+            text_blocks,
             l1_start,
             l1,
             cp_slabs,
@@ -192,6 +246,11 @@ impl FastRgcn {
 
     /// Forward pass: loss (mean cross-entropy over all nodes) and accuracy.
     pub fn forward(&mut self, params: &Params) -> Eval {
+        on_widest_simd(ForwardPass { net: self, params })
+    }
+
+    #[inline(always)]
+    fn forward_portable(&mut self, params: &Params) -> Eval {
         assert_eq!(params.dim, self.dim, "parameters for another encoder width");
         let d = self.dim;
         let b = &mut self.buf;
@@ -255,13 +314,22 @@ impl FastRgcn {
                     .fold((0, f32::NEG_INFINITY), |(ai, am), (j, &v)| {
                         if v > am { (j, v) } else { (ai, am) }
                     });
-            let sum: f32 = z.iter().map(|v| (v - max).exp()).sum();
-            let lse = max + sum.ln();
-            loss += f64::from(lse - z[self.labels[i]]);
-            if arg == self.labels[i] {
+            let label = self.labels[i];
+            // Cross-entropy = ln Σ exp(z − max) − (z_label − max); the softmax is kept for
+            // the backward pass.
+            let shifted_label = z[label] - max;
+            let mut sum = 0.0;
+            for v in z.iter_mut() {
+                *v = (*v - max).exp();
+                sum += *v;
+            }
+            loss += f64::from(sum.ln() - shifted_label);
+            if arg == label {
                 correct += 1;
             }
-            b.z[i * C..(i + 1) * C].copy_from_slice(&z);
+            for (p, e) in b.z[i * C..(i + 1) * C].iter_mut().zip(z) {
+                *p = below_to_zero(e / sum, NEGLIGIBLE_PROBABILITY);
+            }
         }
         Eval {
             loss: (loss / self.n as f64) as f32,
@@ -272,22 +340,25 @@ impl FastRgcn {
     /// Backward pass after [`Self::forward`] with the same `params`: writes dLoss/dθ into
     /// `grads` (overwriting it).
     pub fn backward(&mut self, params: &Params, grads: &mut Params) {
+        on_widest_simd(BackwardPass {
+            net: self,
+            params,
+            grads,
+        });
+    }
+
+    #[inline(always)]
+    fn backward_portable(&mut self, params: &Params, grads: &mut Params) {
         let d = self.dim;
         let n = self.n;
         let b = &mut self.buf;
         grads.fill_zero();
         let inv_n = 1.0 / n as f32;
-        // Softmax cross-entropy: dz = (softmax − onehot) / n.
+        // Softmax cross-entropy: dz = (softmax − onehot) / n, from the forward's softmax.
         for i in 0..n {
             let z = &mut b.z[i * C..(i + 1) * C];
-            let max = z.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-            let mut sum = 0.0;
             for v in z.iter_mut() {
-                *v = (*v - max).exp();
-                sum += *v;
-            }
-            for v in z.iter_mut() {
-                *v *= inv_n / sum;
+                *v *= inv_n;
             }
             z[self.labels[i]] -= inv_n;
         }
@@ -363,23 +434,27 @@ impl FastRgcn {
                 axpy_slice(&mut b.dp[p * H..(p + 1) * H], c, &dh);
             }
         }
+        for block in &self.text_blocks {
+            let k = block.pairs.len();
+            let dp = &b.dp[block.pairs.start * H..block.pairs.end * H];
+            let gw = &mut grads.w1[block.slab * d * H..(block.slab + 1) * d * H];
+            for (i, row) in gw.chunks_exact_mut(H).enumerate() {
+                let sum = row_times(&block.transposed[i * k..(i + 1) * k], dp);
+                for (g, v) in row.iter_mut().zip(sum) {
+                    *g += v;
+                }
+            }
+        }
         b.dm_cp.fill(0.0);
         for (p, pair) in self.pairs.iter().enumerate() {
-            let g: [f32; H] = b.dp[p * H..(p + 1) * H].try_into().expect("8 channels");
-            match pair.source {
-                Source::Text(s) => outer_add(
-                    &mut grads.w1[pair.slab * d * H..(pair.slab + 1) * d * H],
-                    &self.text[s * d..(s + 1) * d],
+            if let Source::Cp(c) = pair.source {
+                let g: [f32; H] = b.dp[p * H..(p + 1) * H].try_into().expect("8 channels");
+                let k = self.cp_slab_of_pair[p];
+                outer_add(
+                    &mut b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
+                    &self.cp_feats[c],
                     &g,
-                ),
-                Source::Cp(c) => {
-                    let k = self.cp_slab_of_pair[p];
-                    outer_add(
-                        &mut b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
-                        &self.cp_feats[c],
-                        &g,
-                    );
-                }
+                );
             }
         }
         // Through M_r = W_up · W_r: dW_r += W_upᵀ dM_r, dW_up += dM_r W_rᵀ.
@@ -405,6 +480,60 @@ impl FastRgcn {
     }
 }
 
+/// Runs `pass` compiled for AVX2 when the CPU has it (pulp checks once, at run time), else
+/// as built (SSE2 on x86-64). The passes are plain loops that LLVM vectorises; inlined into
+/// pulp's AVX2 function they get 8-wide registers, one per 8-channel row. (A closure would
+/// not do: it stays a function of its own, compiled without the features.)
+#[inline(always)]
+fn on_widest_simd<P: pulp::NullaryFnOnce>(pass: P) -> P::Output {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(avx2) = pulp::x86::V3::try_new() {
+        return avx2.vectorize(pass);
+    }
+    pass.call()
+}
+
+struct ForwardPass<'a> {
+    net: &'a mut FastRgcn,
+    params: &'a Params,
+}
+
+impl pulp::NullaryFnOnce for ForwardPass<'_> {
+    type Output = Eval;
+    #[inline(always)]
+    fn call(self) -> Eval {
+        self.net.forward_portable(self.params)
+    }
+}
+
+struct BackwardPass<'a> {
+    net: &'a mut FastRgcn,
+    params: &'a Params,
+    grads: &'a mut Params,
+}
+
+impl pulp::NullaryFnOnce for BackwardPass<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn call(self) {
+        self.net.backward_portable(self.params, self.grads);
+    }
+}
+
+struct AdamStep<'a> {
+    adam: &'a mut Adam,
+    params: &'a mut Params,
+    grads: &'a Params,
+}
+
+impl pulp::NullaryFnOnce for AdamStep<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn call(self) {
+        self.adam.step_portable(self.params, self.grads);
+    }
+}
+
 fn csr<T>(rows: Vec<Vec<T>>) -> (Vec<usize>, Vec<T>) {
     let mut start = Vec::with_capacity(rows.len() + 1);
     let mut flat = Vec::new();
@@ -419,17 +548,27 @@ fn csr<T>(rows: Vec<Vec<T>>) -> (Vec<usize>, Vec<T>) {
 /// `x · W` for a row `x` of length `k` and `W` `[k][8]`.
 #[inline(always)]
 fn row_times(x: &[f32], w: &[f32]) -> [f32; H] {
-    // Two 4-wide halves per row: keeps LLVM vectorising along the 8 outputs (contiguous)
-    // rather than across rows (strided gathers, measured 3x slower).
+    // Vectorised along the 8 outputs (contiguous; across rows would need strided gathers,
+    // measured 3x slower), with four independent accumulators so consecutive rows do not
+    // wait on one add's latency.
     let (rows, _) = w.as_chunks::<H>();
-    let (mut lo, mut hi) = ([0f32; 4], [0f32; 4]);
-    for (&xi, wr) in x.iter().zip(rows) {
-        for j in 0..4 {
-            lo[j] += xi * wr[j];
-            hi[j] += xi * wr[j + 4];
+    debug_assert_eq!(x.len(), rows.len());
+    let mut acc = [[0f32; H]; 4];
+    let (x4, x_rest) = x.as_chunks::<4>();
+    let (w4, w_rest) = rows.as_chunks::<4>();
+    for (xq, wq) in x4.iter().zip(w4) {
+        for u in 0..4 {
+            for j in 0..H {
+                acc[u][j] += xq[u] * wq[u][j];
+            }
         }
     }
-    [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
+    for (&xi, wr) in x_rest.iter().zip(w_rest) {
+        for j in 0..H {
+            acc[0][j] += xi * wr[j];
+        }
+    }
+    std::array::from_fn(|j| (acc[0][j] + acc[1][j]) + (acc[2][j] + acc[3][j]))
 }
 
 #[inline(always)]
@@ -461,6 +600,20 @@ fn outer_add(gw: &mut [f32], x: &[f32], g: &[f32; H]) {
     }
 }
 
+/// Subnormal floats (below 1.2e-38) cost x86 cores a microcode assist per operation, about
+/// 100×. Late in training the softmax of well-classified nodes, the gradients they send
+/// back and Adam's decaying moments head into that range, which made an epoch 60% slower.
+/// So values too small to matter become zero before they get there. "Too small": through
+/// Adam's ε = 1e-8 a gradient component g moves its weight by at most lr·g/ε per step, so
+/// anything under these bounds changes no weight by more than lr·1e-10.
+const NEGLIGIBLE_PROBABILITY: f32 = 1e-20;
+const NEGLIGIBLE_GRADIENT: f32 = 1e-18;
+
+#[inline(always)]
+fn below_to_zero(x: f32, bound: f32) -> f32 {
+    if x.abs() < bound { 0.0 } else { x }
+}
+
 /// One Adam update of a parameter array (plain indexed loop so it vectorises).
 #[inline(always)]
 fn adam_update(
@@ -474,10 +627,11 @@ fn adam_update(
     let n = p.len();
     let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
     for i in 0..n {
-        let mi = Adam::BETA1 * m[i] + (1.0 - Adam::BETA1) * g[i];
-        let vi = Adam::BETA2 * v[i] + (1.0 - Adam::BETA2) * g[i] * g[i];
-        m[i] = mi;
-        v[i] = vi;
+        let gi = below_to_zero(g[i], NEGLIGIBLE_GRADIENT);
+        let mi = Adam::BETA1 * m[i] + (1.0 - Adam::BETA1) * gi;
+        let vi = Adam::BETA2 * v[i] + (1.0 - Adam::BETA2) * gi * gi;
+        m[i] = below_to_zero(mi, f32::MIN_POSITIVE);
+        v[i] = below_to_zero(vi, f32::MIN_POSITIVE);
         p[i] -= step * mi / (vi.sqrt() * inv_sqrt_bc2 + Adam::EPS);
     }
 }
@@ -506,6 +660,15 @@ impl Adam {
     }
 
     pub fn step(&mut self, params: &mut Params, grads: &Params) {
+        on_widest_simd(AdamStep {
+            adam: self,
+            params,
+            grads,
+        });
+    }
+
+    #[inline(always)]
+    fn step_portable(&mut self, params: &mut Params, grads: &Params) {
         self.t += 1;
         let bc1 = 1.0 - Self::BETA1.powi(self.t);
         let bc2 = 1.0 - Self::BETA2.powi(self.t);
