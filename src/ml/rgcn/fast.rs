@@ -250,7 +250,7 @@ impl FastRgcn {
     }
 
     #[inline(always)]
-    fn forward_portable(&mut self, params: &Params) -> Eval {
+    fn forward_with<K: LongRows>(&mut self, params: &Params, long_rows: K) -> Eval {
         assert_eq!(params.dim, self.dim, "parameters for another encoder width");
         let d = self.dim;
         let b = &mut self.buf;
@@ -264,7 +264,7 @@ impl FastRgcn {
         }
         for (p, pair) in self.pairs.iter().enumerate() {
             let out: [f32; H] = match pair.source {
-                Source::Text(s) => row_times(
+                Source::Text(s) => long_rows.row_times(
                     &self.text[s * d..(s + 1) * d],
                     &params.w1[pair.slab * d * H..(pair.slab + 1) * d * H],
                 ),
@@ -348,7 +348,7 @@ impl FastRgcn {
     }
 
     #[inline(always)]
-    fn backward_portable(&mut self, params: &Params, grads: &mut Params) {
+    fn backward_with<K: LongRows>(&mut self, params: &Params, grads: &mut Params, long_rows: K) {
         let d = self.dim;
         let n = self.n;
         let b = &mut self.buf;
@@ -439,7 +439,7 @@ impl FastRgcn {
             let dp = &b.dp[block.pairs.start * H..block.pairs.end * H];
             let gw = &mut grads.w1[block.slab * d * H..(block.slab + 1) * d * H];
             for (i, row) in gw.chunks_exact_mut(H).enumerate() {
-                let sum = row_times(&block.transposed[i * k..(i + 1) * k], dp);
+                let sum = long_rows.row_times(&block.transposed[i * k..(i + 1) * k], dp);
                 for (g, v) in row.iter_mut().zip(sum) {
                     *g += v;
                 }
@@ -480,17 +480,84 @@ impl FastRgcn {
     }
 }
 
-/// Runs `pass` compiled for AVX2 when the CPU has it (pulp checks once, at run time), else
-/// as built (SSE2 on x86-64). The passes are plain loops that LLVM vectorises; inlined into
-/// pulp's AVX2 function they get 8-wide registers, one per 8-channel row. (A closure would
-/// not do: it stays a function of its own, compiled without the features.)
+/// Runs `pass` compiled for AVX2 and FMA when the CPU has them (pulp checks once, at run
+/// time), else as built (SSE2 on x86-64). The passes are plain loops that LLVM vectorises;
+/// inlined into pulp's AVX2 function they get 8-wide registers, one per 8-channel row, and
+/// layer 1's long row products use fused multiply-adds. (A closure would not do: it stays a
+/// function of its own, compiled without the features.)
 #[inline(always)]
-fn on_widest_simd<P: pulp::NullaryFnOnce>(pass: P) -> P::Output {
+fn on_widest_simd<P: Pass>(pass: P) -> P::Output {
     #[cfg(target_arch = "x86_64")]
     if let Some(avx2) = pulp::x86::V3::try_new() {
-        return avx2.vectorize(pass);
+        return avx2.vectorize(WithKernel(pass, Fma(avx2)));
     }
-    pass.call()
+    pass.run(Portable)
+}
+
+/// One pass over the batch, given the kernel for layer 1's long row products.
+trait Pass {
+    type Output;
+    fn run<K: LongRows>(self, long_rows: K) -> Self::Output;
+}
+
+struct WithKernel<P, K>(P, K);
+
+impl<P: Pass, K: LongRows> pulp::NullaryFnOnce for WithKernel<P, K> {
+    type Output = P::Output;
+    #[inline(always)]
+    fn call(self) -> P::Output {
+        self.0.run(self.1)
+    }
+}
+
+/// `x · W` for `W` `[k][8]` with `k` in the hundreds: layer 1's products, most of an epoch.
+trait LongRows: Copy {
+    fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H];
+}
+
+#[derive(Clone, Copy)]
+struct Portable;
+
+impl LongRows for Portable {
+    #[inline(always)]
+    fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H] {
+        row_times(x, w)
+    }
+}
+
+/// [`row_times`] with one 8-lane fused multiply-add per row.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Fma(pulp::x86::V3);
+
+#[cfg(target_arch = "x86_64")]
+impl LongRows for Fma {
+    #[inline(always)]
+    fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H] {
+        use pulp::bytemuck::cast;
+        let simd = self.0;
+        let (rows, _) = w.as_chunks::<H>();
+        debug_assert_eq!(x.len(), rows.len());
+        // Eight independent sums: a fused multiply-add's latency is four cycles and two
+        // can start per cycle.
+        let mut acc = [simd.splat_f32x8(0.0); 8];
+        let (x8, x_rest) = x.as_chunks::<8>();
+        let (w8, w_rest) = rows.as_chunks::<8>();
+        for (xq, wq) in x8.iter().zip(w8) {
+            for u in 0..8 {
+                acc[u] = simd.mul_add_f32x8(simd.splat_f32x8(xq[u]), cast(wq[u]), acc[u]);
+            }
+        }
+        for (u, (&xi, wr)) in x_rest.iter().zip(w_rest).enumerate() {
+            acc[u] = simd.mul_add_f32x8(simd.splat_f32x8(xi), cast(*wr), acc[u]);
+        }
+        let add = |a, b| simd.add_f32x8(a, b);
+        let quarter = |q: usize| add(acc[2 * q], acc[2 * q + 1]);
+        cast(add(
+            add(quarter(0), quarter(1)),
+            add(quarter(2), quarter(3)),
+        ))
+    }
 }
 
 struct ForwardPass<'a> {
@@ -498,11 +565,11 @@ struct ForwardPass<'a> {
     params: &'a Params,
 }
 
-impl pulp::NullaryFnOnce for ForwardPass<'_> {
+impl Pass for ForwardPass<'_> {
     type Output = Eval;
     #[inline(always)]
-    fn call(self) -> Eval {
-        self.net.forward_portable(self.params)
+    fn run<K: LongRows>(self, long_rows: K) -> Eval {
+        self.net.forward_with(self.params, long_rows)
     }
 }
 
@@ -512,11 +579,11 @@ struct BackwardPass<'a> {
     grads: &'a mut Params,
 }
 
-impl pulp::NullaryFnOnce for BackwardPass<'_> {
+impl Pass for BackwardPass<'_> {
     type Output = ();
     #[inline(always)]
-    fn call(self) {
-        self.net.backward_portable(self.params, self.grads);
+    fn run<K: LongRows>(self, long_rows: K) {
+        self.net.backward_with(self.params, self.grads, long_rows);
     }
 }
 
@@ -526,11 +593,11 @@ struct AdamStep<'a> {
     grads: &'a Params,
 }
 
-impl pulp::NullaryFnOnce for AdamStep<'_> {
+impl Pass for AdamStep<'_> {
     type Output = ();
     #[inline(always)]
-    fn call(self) {
-        self.adam.step_portable(self.params, self.grads);
+    fn run<K: LongRows>(self, _: K) {
+        self.adam.step_inlined(self.params, self.grads);
     }
 }
 
@@ -668,7 +735,7 @@ impl Adam {
     }
 
     #[inline(always)]
-    fn step_portable(&mut self, params: &mut Params, grads: &Params) {
+    fn step_inlined(&mut self, params: &mut Params, grads: &Params) {
         self.t += 1;
         let bc1 = 1.0 - Self::BETA1.powi(self.t);
         let bc2 = 1.0 - Self::BETA2.powi(self.t);
@@ -693,4 +760,43 @@ pub fn used_relations(batch: &GraphBatch) -> [bool; RELATIONS] {
         used[e.rel] = true;
     }
     used
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The passes are one source compiled twice; only the long-row kernel differs in
+    /// arithmetic (fused multiply-adds), so it is what must agree.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_fma_kernel_agrees_with_the_portable_one() {
+        let Some(avx2) = pulp::x86::V3::try_new() else {
+            eprintln!("no AVX2 + FMA on this CPU: the portable kernel is the only one used");
+            return;
+        };
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+        };
+        for len in [0, 1, 5, 7, 8, 9, 15, 63, 384] {
+            let x: Vec<f32> = (0..len).map(|_| next()).collect();
+            let w: Vec<f32> = (0..len * H).map(|_| next()).collect();
+            let portable = Portable.row_times(&x, &w);
+            let fused = avx2.vectorize(|| Fma(avx2).row_times(&x, &w));
+            for j in 0..H {
+                let scale: f32 = (0..len).map(|i| (x[i] * w[i * H + j]).abs()).sum();
+                let diff = (portable[j] - fused[j]).abs();
+                assert!(
+                    diff <= 1e-6 * scale.max(1.0),
+                    "len {len} channel {j}: {} vs {}",
+                    portable[j],
+                    fused[j]
+                );
+            }
+        }
+    }
 }
