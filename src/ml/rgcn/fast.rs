@@ -10,6 +10,10 @@
 //!   node's `f · W_up`; for text the product `t_s · W_r` is computed once per distinct
 //!   (sentence, relation) pair, for cp nodes `f · (W_up · W_r)` with a 6×8 matrix;
 //! - the per-relation means are folded into fixed coefficients per (node, pair);
+//! - each slab's text pairs are one block, so layer 1's weight gradient is a matrix
+//!   product per slab rather than a rank-1 update per pair;
+//! - numbers too small to move a weight are flushed before they turn subnormal (slow);
+//! - the passes run with AVX2 and FMA where the CPU has them;
 //! - all buffers are allocated once.
 
 // Index loops over fixed-size rows read like the algebra and are what LLVM vectorises.
