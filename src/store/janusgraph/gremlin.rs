@@ -43,6 +43,16 @@ enum Failure {
     Store(StoreError),
 }
 
+impl Failure {
+    /// For calls that are not retried: contention is then just unavailability.
+    fn into_store_error(self) -> StoreError {
+        match self {
+            Failure::Store(e) => e,
+            Failure::Contention(m) => StoreError::Unavailable(m),
+        }
+    }
+}
+
 /// Host, port and TLS from `ws://host:port/gremlin`: the client builds the URL itself
 /// and always uses the path `/gremlin`, so a different path is refused here.
 /// (Hand-written: four fields, not worth a URL crate.)
@@ -148,19 +158,14 @@ impl Gremlin {
         }
         let started = std::time::Instant::now();
         let marker = "compile-only".to_owned();
-        futures::stream::iter(scripts)
+        let results: Vec<_> = futures::stream::iter(scripts)
             .map(|script| self.eval(script, Some(&marker), MIGRATION_TIMEOUT))
             .buffer_unordered(2)
-            .map(|result| {
-                result.map(drop).map_err(|f| match f {
-                    Failure::Store(e) => e,
-                    Failure::Contention(m) => StoreError::Unavailable(m),
-                })
-            })
-            .collect::<Vec<_>>()
-            .await
-            .into_iter()
-            .collect::<StoreResult<()>>()?;
+            .collect()
+            .await;
+        for result in results {
+            result.map_err(Failure::into_store_error)?;
+        }
         tracing::debug!(scripts = scripts.len(), elapsed = ?started.elapsed(), "Gremlin scripts compiled");
         let mut list = COMPILED_ON.lock().expect("compiled-on list");
         if !done(&list) {
@@ -171,10 +176,9 @@ impl Gremlin {
 
     /// Runs a script without bindings (schema steps), answering its text result.
     pub async fn run_plain(&self, script: &str, timeout: Duration) -> StoreResult<String> {
-        self.eval(script, None, timeout).await.map_err(|f| match f {
-            Failure::Store(e) => e,
-            Failure::Contention(m) => StoreError::Unavailable(m),
-        })
+        self.eval(script, None, timeout)
+            .await
+            .map_err(Failure::into_store_error)
     }
 
     async fn eval(

@@ -56,8 +56,9 @@ fn check_namespace(ns: &str) -> StoreResult<()> {
 }
 
 impl JanusGraphStore {
-    /// Connects, applies the pending schema migrations and warms the server's script cache; fails when the server does not
-    /// answer or a migration fails.
+    /// Connects, applies the pending schema migrations and has the server compile the
+    /// store's scripts; fails when the server does not answer, a migration fails or a
+    /// script does not compile.
     pub async fn open(settings: &JanusGraphSettings) -> StoreResult<Self> {
         check_namespace(&settings.namespace)?;
         let gremlin = Gremlin::connect(&settings.url, settings.pool_size).await?;
