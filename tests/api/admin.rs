@@ -40,7 +40,7 @@ async fn a_key_created_over_http_works_until_revoked() {
         .unwrap();
     assert_eq!(listing.status(), 403);
 
-    let keys: Value = app.get("/v1/keys", Role::Admin).await.json().await.unwrap();
+    let keys: Value = app.get_json("/v1/keys", Role::Admin).await;
     let listed = keys
         .as_array()
         .unwrap()
@@ -99,11 +99,8 @@ async fn operator_changes_are_audited_with_who_and_versions() {
     assert_eq!(disabled.status(), 200);
 
     let audit: Value = app
-        .get(&format!("/v1/audit?target={id}"), Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+        .get_json(&format!("/v1/audit?target={id}"), Role::Operator)
+        .await;
     let entries = audit["items"].as_array().unwrap();
     let actions: Vec<&str> = entries
         .iter()
@@ -129,12 +126,7 @@ async fn operator_changes_are_audited_with_who_and_versions() {
             .contains("unsafe near the victim")
     );
 
-    let keys_audit: Value = app
-        .get("/v1/audit", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let keys_audit: Value = app.get_json("/v1/audit", Role::Operator).await;
     assert!(
         keys_audit["items"]
             .as_array()

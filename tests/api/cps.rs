@@ -91,12 +91,7 @@ async fn importing_the_study_gives_209_cps_once() {
 async fn cp_90_round_trips_with_its_situation_steps_and_outcome() {
     let app = spawn_app().await;
     app.import_study().await;
-    let page: Value = app
-        .get("/v1/cps?cp_num=90", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let page: Value = app.get_json("/v1/cps?cp_num=90", Role::Operator).await;
     let cp = &page["items"][0];
     assert_eq!(page["items"].as_array().unwrap().len(), 1);
     assert_eq!(
@@ -147,11 +142,8 @@ async fn listing_filters_by_participant_and_pages_with_cursors() {
     assert!(expected > 0);
 
     let page: Value = app
-        .get("/v1/cps?participant=4081&limit=500", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+        .get_json("/v1/cps?participant=4081&limit=500", Role::Operator)
+        .await;
     let items = page["items"].as_array().unwrap();
     assert_eq!(items.len(), expected);
     assert!(items.iter().all(|cp| cp["participant"] == "4081"));
@@ -166,7 +158,7 @@ async fn listing_filters_by_participant_and_pages_with_cursors() {
             Some(c) => format!("/v1/cps?limit=50&cursor={c}"),
             None => "/v1/cps?limit=50".to_owned(),
         };
-        let page: Value = app.get(&path, Role::Operator).await.json().await.unwrap();
+        let page: Value = app.get_json(&path, Role::Operator).await;
         pages += 1;
         for cp in page["items"].as_array().unwrap() {
             assert!(
@@ -183,11 +175,8 @@ async fn listing_filters_by_participant_and_pages_with_cursors() {
     assert_eq!(pages, 5);
 
     let rounds: Value = app
-        .get("/v1/cps?round=6&status=active&limit=500", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+        .get_json("/v1/cps?round=6&status=active&limit=500", Role::Operator)
+        .await;
     assert!(
         rounds["items"]
             .as_array()
@@ -229,7 +218,7 @@ async fn two_patches_with_the_same_version_one_wins() {
     let mut statuses = vec![a.unwrap().status().as_u16(), b.unwrap().status().as_u16()];
     statuses.sort();
     assert_eq!(statuses, vec![200, 412]);
-    let read: Value = app.get(&path, Role::Operator).await.json().await.unwrap();
+    let read: Value = app.get_json(&path, Role::Operator).await;
     assert_eq!(read["version"], 2);
 
     // Without If-Match: 428; a stale one: 412 naming the current version.
@@ -283,7 +272,7 @@ async fn a_patch_changes_only_what_it_names() {
         error_of(response).await,
         (422, "validation_failed".into(), Some("steps".into()))
     );
-    let read: Value = app.get(&path, Role::Operator).await.json().await.unwrap();
+    let read: Value = app.get_json(&path, Role::Operator).await;
     assert_eq!(read, patched);
 }
 
@@ -305,23 +294,13 @@ async fn a_disabled_cp_stays_listed_with_its_reason() {
     assert_eq!(disabled["status_reason"], "drops rocks on the victim");
     assert_eq!(disabled["version"], 2);
 
-    let all: Value = app
-        .get("/v1/cps", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let all: Value = app.get_json("/v1/cps", Role::Operator).await;
     assert_eq!(all["items"][0]["status"], "disabled");
     assert_eq!(
         all["items"][0]["status_reason"],
         "drops rocks on the victim"
     );
-    let active: Value = app
-        .get("/v1/cps?status=active", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let active: Value = app.get_json("/v1/cps?status=active", Role::Operator).await;
     assert!(active["items"].as_array().unwrap().is_empty());
 
     let response = app

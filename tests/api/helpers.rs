@@ -123,6 +123,11 @@ impl TestApp {
             .expect("request sent")
     }
 
+    /// GET and parse the JSON body, whatever the status (callers that care check it).
+    pub async fn get_json<T: serde::de::DeserializeOwned>(&self, path: &str, role: Role) -> T {
+        self.get(path, role).await.json().await.expect("JSON body")
+    }
+
     /// Stores a CP and returns its JSON.
     pub async fn create_cp(&self, body: &Value) -> Value {
         let response = self.post_json("/v1/cps", Role::Robot, body).await;

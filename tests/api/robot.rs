@@ -18,11 +18,8 @@ const OUTCOMES_CSV: &str = "../shared/data/co-learning/data_aggregate_complete.c
 
 async fn cp_by_num(app: &TestApp, cp_num: u32) -> Value {
     let page: Value = app
-        .get(&format!("/v1/cps?cp_num={cp_num}"), Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+        .get_json(&format!("/v1/cps?cp_num={cp_num}"), Role::Operator)
+        .await;
     page["items"][0].clone()
 }
 
@@ -34,7 +31,7 @@ async fn all_cps(app: &TestApp) -> Vec<Value> {
             Some(c) => format!("/v1/cps?limit=500&cursor={c}"),
             None => "/v1/cps?limit=500".to_owned(),
         };
-        let page: Value = app.get(&path, Role::Operator).await.json().await.unwrap();
+        let page: Value = app.get_json(&path, Role::Operator).await;
         out.extend(page["items"].as_array().unwrap().iter().cloned());
         match page["next_cursor"].as_str() {
             Some(c) => cursor = Some(c.to_owned()),
@@ -803,12 +800,7 @@ async fn an_episode_cp_is_linked_and_gets_the_round_outcome() {
         .await;
     assert_eq!(error_of(bad).await.0, 422);
     // The robot's episode shows up in the per-round table under its condition.
-    let table: Value = app
-        .get("/v1/study/rounds", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let table: Value = app.get_json("/v1/study/rounds", Role::Operator).await;
     let row = table["rounds"]
         .as_array()
         .unwrap()
@@ -889,12 +881,7 @@ async fn study_rounds_after_importing_the_outcomes_equal_the_csv() {
     assert_eq!(first["missing_values"], na_values);
     assert!(na_values > 0, "the CSV has NA values to skip");
 
-    let table: Value = app
-        .get("/v1/study/rounds", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let table: Value = app.get_json("/v1/study/rounds", Role::Operator).await;
     let table = table["rounds"].as_array().unwrap();
     assert_eq!(table.len(), want.len());
     let mut c3_rows = 0;
@@ -927,12 +914,7 @@ async fn study_rounds_after_importing_the_outcomes_equal_the_csv() {
         (again["created"].as_u64(), again["already_present"].as_u64()),
         (Some(0), Some(rows as u64))
     );
-    let table_again: Value = app
-        .get("/v1/study/rounds", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let table_again: Value = app.get_json("/v1/study/rounds", Role::Operator).await;
     assert_eq!(table_again["rounds"].as_array().unwrap(), table);
 
     let wrong_type = app

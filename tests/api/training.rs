@@ -13,11 +13,8 @@ pub async fn wait_for_run(app: &TestApp, id: &str, timeout: Duration) -> Value {
     let deadline = Instant::now() + timeout;
     loop {
         let run: Value = app
-            .get(&format!("/v1/training-runs/{id}"), Role::Operator)
-            .await
-            .json()
-            .await
-            .unwrap();
+            .get_json(&format!("/v1/training-runs/{id}"), Role::Operator)
+            .await;
         if ["succeeded", "failed", "cancelled"].contains(&run["status"].as_str().unwrap()) {
             return run;
         }
@@ -89,12 +86,7 @@ async fn a_run_trains_clusters_and_its_activated_selection_is_served() {
     assert_eq!(run["plots"].as_object().unwrap().len(), 2);
 
     // approval is the default: nothing is active until an operator says so
-    let selection: Value = app
-        .get("/v1/selection", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let selection: Value = app.get_json("/v1/selection", Role::Operator).await;
     assert_eq!(selection["active"], Value::Null);
     let response = app
         .post_json(
@@ -104,12 +96,7 @@ async fn a_run_trains_clusters_and_its_activated_selection_is_served() {
         )
         .await;
     assert_eq!(response.status(), 200);
-    let selection: Value = app
-        .get("/v1/selection", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let selection: Value = app.get_json("/v1/selection", Role::Operator).await;
     assert_eq!(selection["active"]["run_id"], id);
     assert_eq!(selection["active"]["activated_by"], "test-operator");
     assert_eq!(selection["active"]["cps"], json!(selected));
@@ -225,12 +212,7 @@ async fn a_selection_whose_cp_was_disabled_is_refused_and_a_rejected_run_stays_i
         )
         .await;
     assert_eq!(again.status(), 409);
-    let selection: Value = app
-        .get("/v1/selection", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let selection: Value = app.get_json("/v1/selection", Role::Operator).await;
     assert_eq!(selection["active"], Value::Null);
 }
 
@@ -244,11 +226,8 @@ async fn a_cancelled_run_stops_within_a_second_and_activates_nothing() {
     let deadline = Instant::now() + Duration::from_secs(300);
     loop {
         let run: Value = app
-            .get(&format!("/v1/training-runs/{id}"), Role::Operator)
-            .await
-            .json()
-            .await
-            .unwrap();
+            .get_json(&format!("/v1/training-runs/{id}"), Role::Operator)
+            .await;
         if run["progress"]["phase"] == "training"
             && run["progress"]["epoch"].as_u64().unwrap_or(0) > 0
         {
@@ -273,12 +252,7 @@ async fn a_cancelled_run_stops_within_a_second_and_activates_nothing() {
         stopped_after <= Duration::from_secs(1),
         "stopped after {stopped_after:?}"
     );
-    let selection: Value = app
-        .get("/v1/selection", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let selection: Value = app.get_json("/v1/selection", Role::Operator).await;
     assert_eq!(
         selection["active"],
         Value::Null,
@@ -327,12 +301,7 @@ async fn a_queued_run_can_be_cancelled_and_busy_requests_can_be_refused() {
     app.import_study().await;
     let first = start_run(&app, &json!({"epochs": 100000})).await;
     let queued = start_run(&app, &json!({"epochs": 10})).await;
-    let listed: Value = app
-        .get("/v1/training-runs", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let listed: Value = app.get_json("/v1/training-runs", Role::Operator).await;
     assert_eq!(listed["items"][0]["id"], queued["id"], "newest first");
     let response = app
         .post_json(
@@ -403,12 +372,7 @@ async fn bad_run_requests_are_refused() {
     )
     .await;
     assert_eq!(status, 404, "no run yet");
-    let listed: Value = app
-        .get("/v1/training-runs", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let listed: Value = app.get_json("/v1/training-runs", Role::Operator).await;
     assert_eq!(listed["items"], json!([]), "nothing was filed");
     let response = app
         .request(Method::POST, "/v1/training-runs", Some(Role::Robot))
@@ -419,12 +383,7 @@ async fn bad_run_requests_are_refused() {
 }
 
 async fn runs(app: &TestApp) -> Vec<Value> {
-    let listed: Value = app
-        .get("/v1/training-runs", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let listed: Value = app.get_json("/v1/training-runs", Role::Operator).await;
     listed["items"].as_array().unwrap().clone()
 }
 
@@ -482,12 +441,7 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
     assert_eq!(runs(&app).await.len(), filed, "no change, no run");
 
     // two changes are below min_new_cps = 3 ...
-    let listed: Value = app
-        .get("/v1/cps?limit=3", Role::Operator)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let listed: Value = app.get_json("/v1/cps?limit=3", Role::Operator).await;
     let ids: Vec<&str> = listed["items"]
         .as_array()
         .unwrap()

@@ -222,7 +222,7 @@ async fn a_bad_patch_or_status_change_leaves_the_cp_as_it_was() {
     .await;
     assert_eq!((status, field.as_deref()), (422, Some("reason")));
 
-    let read: Value = app.get(&path, Role::Operator).await.json().await.unwrap();
+    let read: Value = app.get_json(&path, Role::Operator).await;
     assert_eq!(read, created, "nothing changed");
 }
 
