@@ -10,7 +10,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 use uuid::Uuid;
 
-use super::StoreResult;
+use super::{AuditEntry, StoreResult};
 use crate::domain::Actor;
 
 /// Where an episode's preload came from.
@@ -85,6 +85,36 @@ pub struct NewEpisode {
     pub preload: Vec<Uuid>,
     pub preload_source: PreloadSource,
     pub selection_id: Option<Uuid>,
+}
+
+impl NewEpisode {
+    /// The episode as both stores record it: a fresh id, opened now by a robot, no outcome.
+    pub fn open(self) -> Episode {
+        Episode {
+            id: Uuid::new_v4(),
+            participant: self.participant,
+            round: self.round,
+            condition: self.condition,
+            source: "robot".into(),
+            preload: self.preload,
+            preload_source: self.preload_source,
+            selection_id: self.selection_id,
+            created_at: super::now(),
+            outcome: None,
+            outcome_at: None,
+        }
+    }
+}
+
+impl Episode {
+    /// The audit entry of its opening. Robots' own writes are audited too: which memory a
+    /// participant got matters.
+    pub fn opening_audit(&self, actor: &Actor) -> AuditEntry {
+        AuditEntry::new(actor, "episode.open", self.id.to_string()).detail(serde_json::json!({
+            "participant": self.participant, "round": self.round,
+            "condition": self.condition, "preload": self.preload,
+        }))
+    }
 }
 
 /// One round of the earlier study, as read from its CSV.

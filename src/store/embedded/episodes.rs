@@ -119,19 +119,7 @@ impl EpisodeStore for EmbeddedStore {
     async fn create_episode(&self, new: NewEpisode, actor: &Actor) -> StoreResult<Episode> {
         let actor = actor.clone();
         self.write(move |tx| {
-            let episode = Episode {
-                id: Uuid::new_v4(),
-                participant: new.participant,
-                round: new.round,
-                condition: new.condition,
-                source: "robot".into(),
-                preload: new.preload,
-                preload_source: new.preload_source,
-                selection_id: new.selection_id,
-                created_at: crate::store::now(),
-                outcome: None,
-                outcome_at: None,
-            };
+            let episode = new.open();
             tx.execute(
                 "INSERT INTO episodes (id, participant, round, condition, source, preload, preload_source, selection_id, created_us)
                  VALUES (?1, ?2, ?3, ?4, 'robot', ?5, ?6, ?7, ?8)",
@@ -147,14 +135,7 @@ impl EpisodeStore for EmbeddedStore {
                 ],
             )
             .map_err(internal)?;
-            // Robots' own writes are audited too: which memory a participant got matters.
-            insert_audit(
-                tx,
-                &AuditEntry::new(&actor, "episode.open", episode.id.to_string()).detail(serde_json::json!({
-                    "participant": episode.participant, "round": episode.round,
-                    "condition": episode.condition, "preload": episode.preload,
-                })),
-            )?;
+            insert_audit(tx, &episode.opening_audit(&actor))?;
             Ok(episode)
         })
         .await

@@ -150,23 +150,8 @@ impl JanusGraphStore {
 #[async_trait]
 impl EpisodeStore for JanusGraphStore {
     async fn create_episode(&self, new: NewEpisode, actor: &Actor) -> StoreResult<Episode> {
-        let episode = Episode {
-            id: Uuid::new_v4(),
-            participant: new.participant,
-            round: new.round,
-            condition: new.condition,
-            source: "robot".into(),
-            preload: new.preload,
-            preload_source: new.preload_source,
-            selection_id: new.selection_id,
-            created_at: crate::store::now(),
-            outcome: None,
-            outcome_at: None,
-        };
-        let audit = AuditEntry::new(actor, "episode.open", episode.id.to_string()).detail(json!({
-            "participant": episode.participant, "round": episode.round,
-            "condition": episode.condition, "preload": episode.preload,
-        }));
+        let episode = new.open();
+        let audit = episode.opening_audit(actor);
         let params = json!({
             "props": {
                 "episode_id": episode.id.to_string(),
