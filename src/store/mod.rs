@@ -25,6 +25,21 @@ pub fn now() -> DateTime<Utc> {
     Utc::now().trunc_subsecs(6)
 }
 
+/// A new CP as every store first records it: a fresh id, active, version 1, made now.
+pub fn new_pattern(content: PatternContent, episode_id: Option<Uuid>) -> Pattern {
+    let now = now();
+    Pattern {
+        id: Uuid::new_v4(),
+        status: Status::Active,
+        status_reason: None,
+        version: 1,
+        created_at: now,
+        updated_at: now,
+        episode_id,
+        content,
+    }
+}
+
 pub use page::{Cursor, CursorError, Page, PageRequest};
 
 #[derive(Debug, thiserror::Error)]

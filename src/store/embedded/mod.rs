@@ -278,17 +278,7 @@ fn insert_pattern(
             )));
         }
     }
-    let now = crate::store::now();
-    let pattern = Pattern {
-        id: Uuid::new_v4(),
-        status: Status::Active,
-        status_reason: None,
-        version: 1,
-        created_at: now,
-        updated_at: now,
-        episode_id,
-        content,
-    };
+    let pattern = super::new_pattern(content, episode_id);
     let seq = next_seq(tx)?;
     let c = &pattern.content;
     tx.execute(
@@ -301,7 +291,7 @@ fn insert_pattern(
             c.name.as_str(),
             c.participant.as_ref().map(|p| p.as_str()),
             c.round,
-            micros(now),
+            micros(pattern.created_at),
             episode_id.map(|e| e.to_string()),
             seq,
             search_text(c),

@@ -321,17 +321,7 @@ impl JanusGraphStore {
         episode_id: Option<Uuid>,
         actor: &Actor,
     ) -> StoreResult<(Value, Pattern)> {
-        let now = super::now();
-        let pattern = Pattern {
-            id: Uuid::new_v4(),
-            status: Status::Active,
-            status_reason: None,
-            version: 1,
-            created_at: now,
-            updated_at: now,
-            episode_id,
-            content,
-        };
+        let pattern = super::new_pattern(content, episode_id);
         let c = &pattern.content;
         let mut props = content_props(c)?;
         for (k, v) in [
@@ -339,8 +329,8 @@ impl JanusGraphStore {
             ("cp_num", json!(c.cp_num)),
             ("status", json!("active")),
             ("version", json!(1)),
-            ("created_us", json!(micros(now))),
-            ("updated_us", json!(micros(now))),
+            ("created_us", json!(micros(pattern.created_at))),
+            ("updated_us", json!(micros(pattern.updated_at))),
             ("episode_id", json!(episode_id.map(|e| e.to_string()))),
         ] {
             props.insert(k.into(), v);
