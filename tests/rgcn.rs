@@ -141,11 +141,45 @@ fn a_hand_made_cp_becomes_the_ontology_graph() {
         [e(1, 0, 0), e(0, 2, 1), e(0, 2, 3), e(0, 4, 4), e(0, 4, 5)],
         "every action edge lands on the first node of its label"
     );
+    // Vertex order: situation, cp, human 0, human 2, robot 0, robot 1; robot 0 is the last
+    // node an edge names, so robot 1 lies beyond PyG's inferred node count.
+    assert_eq!(nb.without_self_loop, vec![5, 11]);
     let nm = nb.messages();
     assert!(
-        nm.iter().filter(|m| m.dst == 5).all(|m| m.rel == 18),
-        "robot step 1 keeps only its self-loop"
+        nm.iter().filter(|m| m.dst == 3).all(|m| m.rel == 18),
+        "human step 2 keeps only its self-loop"
     );
+    assert!(
+        !nm.iter().any(|m| m.dst == 5),
+        "robot step 1 receives nothing"
+    );
+    assert_eq!(nm.len(), 2 * (2 * 5 + 5));
+}
+
+/// "First node of that label" is in JanusGraph's order of edge-label ids, i.e. the order the
+/// labels were first written: CPs by cp_num, human steps before robot steps.
+#[test]
+fn the_notebook_wiring_follows_the_order_labels_were_first_written() {
+    let mut first = hand_made(1, 1000, true);
+    first.cp_num = Some(1);
+    first.steps.truncate(2);
+    first.steps[1].human = None;
+    first.steps[0].robot = None; // human 0, robot 1: has_robot_action_1 is written first
+    let mut second = hand_made(1, 1000, true);
+    second.cp_num = Some(2);
+    second.steps.truncate(2);
+    second.steps[0].human = None; // robot 0, robot 1
+    // Given in reverse: the write order is cp_num's, not the batch's.
+    let nb = GraphBatch::build(&[&second, &first], &HashEmbedder(16), Wiring::Notebook).unwrap();
+    let classes: Vec<usize> = nb.nodes.iter().map(|n| n.class).collect();
+    assert_eq!(classes, vec![0, 1, 5, 6, 0, 1, 2, 6]);
+    assert_eq!(
+        nb.edges[..3],
+        [e(1, 0, 0), e(0, 3, 5), e(0, 3, 4)],
+        "both robot edges land on robot step 1, listed before robot step 0"
+    );
+    assert_eq!(nb.without_self_loop, vec![2], "robot step 0 comes after it");
+    assert_eq!(nb.edges[3..], [e(5, 4, 0), e(4, 6, 1), e(4, 7, 5)]);
 }
 
 #[test]
@@ -256,7 +290,10 @@ fn the_study_cps_give_the_papers_graph_counts() {
         assert_eq!(batch.graphs(), 209);
         assert_eq!(batch.nodes.len(), 964);
         assert_eq!(batch.edges.len(), 755);
-        assert_eq!(batch.messages().len(), 2_474);
+        // 222 action nodes follow the last wired node of their CP in the notebook's order.
+        let unlooped = if wiring == Wiring::Notebook { 222 } else { 0 };
+        assert_eq!(batch.without_self_loop.len(), unlooped);
+        assert_eq!(batch.messages().len(), 2_474 - unlooped);
         assert_eq!(batch.sentences.len(), 88, "distinct node sentences");
         assert_eq!(batch.dropped_actions, 0);
         let mut classes = [0usize; 10];
@@ -285,7 +322,7 @@ fn training_on_the_study_cps_reaches_the_reference() {
     let Some(encoder) = encoder() else { return };
     for (wiring, acc, loss) in [
         (Wiring::Correct, 0.999..=1.0, 0.0..=0.01),
-        (Wiring::Notebook, 0.93..=0.97, 0.08..=0.17),
+        (Wiring::Notebook, 0.94..=0.97, 0.08..=0.13),
     ] {
         let batch = study_batch(&encoder, wiring);
         for seed in 0..3 {

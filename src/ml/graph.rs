@@ -55,10 +55,16 @@ pub enum Wiring {
     /// Each `has_*_action_k` edge goes to its own action node.
     #[default]
     Correct,
-    /// The published notebook's mistake: edges were wired by vertex label, so every
-    /// `has_*_action_k` edge of a CP lands on its first node of that label (human or robot
-    /// action) and the other action nodes keep only their self-loop. This reproduces the
-    /// paper's loss 0.0948 / accuracy 95.5%.
+    /// The published notebook's graph, mistakes included, which is what produced the paper's
+    /// loss 0.0948 / accuracy 95.5%:
+    /// - edges were wired by vertex label, so every `has_*_action_k` edge of a CP lands on
+    ///   its first node of that label (human or robot action), and the other action nodes
+    ///   receive no message from the situation;
+    /// - "first" is in the order JanusGraph listed the situation's neighbours: by edge-label
+    ///   id, i.e. the order the labels were first written (CPs by `cp_num`, human steps before
+    ///   robot steps). In the study data `has_robot_action_1` precedes `has_robot_action_0`;
+    /// - PyG's `add_self_loops` took the node count from the largest index an edge names, so
+    ///   action nodes listed after the last wired node got no self-loop either.
     Notebook,
 }
 
@@ -146,6 +152,89 @@ pub struct GraphBatch {
     /// Action nodes left out because the ontology has no class for them (a human action after
     /// step 2); zero for the study data.
     pub dropped_actions: usize,
+    /// Nodes that get no self-loop message (sorted; only the notebook wiring has any).
+    pub without_self_loop: Vec<usize>,
+}
+
+/// The class and relation of a human or robot action at step `k`; `None` past the steps the
+/// ontology has classes for.
+fn action_slot(human: bool, k: usize) -> Option<(usize, usize)> {
+    match human {
+        true if k < HUMAN_STEPS => Some((2 + k, has_human_action(k))),
+        false if k < ROBOT_STEPS => Some((5 + k, has_robot_action(k))),
+        _ => None,
+    }
+}
+
+/// Each action relation's rank in the order the notebook first wrote it: CPs by `cp_num`
+/// (its write order; CPs without one after, as given), human steps before robot steps.
+/// JanusGraph numbered edge labels in that order and lists a vertex's edges by label id.
+fn notebook_label_ranks(patterns: &[&PatternContent]) -> [usize; LABELLED_RELATIONS] {
+    let mut order: Vec<&PatternContent> = patterns.to_vec();
+    order.sort_by_key(|p| p.cp_num.unwrap_or(u32::MAX));
+    let mut rank = [usize::MAX; LABELLED_RELATIONS];
+    let mut next = 0;
+    for p in order {
+        for human in [true, false] {
+            for (k, step) in p.steps.iter().enumerate() {
+                let present = if human { &step.human } else { &step.robot }.is_some();
+                let Some((_, rel)) = action_slot(human, k).filter(|_| present) else {
+                    continue;
+                };
+                if rank[rel] == usize::MAX {
+                    rank[rel] = next;
+                    next += 1;
+                }
+            }
+        }
+    }
+    rank
+}
+
+struct NotebookWiring {
+    edges: Vec<Edge>,
+    without_self_loop: Vec<usize>,
+}
+
+/// One CP's action edges as the notebook built them (see [`Wiring::Notebook`]). `actions`
+/// holds (node, relation) and is left in the notebook's vertex order.
+fn wire_like_the_notebook(
+    situation: usize,
+    actions: &mut [(usize, usize)],
+    label_rank: &[usize; LABELLED_RELATIONS],
+) -> NotebookWiring {
+    // The notebook's vertex list: situation, cp (has_situation has the smallest label id),
+    // then the actions by label id.
+    actions.sort_by_key(|&(_, rel)| label_rank[rel]);
+    let is_human = |rel: usize| rel < has_robot_action(0);
+    let first_human = actions.iter().position(|&(_, rel)| is_human(rel));
+    let first_robot = actions.iter().position(|&(_, rel)| !is_human(rel));
+    let edges = actions
+        .iter()
+        .map(|&(_, rel)| {
+            let first = if is_human(rel) {
+                first_human
+            } else {
+                first_robot
+            };
+            Edge {
+                src: situation,
+                dst: actions[first.expect("an action of this kind exists")].0,
+                rel,
+            }
+        })
+        .collect();
+    // Positions after the last wired node are beyond PyG's inferred node count.
+    let last_wired = first_human.max(first_robot);
+    let mut without_self_loop: Vec<usize> = match last_wired {
+        Some(last) => actions[last + 1..].iter().map(|&(node, _)| node).collect(),
+        None => Vec::new(),
+    };
+    without_self_loop.sort_unstable();
+    NotebookWiring {
+        edges,
+        without_self_loop,
+    }
 }
 
 /// The maxima the cp features are divided by (1 where a maximum is 0, so features stay 0).
@@ -215,6 +304,8 @@ impl GraphBatch {
         let mut offsets = vec![0];
         let mut edges = Vec::new();
         let mut dropped_actions = 0;
+        let mut without_self_loop = Vec::new();
+        let label_rank = notebook_label_ranks(patterns);
         for (g, p) in patterns.iter().enumerate() {
             let situation = nodes.len();
             nodes.push(Node {
@@ -237,38 +328,34 @@ impl GraphBatch {
                 dst: situation,
                 rel: HAS_SITUATION,
             });
-            // Human actions first, then robot actions, each by step: the node order the
-            // notebook's "first node with this label" refers to.
+            // Human actions first, then robot actions, each by step.
+            let mut actions: Vec<(usize, usize)> = Vec::new();
             for human in [true, false] {
-                let mut first: Option<usize> = None;
                 for (k, step) in p.steps.iter().enumerate() {
                     let action = if human { &step.human } else { &step.robot };
                     let Some(action) = action else { continue };
-                    let limit = if human { HUMAN_STEPS } else { ROBOT_STEPS };
-                    if k >= limit {
+                    let Some((class, rel)) = action_slot(human, k) else {
                         dropped_actions += 1;
                         continue;
-                    }
-                    let (class, rel) = if human {
-                        (2 + k, has_human_action(k))
-                    } else {
-                        (5 + k, has_robot_action(k))
                     };
-                    let id = nodes.len();
+                    actions.push((nodes.len(), rel));
                     nodes.push(Node {
                         graph: g,
                         class,
                         input: NodeInput::Text(intern(action_sentence(action))),
                     });
-                    let dst = match wiring {
-                        Wiring::Correct => id,
-                        Wiring::Notebook => *first.get_or_insert(id),
-                    };
-                    edges.push(Edge {
-                        src: situation,
-                        dst,
-                        rel,
-                    });
+                }
+            }
+            match wiring {
+                Wiring::Correct => edges.extend(actions.iter().map(|&(dst, rel)| Edge {
+                    src: situation,
+                    dst,
+                    rel,
+                })),
+                Wiring::Notebook => {
+                    let wired = wire_like_the_notebook(situation, &mut actions, &label_rank);
+                    edges.extend(wired.edges);
+                    without_self_loop.extend(wired.without_self_loop);
                 }
             }
             offsets.push(nodes.len());
@@ -295,6 +382,7 @@ impl GraphBatch {
             sentences,
             text_features,
             dropped_actions,
+            without_self_loop,
         })
     }
 
@@ -303,7 +391,7 @@ impl GraphBatch {
     }
 
     /// Every message the RGCN passes: labelled edges, their inverses (relation + 9) and a
-    /// self-loop per node (relation 18).
+    /// self-loop per node (relation 18) except [`Self::without_self_loop`].
     pub fn messages(&self) -> Vec<Edge> {
         let mut out = Vec::with_capacity(2 * self.edges.len() + self.nodes.len());
         out.extend_from_slice(&self.edges);
@@ -312,11 +400,16 @@ impl GraphBatch {
             dst: e.src,
             rel: e.rel + LABELLED_RELATIONS,
         }));
-        out.extend((0..self.nodes.len()).map(|i| Edge {
-            src: i,
-            dst: i,
-            rel: SELF_LOOP,
-        }));
+        let mut unlooped = self.without_self_loop.iter().peekable();
+        out.extend(
+            (0..self.nodes.len())
+                .filter(|&i| unlooped.next_if_eq(&&i).is_none())
+                .map(|i| Edge {
+                    src: i,
+                    dst: i,
+                    rel: SELF_LOOP,
+                }),
+        );
         out
     }
 
