@@ -122,7 +122,7 @@ fn measure(label: &str, snapshot: &Snapshot, v: &Vocab, n_facts: usize) {
     let mut hits = 0usize;
     for i in 0..QUERIES {
         let started = Instant::now();
-        let found = snapshot.query(&sets[i % sets.len()], &preferred, false);
+        let found = snapshot.query(&sets[i % sets.len()], &preferred, false, 20);
         times.push(started.elapsed());
         hits += found.hits.len();
     }

@@ -381,7 +381,7 @@ fn answer_tick(snapshot: &Snapshot, tick: Tick<'_>) -> ApiResult<Response> {
         agent.validate("state")?;
     }
     let facts = normalize_facts(tick.facts)?;
-    let found = snapshot.query(&facts, tick.preferred, tick.explain);
+    let found = snapshot.query(&facts, tick.preferred, tick.explain, limit);
     let total = found.hits.len();
     let (decision, decision_scores) = match (tick.executing_cp, &tick.state) {
         (Some(executing), _) => {
@@ -429,7 +429,6 @@ fn answer_tick(snapshot: &Snapshot, tick: Tick<'_>) -> ApiResult<Response> {
         found
             .near_misses
             .iter()
-            .take(limit)
             .map(|(entry, table)| NearMiss {
                 cp_id: entry.pattern.id,
                 name: entry.pattern.content.name.as_str(),
@@ -445,7 +444,10 @@ fn answer_tick(snapshot: &Snapshot, tick: Tick<'_>) -> ApiResult<Response> {
         decision,
         decision_scores,
     };
-    let bytes = serde_json::to_vec(&answer).map_err(|e| ApiError::Internal(e.to_string()))?;
+    // Sized for the CPs' JSON up front: a 20-CP answer is ~20 KB, grown by doubling otherwise.
+    let cps_len: usize = answer.matches.iter().map(|m| m.cp.get().len()).sum();
+    let mut bytes = Vec::with_capacity(cps_len + 256 * (answer.matches.len() + 1));
+    serde_json::to_writer(&mut bytes, &answer).map_err(|e| ApiError::Internal(e.to_string()))?;
     Ok(json_response(bytes))
 }
 

@@ -1,7 +1,10 @@
 //! What a robot observes on a tick: facts, each a map of `object`, `location` (one
 //! name or a list of names the thing is in) and `actor`, validated and normalised.
 
+use std::fmt;
+
 use serde::Deserialize;
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use utoipa::ToSchema;
 
 use crate::domain::{MAX_TEXT_CHARS, ValidationError, normalize};
@@ -12,11 +15,43 @@ pub const MAX_FACTS: usize = 512;
 pub const MAX_LOCATIONS: usize = 32;
 
 /// A location as the agent sends it: one name, or every area the thing is in.
-#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[derive(Debug, Clone, ToSchema)]
 #[serde(untagged)]
 pub enum LocationInput {
     One(String),
     Many(Vec<String>),
+}
+
+// By hand rather than `#[serde(untagged)]`: untagged buffers every location and builds an
+// error for each variant that does not fit, a cost paid on every fact of every tick.
+impl<'de> Deserialize<'de> for LocationInput {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct NameOrNames;
+        impl<'de> Visitor<'de> for NameOrNames {
+            type Value = LocationInput;
+
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a location name or a list of names")
+            }
+
+            fn visit_str<E: de::Error>(self, name: &str) -> Result<LocationInput, E> {
+                Ok(LocationInput::One(name.to_owned()))
+            }
+
+            fn visit_string<E: de::Error>(self, name: String) -> Result<LocationInput, E> {
+                Ok(LocationInput::One(name))
+            }
+
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<LocationInput, A::Error> {
+                let mut names = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(MAX_LOCATIONS));
+                while let Some(name) = seq.next_element()? {
+                    names.push(name);
+                }
+                Ok(LocationInput::Many(names))
+            }
+        }
+        deserializer.deserialize_any(NameOrNames)
+    }
 }
 
 /// One observed thing, e.g. `{"object": "Large rock", "location": ["Top of rock pile", "Rock pile"]}`.
@@ -165,5 +200,7 @@ mod tests {
             "facts[0].location[1]"
         );
         assert!(parse(serde_json::json!([{"colour": "red"}])).is_err());
+        assert!(parse(serde_json::json!([{"location": 3}])).is_err());
+        assert!(parse(serde_json::json!([{"location": ["a", 3]}])).is_err());
     }
 }

@@ -104,6 +104,7 @@ pub struct Hit<'a> {
     pub entry: &'a Entry,
     pub score: f64,
     pub preferred: bool,
+    /// Filled for the first `detailed` hits only (see [`Snapshot::query`]).
     pub end_conditions_hold: bool,
     pub truth: Option<TruthTable>,
 }
@@ -112,7 +113,7 @@ pub struct Hit<'a> {
 pub struct Matches<'a> {
     /// Every CP that holds, best first (not cut by the limit).
     pub hits: Vec<Hit<'a>>,
-    /// With `explain`: CPs of which some but not all conditions hold.
+    /// With `explain`: the first `detailed` CPs of which some but not all conditions hold.
     pub near_misses: Vec<(&'a Entry, TruthTable)>,
 }
 
@@ -255,12 +256,15 @@ impl Snapshot {
     }
 
     /// Every active CP that holds for `facts`, best first; `preferred` CPs (the
-    /// episode's preload or the operator's pins) rank before all others.
+    /// episode's preload or the operator's pins) rank before all others. Only the first
+    /// `detailed` hits get their end conditions (and with `explain` their truth table)
+    /// evaluated: the answer shows no more than that.
     pub fn query(
         &self,
         facts: &[NormFact],
         preferred: &HashSet<Uuid>,
         explain: bool,
+        detailed: usize,
     ) -> Matches<'_> {
         let facts = self.sym_facts(facts);
         let mut candidates: Vec<u32> = Vec::new();
@@ -284,25 +288,33 @@ impl Snapshot {
         }
         candidates.sort_unstable();
         candidates.dedup();
-        let mut hits = Vec::new();
+        let mut holding: Vec<(f64, u32)> = Vec::new();
         let mut near_misses = Vec::new();
         for i in candidates {
             let entry = &self.entries[i as usize];
             if Self::all_hold(&entry.conditions, &facts) {
-                let preferred = preferred.contains(&entry.pattern.id);
-                hits.push(Hit {
-                    entry,
-                    score: entry.score(preferred),
-                    preferred,
-                    end_conditions_hold: Self::all_hold(&entry.end_conditions, &facts),
-                    truth: explain.then(|| Self::truth(&entry.conditions, &facts)),
-                });
-            } else if explain {
+                holding.push((entry.score(preferred.contains(&entry.pattern.id)), i));
+            } else if explain && near_misses.len() < detailed {
                 near_misses.push((entry, Self::truth(&entry.conditions, &facts)));
             }
         }
-        // Candidates come in index order, so equal scores keep creation order.
-        hits.sort_by(|a, b| b.score.total_cmp(&a.score));
+        // Equal scores keep index (creation) order.
+        holding.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let hits = holding
+            .into_iter()
+            .enumerate()
+            .map(|(rank, (score, i))| {
+                let entry = &self.entries[i as usize];
+                let detail = rank < detailed;
+                Hit {
+                    entry,
+                    score,
+                    preferred: preferred.contains(&entry.pattern.id),
+                    end_conditions_hold: detail && Self::all_hold(&entry.end_conditions, &facts),
+                    truth: (detail && explain).then(|| Self::truth(&entry.conditions, &facts)),
+                }
+            })
+            .collect();
         Matches { hits, near_misses }
     }
 }
@@ -404,7 +416,7 @@ mod tests {
         let human = fact(None, Some(&["Left side of field"]), Some("Human"));
         assert_eq!(
             snapshot
-                .query(&[rock.clone(), human.clone()], &none, false)
+                .query(&[rock.clone(), human.clone()], &none, false, usize::MAX)
                 .hits
                 .len(),
             1
@@ -412,13 +424,13 @@ mod tests {
         // One condition alone is not enough.
         assert!(
             snapshot
-                .query(std::slice::from_ref(&rock), &none, false)
+                .query(std::slice::from_ref(&rock), &none, false, usize::MAX)
                 .hits
                 .is_empty()
         );
         // The rock fact without a location does not satisfy a condition naming one.
         let bare_rock = fact(Some("Large rock"), None, None);
-        let m = snapshot.query(&[bare_rock, human], &none, true);
+        let m = snapshot.query(&[bare_rock, human], &none, true, usize::MAX);
         assert!(m.hits.is_empty());
         assert_eq!(m.near_misses[0].1, vec![None, Some(1)]);
     }
@@ -457,7 +469,7 @@ mod tests {
             fact(None, None, Some("human")),
         ];
         let order: Vec<Uuid> = snapshot
-            .query(&facts, &preferred, false)
+            .query(&facts, &preferred, false, usize::MAX)
             .hits
             .iter()
             .map(|h| h.entry.pattern.id)
@@ -486,7 +498,7 @@ mod tests {
         let facts = [fact(Some("Purple rock"), Some(&["Nowhere"]), Some("Alien"))];
         assert!(
             snapshot
-                .query(&facts, &HashSet::new(), false)
+                .query(&facts, &HashSet::new(), false, usize::MAX)
                 .hits
                 .is_empty()
         );
