@@ -1,5 +1,10 @@
 use clap::Parser;
 
+// glibc malloc was about 15% of the server's CPU on the tick path (dozens of small, short-lived
+// allocations per request, freed on another worker); mimalloc's per-thread pages cost less.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[tokio::main]
 async fn main() -> std::process::ExitCode {
     let cli = cpmem::cli::Cli::parse();
