@@ -86,7 +86,10 @@ impl Jobs {
         let worker = inner.clone();
         std::thread::Builder::new()
             .name("cpmem-training".into())
-            .spawn(move || worker.work())
+            .spawn(move || {
+                yield_cpu_to_requests();
+                worker.work()
+            })
             .expect("the training thread starts");
         Ok(Self { inner })
     }
@@ -343,4 +346,17 @@ async fn load_active(store: &dyn Store) -> Result<(Vec<Pattern>, u64), StoreErro
         }
     }
     Ok((patterns, latest))
+}
+
+/// Lowers the calling (training) thread to `SCHED_BATCH` at niceness 19, so on a busy machine
+/// the runtime's workers answering robots go first and training takes what CPU is left.
+fn yield_cpu_to_requests() {
+    use thread_priority::{
+        NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
+        set_thread_priority_and_policy, thread_native_id,
+    };
+    let batch = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
+    if let Err(e) = set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Min, batch) {
+        tracing::warn!(error = ?e, "training keeps normal CPU priority (could not lower it)");
+    }
 }
