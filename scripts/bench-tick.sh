@@ -4,13 +4,16 @@
 # stateless match and the episode match (with a decision), then the stateless match again
 # while a training run is in progress.
 #
-#   scripts/bench-tick.sh [duration_s=20] [connections=32] [wrk_threads=1]
+#   scripts/bench-tick.sh [duration_s=20] [connections=12] [wrk_threads=1]
+#
+# 12 connections keep a 2-core machine (server and wrk together) saturated without queueing;
+# more connections only add queueing delay to every request.
 #
 # Needs wrk (Debian: apt-get install wrk), curl and python3.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration="${1:-20}"
-connections="${2:-32}"
+connections="${2:-12}"
 threads="${3:-1}"
 target="${CARGO_TARGET_DIR:-target}"
 
