@@ -288,12 +288,14 @@ impl Snapshot {
         }
         candidates.sort_unstable();
         candidates.dedup();
-        let mut holding: Vec<(f64, u32)> = Vec::new();
+        // (score, index, preferred) of every CP that holds.
+        let mut holding: Vec<(f64, u32, bool)> = Vec::new();
         let mut near_misses = Vec::new();
         for i in candidates {
             let entry = &self.entries[i as usize];
             if Self::all_hold(&entry.conditions, &facts) {
-                holding.push((entry.score(preferred.contains(&entry.pattern.id)), i));
+                let is_preferred = preferred.contains(&entry.pattern.id);
+                holding.push((entry.score(is_preferred), i, is_preferred));
             } else if explain && near_misses.len() < detailed {
                 near_misses.push((entry, Self::truth(&entry.conditions, &facts)));
             }
@@ -303,13 +305,13 @@ impl Snapshot {
         let hits = holding
             .into_iter()
             .enumerate()
-            .map(|(rank, (score, i))| {
+            .map(|(rank, (score, i, preferred))| {
                 let entry = &self.entries[i as usize];
                 let detail = rank < detailed;
                 Hit {
                     entry,
                     score,
-                    preferred: preferred.contains(&entry.pattern.id),
+                    preferred,
                     end_conditions_hold: detail && Self::all_hold(&entry.end_conditions, &facts),
                     truth: (detail && explain).then(|| Self::truth(&entry.conditions, &facts)),
                 }
