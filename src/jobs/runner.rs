@@ -351,6 +351,7 @@ async fn load_active(store: &dyn Store) -> Result<(Vec<Pattern>, u64), StoreErro
 /// Moves the calling (training) thread to `SCHED_IDLE`: it runs only when no other thread
 /// wants the CPU, so robots' ticks never wait for training. (Nice 19 still left tick p99 at
 /// 3.4 ms during a run on 2 cores; idle keeps it at the no-training figure.)
+#[cfg(target_os = "linux")]
 fn yield_cpu_to_requests() {
     use thread_priority::{
         NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
@@ -361,3 +362,7 @@ fn yield_cpu_to_requests() {
         tracing::warn!(error = ?e, "training keeps normal CPU priority (could not lower it)");
     }
 }
+
+/// Other systems have no `SCHED_IDLE`; training keeps normal priority there.
+#[cfg(not(target_os = "linux"))]
+fn yield_cpu_to_requests() {}
