@@ -166,6 +166,17 @@ fn action_slot(human: bool, k: usize) -> Option<(usize, usize)> {
     }
 }
 
+/// A CP's actions as `(human, step, action)`: human actions first, then robot actions, each
+/// by step (the notebook wrote them in this order too).
+fn present_actions(p: &PatternContent) -> impl Iterator<Item = (bool, usize, &Action)> {
+    [true, false].into_iter().flat_map(move |human| {
+        p.steps.iter().enumerate().filter_map(move |(k, step)| {
+            let action = if human { &step.human } else { &step.robot };
+            action.as_ref().map(|a| (human, k, a))
+        })
+    })
+}
+
 /// Each action relation's rank in the order the notebook first wrote it: CPs by `cp_num`
 /// (its write order; CPs without one after, as given), human steps before robot steps.
 /// JanusGraph numbered edge labels in that order and lists a vertex's edges by label id.
@@ -175,16 +186,13 @@ fn notebook_label_ranks(patterns: &[&PatternContent]) -> [usize; LABELLED_RELATI
     let mut rank = [usize::MAX; LABELLED_RELATIONS];
     let mut next = 0;
     for p in order {
-        for human in [true, false] {
-            for (k, step) in p.steps.iter().enumerate() {
-                let present = if human { &step.human } else { &step.robot }.is_some();
-                let Some((_, rel)) = action_slot(human, k).filter(|_| present) else {
-                    continue;
-                };
-                if rank[rel] == usize::MAX {
-                    rank[rel] = next;
-                    next += 1;
-                }
+        for (human, k, _) in present_actions(p) {
+            let Some((_, rel)) = action_slot(human, k) else {
+                continue;
+            };
+            if rank[rel] == usize::MAX {
+                rank[rel] = next;
+                next += 1;
             }
         }
     }
@@ -328,23 +336,19 @@ impl GraphBatch {
                 dst: situation,
                 rel: HAS_SITUATION,
             });
-            // Human actions first, then robot actions, each by step.
+            // (node, relation) of each action node.
             let mut actions: Vec<(usize, usize)> = Vec::new();
-            for human in [true, false] {
-                for (k, step) in p.steps.iter().enumerate() {
-                    let action = if human { &step.human } else { &step.robot };
-                    let Some(action) = action else { continue };
-                    let Some((class, rel)) = action_slot(human, k) else {
-                        dropped_actions += 1;
-                        continue;
-                    };
-                    actions.push((nodes.len(), rel));
-                    nodes.push(Node {
-                        graph: g,
-                        class,
-                        input: NodeInput::Text(intern(action_sentence(action))),
-                    });
-                }
+            for (human, k, action) in present_actions(p) {
+                let Some((class, rel)) = action_slot(human, k) else {
+                    dropped_actions += 1;
+                    continue;
+                };
+                actions.push((nodes.len(), rel));
+                nodes.push(Node {
+                    graph: g,
+                    class,
+                    input: NodeInput::Text(intern(action_sentence(action))),
+                });
             }
             match wiring {
                 Wiring::Correct => edges.extend(actions.iter().map(|&(dst, rel)| Edge {
