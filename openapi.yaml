@@ -255,7 +255,9 @@ paths:
     get:
       tags:
       - cps
-      summary: Read one CP; `ETag` carries its version.
+      summary: |-
+        Read one CP; `ETag` carries its version. Robots read the CPs they can match (the
+        active ones): a match answer names CPs, and the robot fetches the bodies it lacks.
       operationId: get_cp
       parameters:
       - name: id
@@ -284,7 +286,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
-          description: No such CP
+          description: 'No such CP (for a robot key: no such active CP)'
           content:
             application/json:
               schema:
@@ -297,7 +299,7 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
-        - operator
+        - robot
     delete:
       tags:
       - cps
@@ -603,8 +605,9 @@ paths:
       tags:
       - robot
       summary: |-
-        Store a CP the human defined during the episode (either input shape); it is
-        linked to the episode, its participant and round.
+        Store a CP the human defined during the episode (any input shape, the MATRX
+        editor's message too); it is linked to the episode, its participant and round,
+        and matches in this episode from the next tick on.
       operationId: add_episode_cp
       parameters:
       - name: id
@@ -651,7 +654,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Invalid CP
+          description: Invalid CP; `field` names the part
           content:
             application/json:
               schema:
@@ -664,8 +667,8 @@ paths:
       tags:
       - robot
       summary: |-
-        Which CPs hold in this tick's situation, with the episode's preload first and,
-        given `state`, which CP to start.
+        Which CPs of the robot's memory hold in this tick's situation, best first; with
+        `executing_cp` whether to go on with it, with `state` which CP to start.
       operationId: episode_match
       parameters:
       - name: id
@@ -686,7 +689,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/MatchResponse'
+                $ref: '#/components/schemas/TickAnswer'
         '401':
           description: No valid API key
           content:
@@ -706,7 +709,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Malformed facts; `field` names the culprit
+          description: Malformed facts, or an `executing_cp` not in the episode's memory; `field` names the culprit
           content:
             application/json:
               schema:
@@ -1044,7 +1047,9 @@ paths:
     post:
       tags:
       - robot
-      summary: Which CPs hold in a situation, outside any episode (pinned CPs first).
+      summary: |-
+        Which CPs hold in a situation, outside any episode: every active CP, the pinned
+        ones first.
       operationId: stateless_match
       requestBody:
         content:
@@ -1058,7 +1063,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/MatchResponse'
+                $ref: '#/components/schemas/TickAnswer'
         '401':
           description: No valid API key
           content:
@@ -1737,7 +1742,7 @@ components:
           - 'null'
           example: Large rock
       additionalProperties: false
-    ConditionTruthDoc:
+    ConditionTruth:
       type: object
       required:
       - condition
@@ -1748,6 +1753,7 @@ components:
           type:
           - integer
           - 'null'
+          description: 'Index of the first fact that satisfied the condition; `null`: none did.'
           minimum: 0
     Contributor:
       type: string
@@ -1767,6 +1773,40 @@ components:
         secret:
           type: string
           description: The secret, shown this once; only its hash is stored.
+    EditorMessage:
+      type: object
+      description: |-
+        `{"name", "situation", "actionA", "actionB", "postsitu", "html_content"}`: one HTML
+        string per box; `actionA` holds the human's steps, `actionB` the robot's, `postsitu`
+        the end situation. `html_content` is the GUI's own copy of the boxes, not read.
+      required:
+      - name
+      - situation
+      properties:
+        actionA:
+          type: array
+          items:
+            type: string
+        actionB:
+          type: array
+          items:
+            type: string
+        html_content:
+          type:
+          - string
+          - 'null'
+        name:
+          type: string
+          example: Rock to the right
+        postsitu:
+          type: array
+          items:
+            type: string
+        situation:
+          type: array
+          items:
+            type: string
+      additionalProperties: false
     Episode:
       type: object
       required:
@@ -1831,23 +1871,32 @@ components:
           type:
           - string
           - 'null'
-          format: uuid
-          description: The CP the agent is executing, if any.
+          description: |-
+            The CP the agent is executing, by id, cp_num or name: the answer says `continue`
+            or `stop` (with `stop_reason`).
+          example: Rock to the right
         explain:
           type: boolean
         facts:
           type: array
           items:
             $ref: '#/components/schemas/FactInput'
+        include:
+          type: array
+          items:
+            $ref: '#/components/schemas/Include'
         limit:
           type:
           - integer
           - 'null'
           minimum: 0
+        scope:
+          $ref: '#/components/schemas/Scope'
+          description: '`memory` (default): the preload and the team''s own CPs; `all`: every active CP.'
         state:
           oneOf:
           - $ref: '#/components/schemas/AgentState'
-            description: The agent's state; with it the answer carries a `decision`.
+            description: The agent's state; with it (and no `executing_cp`) the answer says what to start.
           - type: 'null'
       additionalProperties: false
     EpisodeOutcome:
@@ -1957,6 +2006,18 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Skipped'
+    Include:
+      type: string
+      description: What a match may add to each CP it lists.
+      enum:
+      - cp
+    Key:
+      type: string
+      description: Which key of a fact a term came in.
+      enum:
+      - object
+      - location
+      - actor
     LocationInput:
       oneOf:
       - type: string
@@ -1966,10 +2027,12 @@ components:
       description: 'A location as the agent sends it: one name, or every area the thing is in.'
     MatchItem:
       type: object
+      description: 'One CP that holds, compact: the robot has the bodies of its memory already.'
       required:
-      - cp
+      - id
+      - name
       - score
-      - preloaded
+      - source
       - end_conditions_hold
       properties:
         conditions:
@@ -1977,21 +2040,37 @@ components:
           - array
           - 'null'
           items:
-            $ref: '#/components/schemas/ConditionTruthDoc'
-          description: 'With `explain`: per condition, the index of the fact that satisfied it or null.'
+            $ref: '#/components/schemas/ConditionTruth'
+          description: 'With `explain`: per condition, the fact that satisfied it.'
         cp:
-          $ref: '#/components/schemas/Pattern'
+          oneOf:
+          - $ref: '#/components/schemas/Pattern'
+            description: 'With `include: ["cp"]`: the CP in full.'
+          - type: 'null'
+        cp_num:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          minimum: 0
         end_conditions_hold:
           type: boolean
-        preloaded:
-          type: boolean
+        id:
+          type: string
+          format: uuid
+        name:
+          type: string
         score:
           type: number
           format: double
-          description: Ordering key, higher first.
+          description: |-
+            Ordering key, higher first: the preload, then the team's own CPs, then success,
+            then fewer remaining rocks, then more conditions.
+        source:
+          $ref: '#/components/schemas/Source'
     MatchRequest:
       type: object
-      description: One tick's observations.
+      description: One tick's observations, outside any episode.
       required:
       - facts
       properties:
@@ -2002,6 +2081,11 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/FactInput'
+        include:
+          type: array
+          items:
+            $ref: '#/components/schemas/Include'
+          description: '`["cp"]`: each match carries its CP in full.'
         limit:
           type:
           - integer
@@ -2009,49 +2093,7 @@ components:
           description: Most matches to return (default 100); `total` counts them all.
           minimum: 0
       additionalProperties: false
-    MatchResponse:
-      type: object
-      description: '`MatchAnswer` as OpenAPI sees it.'
-      required:
-      - matches
-      - total
-      - index_seq
-      properties:
-        decision:
-          type:
-          - string
-          - 'null'
-          description: '`continue`, `stop`, `start <id>` or `none` (episode match with `state` or `executing_cp`).'
-        decision_scores:
-          type:
-          - array
-          - 'null'
-          items:
-            $ref: '#/components/schemas/UcbScore'
-          description: n, mean and UCB of the first `limit` candidates, in match order.
-        index_seq:
-          type: integer
-          format: int64
-          minimum: 0
-        matches:
-          type: array
-          items:
-            $ref: '#/components/schemas/MatchItem'
-          description: |-
-            CPs that hold, best first: preloaded/pinned, then success, then fewer
-            remaining rocks, then more conditions.
-        near_misses:
-          type:
-          - array
-          - 'null'
-          items:
-            $ref: '#/components/schemas/NearMissDoc'
-          description: 'With `explain`: CPs of which some condition held but not all.'
-        total:
-          type: integer
-          description: How many CPs hold (before `limit`).
-          minimum: 0
-    NearMissDoc:
+    NearMiss:
       type: object
       required:
       - cp_id
@@ -2061,7 +2103,7 @@ components:
         conditions:
           type: array
           items:
-            $ref: '#/components/schemas/ConditionTruthDoc'
+            $ref: '#/components/schemas/ConditionTruth'
         cp_id:
           type: string
           format: uuid
@@ -2361,7 +2403,13 @@ components:
         properties:
           Study:
             $ref: '#/components/schemas/StudyPattern'
-      description: A CP in the service's model or in the study/MATRX box format.
+      - type: object
+        required:
+        - Editor
+        properties:
+          Editor:
+            $ref: '#/components/schemas/EditorMessage'
+      description: A CP in the service's model, the study's box format, or the MATRX editor's message.
     PatternPage:
       type: object
       description: '`Page<Pattern>` as OpenAPI sees it.'
@@ -2481,7 +2529,8 @@ components:
       properties:
         cp:
           type: string
-          format: uuid
+          description: The CP, by id, cp_num or its name in the episode's memory.
+          example: Rock to the right
         reward:
           type: number
           format: double
@@ -2655,6 +2704,12 @@ components:
             propertyNames:
               type: string
       description: 'A run as the API shows it: the stored run, its freshest progress, links to its plots.'
+    Scope:
+      type: string
+      description: Which CPs a tick is matched against.
+      enum:
+      - memory
+      - all
     SelectionInfo:
       type: object
       required:
@@ -2733,6 +2788,13 @@ components:
           minimum: 0
         reason:
           type: string
+    Source:
+      type: string
+      description: Where a matching CP comes from, seen from the robot asking.
+      enum:
+      - preload
+      - own
+      - other
     Status:
       type: string
       enum:
@@ -2760,6 +2822,14 @@ components:
           - $ref: '#/components/schemas/Action'
           - type: 'null'
       additionalProperties: false
+    StopReason:
+      type: string
+      description: Why a running CP must stop (the study's rule).
+      enum:
+      - end_conditions_hold
+      - start_conditions_no_longer_hold
+      - disabled
+      - deleted
     StudyItem:
       type: object
       required:
@@ -2807,6 +2877,15 @@ components:
           - 'null'
           format: int32
           minimum: 0
+        end_situation:
+          type: array
+          items:
+            type: array
+            items:
+              $ref: '#/components/schemas/StudyItem'
+          description: |-
+            The end situation (the editor's `postsitu`): boxes as in `situation`; when they
+            all hold the robot stops the CP. The study's export has none.
         participant:
           type:
           - string
@@ -2892,6 +2971,61 @@ components:
           - number
           - 'null'
           format: double
+    TickAnswer:
+      type: object
+      description: The answer to a tick.
+      required:
+      - matches
+      - total
+      - index_seq
+      - scope
+      - unknown
+      properties:
+        decision:
+          type:
+          - string
+          - 'null'
+          description: 'With `executing_cp`: `continue` or `stop`; with `state`: `start <id>` or `none`.'
+        decision_scores:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/UcbScore'
+          description: 'With `state`: n, mean and UCB of the first `limit` candidates, in match order.'
+        index_seq:
+          type: integer
+          format: int64
+          description: The store change the index reflects.
+          minimum: 0
+        matches:
+          type: array
+          items:
+            $ref: '#/components/schemas/MatchItem'
+          description: CPs that hold, best first, at most `limit`.
+        near_misses:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/NearMiss'
+          description: 'With `explain`: CPs of which some condition held but not all.'
+        scope:
+          $ref: '#/components/schemas/Scope'
+        stop_reason:
+          oneOf:
+          - $ref: '#/components/schemas/StopReason'
+            description: 'With `decision: stop`: why.'
+          - type: 'null'
+        total:
+          type: integer
+          description: How many CPs hold (before `limit`).
+          minimum: 0
+        unknown:
+          type: array
+          items:
+            $ref: '#/components/schemas/UnknownTerm'
+          description: 'Fact terms that no active CP uses: they can never match.'
     TrainingRun:
       type: object
       required:
@@ -3003,6 +3137,17 @@ components:
           description: |-
             `mean + √2·√(ln N / n)` with N the rewards of all candidates in this state;
             `null` for an untried CP, which goes first.
+    UnknownTerm:
+      type: object
+      description: A fact term no active CP uses, as compared (case folded, `<>` removed).
+      required:
+      - key
+      - value
+      properties:
+        key:
+          $ref: '#/components/schemas/Key'
+        value:
+          type: string
   securitySchemes:
     api_key:
       type: http

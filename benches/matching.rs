@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use cpmem::domain::{Condition, Pattern, PatternContent, Status, Text};
-use cpmem::matching::{NormFact, Snapshot};
+use cpmem::matching::{Memory, NormFact, Scope, Snapshot};
 use rand::rngs::StdRng;
 use rand::seq::IndexedRandom;
 use rand::{Rng, SeedableRng};
@@ -122,7 +122,11 @@ fn measure(label: &str, snapshot: &Snapshot, v: &Vocab, n_facts: usize) {
     let mut hits = 0usize;
     for i in 0..QUERIES {
         let started = Instant::now();
-        let found = snapshot.query(&sets[i % sets.len()], &preferred, false, 20);
+        let memory = Memory {
+            preload: &preferred,
+            participant: None,
+        };
+        let found = snapshot.query(&sets[i % sets.len()], &memory, Scope::All, false, 20);
         times.push(started.elapsed());
         hits += found.hits.len();
     }

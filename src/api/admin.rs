@@ -145,5 +145,6 @@ pub async fn import(
     })?;
     let summary =
         importer::store_parsed(state.store.as_ref(), parsed, &principal.actor(), |_| {}).await?;
+    super::episodes::catch_up(&state).await;
     Ok(Json(summary))
 }

@@ -6,19 +6,23 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use serde::Deserialize;
 use utoipa::{IntoParams, ToSchema};
 
+use super::episodes::catch_up;
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{IfMatch, JsonBody, PathId, PatternBody, QueryParams};
 use super::state::AppState;
 use crate::auth::Principal;
-use crate::domain::{Pattern, PatternInput, PatternPatch, Status, StudyPattern, Text};
+use crate::domain::{
+    EditorMessage, Pattern, PatternInput, PatternPatch, Role, Status, StudyPattern, Text,
+};
 use crate::store::{Cursor, Page, PageRequest, PatternFilter, StoreError, page};
 
-/// A CP in the service's model or in the study/MATRX box format.
+/// A CP in the service's model, the study's box format, or the MATRX editor's message.
 #[derive(ToSchema)]
 #[allow(dead_code)]
 pub enum PatternInputShape {
     Model(PatternInput),
     Study(StudyPattern),
+    Editor(EditorMessage),
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
@@ -95,6 +99,7 @@ pub async fn create_cp(
         .store
         .create_pattern(content, None, &principal.actor())
         .await?;
+    catch_up(&state).await;
     let (mut headers, body) = with_etag(pattern);
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/cps/{}", body.id)) {
         headers.insert(header::LOCATION, v);
@@ -133,22 +138,25 @@ pub struct PatternPage {
     next_cursor: Option<String>,
 }
 
-/// Read one CP; `ETag` carries its version.
+/// Read one CP; `ETag` carries its version. Robots read the CPs they can match (the
+/// active ones): a match answer names CPs, and the robot fetches the bodies it lacks.
 #[utoipa::path(get, path = "/v1/cps/{id}", tag = "cps", params(("id" = uuid::Uuid, Path)),
     responses(
         (status = 200, description = "The CP", body = Pattern),
-        (status = 404, description = "No such CP", body = ErrorBody),
+        (status = 404, description = "No such CP (for a robot key: no such active CP)", body = ErrorBody),
         (status = 422, description = "Not a UUID", body = ErrorBody),
     ),
-    security(("api_key" = ["operator"])))]
+    security(("api_key" = ["robot"])))]
 pub async fn get_cp(
     State(state): State<AppState>,
+    Extension(principal): Extension<Principal>,
     PathId(id): PathId,
 ) -> ApiResult<(HeaderMap, Json<Pattern>)> {
     let pattern = state
         .store
         .get_pattern(id)
         .await?
+        .filter(|p| principal.role >= Role::Operator || p.status == Status::Active)
         .ok_or(ApiError::NotFound("CP"))?;
     Ok(with_etag(pattern))
 }
@@ -194,6 +202,7 @@ pub async fn patch_cp(
         .update_pattern(id, expected, content, &principal.actor())
         .await
         .map_err(not_found)?;
+    catch_up(&state).await;
     Ok(with_etag(updated))
 }
 
@@ -245,6 +254,7 @@ async fn set_status(
         .set_status(id, status, change.reason.as_str(), &principal.actor())
         .await
         .map_err(not_found)?;
+    catch_up(&state).await;
     Ok(with_etag(pattern))
 }
 
@@ -265,5 +275,6 @@ pub async fn delete_cp(
         .delete_pattern(id, &principal.actor())
         .await
         .map_err(not_found)?;
+    catch_up(&state).await;
     Ok(StatusCode::NO_CONTENT)
 }

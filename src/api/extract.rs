@@ -9,23 +9,32 @@ use uuid::Uuid;
 
 use super::error::ApiError;
 use crate::domain::PatternContent;
-use crate::domain::{ValidationError, parse_pattern_json};
+use crate::domain::{ValidationError, field_error, parse_pattern_json};
 
 /// Largest request body accepted anywhere.
 pub const BODY_LIMIT: usize = 1024 * 1024;
 
 /// A JSON body of `T`: syntax errors are 400, a wrong type, unknown or missing field
-/// is 422 naming the field.
+/// is 422 naming the field. Read straight from the bytes, with no intermediate
+/// `serde_json::Value`: the tick runs through this 20 times a second per robot.
 pub struct JsonBody<T>(pub T);
 
 impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
-        let value = json_value(req, state).await?;
-        crate::domain::from_json_value(value)
-            .map(JsonBody)
-            .map_err(ApiError::Invalid)
+        let bytes = json_bytes(req, state).await?;
+        let mut de = serde_json::Deserializer::from_slice(&bytes);
+        let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            if matches!(e.inner().classify(), serde_json::error::Category::Data) {
+                ApiError::Invalid(field_error(&e.path().to_string(), e.inner().to_string()))
+            } else {
+                ApiError::MalformedBody(format!("body is not valid JSON: {}", e.inner()))
+            }
+        })?;
+        de.end()
+            .map_err(|e| ApiError::MalformedBody(format!("body is not valid JSON: {e}")))?;
+        Ok(JsonBody(value))
     }
 }
 
@@ -60,6 +69,13 @@ async fn json_value<S: Send + Sync>(
     req: Request,
     state: &S,
 ) -> Result<serde_json::Value, ApiError> {
+    let bytes = json_bytes(req, state).await?;
+    serde_json::from_slice(&bytes)
+        .map_err(|e| ApiError::MalformedBody(format!("body is not valid JSON: {e}")))
+}
+
+/// The body, refused with 415 unless it is declared JSON.
+async fn json_bytes<S: Send + Sync>(req: Request, state: &S) -> Result<Bytes, ApiError> {
     let is_json = req
         .headers()
         .get(header::CONTENT_TYPE)
@@ -72,9 +88,7 @@ async fn json_value<S: Send + Sync>(
     if !is_json {
         return Err(ApiError::UnsupportedMediaType);
     }
-    let bytes = body_bytes(req, state).await?;
-    serde_json::from_slice(&bytes)
-        .map_err(|e| ApiError::MalformedBody(format!("body is not valid JSON: {e}")))
+    body_bytes(req, state).await
 }
 
 /// A UUID path parameter, 422 naming `id` when malformed.

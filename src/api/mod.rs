@@ -4,14 +4,17 @@
 pub mod admin;
 mod auth;
 pub mod cps;
+pub mod episodes;
 pub mod error;
 pub mod extract;
 pub mod health;
 pub mod openapi;
-pub mod robot;
+pub mod preload;
+pub mod rewards;
 pub mod runs;
 pub mod state;
 pub mod study;
+pub mod ticks;
 
 use std::time::{Duration, Instant};
 
@@ -33,25 +36,26 @@ const REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 pub fn router(state: AppState) -> Router {
     let robot = Router::new()
         .route("/v1/cps", post(cps::create_cp))
-        .route("/v1/episodes", post(robot::open_episode))
-        .route("/v1/episodes/{id}/match", post(robot::episode_match))
-        .route("/v1/match", post(robot::stateless_match))
-        .route("/v1/episodes/{id}/reward", post(robot::report_reward))
-        .route("/v1/episodes/{id}/cps", post(robot::add_episode_cp))
-        .route("/v1/episodes/{id}/outcome", post(robot::report_outcome))
+        .route("/v1/cps/{id}", get(cps::get_cp))
+        .route("/v1/episodes", post(episodes::open_episode))
+        .route("/v1/episodes/{id}/match", post(ticks::episode_match))
+        .route("/v1/match", post(ticks::stateless_match))
+        .route("/v1/episodes/{id}/reward", post(rewards::report_reward))
+        .route("/v1/episodes/{id}/cps", post(episodes::add_episode_cp))
+        .route("/v1/episodes/{id}/outcome", post(episodes::report_outcome))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::require_robot,
         ));
     let operator = Router::new()
         .route("/v1/cps", get(cps::list_cps))
-        .route("/v1/cps/{id}", get(cps::get_cp).patch(cps::patch_cp))
+        .route("/v1/cps/{id}", axum::routing::patch(cps::patch_cp))
         .route("/v1/cps/{id}/disable", post(cps::disable_cp))
         .route("/v1/cps/{id}/enable", post(cps::enable_cp))
         .route("/v1/audit", get(admin::list_audit))
         .route(
             "/v1/preload",
-            get(robot::get_preload).put(robot::put_preload),
+            get(preload::get_preload).put(preload::put_preload),
         )
         .route("/v1/study/rounds", get(study::study_rounds))
         .route("/v1/cps/{id}/similar", get(runs::similar_cps))

@@ -4,7 +4,7 @@
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
-use super::{admin, cps, health, robot, runs, study};
+use super::{admin, cps, episodes, health, preload, rewards, runs, study, ticks};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -18,8 +18,8 @@ use super::{admin, cps, health, robot, runs, study};
         health::health, health::ready, health::metrics,
         cps::create_cp, cps::list_cps, cps::get_cp, cps::patch_cp, cps::disable_cp, cps::enable_cp, cps::delete_cp,
         admin::list_audit, admin::create_key, admin::list_keys, admin::revoke_key, admin::import,
-        robot::open_episode, robot::episode_match, robot::stateless_match, robot::report_reward,
-        robot::add_episode_cp, robot::report_outcome, robot::put_preload, robot::get_preload,
+        episodes::open_episode, ticks::episode_match, ticks::stateless_match, rewards::report_reward,
+        episodes::add_episode_cp, episodes::report_outcome, preload::put_preload, preload::get_preload,
         study::study_rounds, study::import_outcomes,
         runs::create_run, runs::list_runs, runs::get_run, runs::get_plot, runs::cancel_run,
         runs::activate_run, runs::reject_run, runs::get_selection, runs::similar_cps,

@@ -7,7 +7,9 @@ use serde::de::DeserializeOwned;
 use utoipa::ToSchema;
 
 use super::text::text_or_number;
-use super::{Condition, Outcome, PatternContent, Step, StudyPattern, Text, ValidationError};
+use super::{
+    Condition, EditorMessage, Outcome, PatternContent, Step, StudyPattern, Text, ValidationError,
+};
 
 /// A CP in the service's model (`POST /v1/cps`).
 #[derive(Debug, Clone, Deserialize, ToSchema)]
@@ -157,31 +159,41 @@ pub fn from_json_value<T: DeserializeOwned>(
 ) -> Result<T, ValidationError> {
     serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
-        let reason = e.into_inner().to_string();
-        // serde reports a missing field at its parent's path; name the field.
-        let named = reason
-            .strip_prefix("missing field `")
-            .and_then(|rest| rest.split('`').next());
-        let field = match (path.as_str(), named) {
-            (".", Some(name)) => name.to_owned(),
-            (".", None) => String::new(),
-            (parent, Some(name)) => format!("{parent}.{name}"),
-            (parent, None) => parent.to_owned(),
-        };
-        ValidationError::new(field, reason)
+        field_error(&path, e.into_inner().to_string())
     })
 }
 
-/// Reads a CP in either accepted shape. The study/MATRX form is recognised by its
-/// own keys (`cp_name`, `HumanAction`, `RobotAction`).
+/// A deserialisation error at a JSON path as a [`ValidationError`]. serde reports a
+/// missing field at its parent's path, and serde_json appends "at line 1 column 9";
+/// the field says where instead.
+pub fn field_error(path: &str, reason: String) -> ValidationError {
+    let named = reason
+        .strip_prefix("missing field `")
+        .and_then(|rest| rest.split('`').next());
+    let field = match (path, named) {
+        (".", Some(name)) => name.to_owned(),
+        (".", None) => String::new(),
+        (parent, Some(name)) => format!("{parent}.{name}"),
+        (parent, None) => parent.to_owned(),
+    };
+    let reason = reason
+        .rsplit_once(" at line ")
+        .map_or(reason.as_str(), |(r, _)| r)
+        .to_owned();
+    ValidationError::new(field, reason)
+}
+
+/// Reads a CP in any accepted shape. The MATRX editor's message is recognised by its
+/// own keys (`actionA`, `actionB`, `postsitu`), the study's box format by its own
+/// (`cp_name`, `HumanAction`, `RobotAction`).
 pub fn parse_pattern_json(value: serde_json::Value) -> Result<PatternContent, ValidationError> {
     let Some(object) = value.as_object() else {
         return Err(ValidationError::new("", "a CP must be a JSON object"));
     };
-    let is_study = ["cp_name", "HumanAction", "RobotAction"]
-        .iter()
-        .any(|key| object.contains_key(*key));
-    if is_study {
+    let has_any = |keys: &[&str]| keys.iter().any(|key| object.contains_key(*key));
+    if has_any(&["actionA", "actionB", "postsitu"]) {
+        from_json_value::<EditorMessage>(value)?.into_content()
+    } else if has_any(&["cp_name", "HumanAction", "RobotAction"]) {
         from_json_value::<StudyPattern>(value)?.into_content()
     } else {
         from_json_value::<PatternInput>(value)?.try_into()

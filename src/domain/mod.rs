@@ -1,7 +1,10 @@
 //! The domain of collaboration patterns (CPs): value types, their validation and the
-//! two input shapes (the service's own model and the study/MATRX box format).
+//! three input shapes (the service's own model, the study's box format and the MATRX
+//! editor's message).
 //! No I/O happens here.
 
+mod cp_ref;
+mod editor;
 mod input;
 mod pattern;
 mod role;
@@ -9,7 +12,9 @@ mod study;
 mod text;
 mod training;
 
-pub use input::{PatternInput, PatternPatch, from_json_value, parse_pattern_json};
+pub use cp_ref::CpRef;
+pub use editor::EditorMessage;
+pub use input::{PatternInput, PatternPatch, field_error, from_json_value, parse_pattern_json};
 pub use pattern::{
     Action, Condition, MAX_CONDITIONS, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
     PatternContent, Status, Step,

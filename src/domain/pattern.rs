@@ -54,6 +54,49 @@ impl Condition {
         }
         flat
     }
+
+    /// Each subject its own condition: one naming both an object and an actor becomes
+    /// "the object is there" and "the actor is there" (DESIGN.md, "Domain model"), since
+    /// no robot reports one thing that is both. Older stores kept such conditions; they
+    /// are read through this too, so stored CPs follow the rule without a re-import.
+    pub fn one_subject_each(conditions: Vec<Condition>) -> Vec<Condition> {
+        if !conditions
+            .iter()
+            .any(|c| c.object.is_some() && c.actor.is_some())
+        {
+            return conditions;
+        }
+        let mut out = Vec::with_capacity(conditions.len() + 1);
+        for condition in conditions {
+            let (Some(object), Some(actor)) = (condition.object.clone(), condition.actor.clone())
+            else {
+                out.push(condition);
+                continue;
+            };
+            out.push(Condition {
+                object: Some(object),
+                location: condition.location.clone(),
+                actor: None,
+            });
+            let actor = Condition {
+                object: None,
+                location: condition.location,
+                actor: Some(actor),
+            };
+            // A box with two objects and an actor gave the actor to both.
+            if !out.contains(&actor) {
+                out.push(actor);
+            }
+        }
+        out
+    }
+}
+
+/// Reads stored conditions under today's rule ([`Condition::one_subject_each`]).
+fn conditions_one_subject_each<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Vec<Condition>, D::Error> {
+    Vec::<Condition>::deserialize(deserializer).map(Condition::one_subject_each)
 }
 
 /// What a human or the robot does in one step: an action template such as
@@ -176,10 +219,12 @@ pub struct PatternContent {
     pub participant: Option<Text>,
     pub round: Option<u32>,
     pub event_time: Option<DateTime<Utc>>,
+    #[serde(deserialize_with = "conditions_one_subject_each")]
     pub situation: Vec<Condition>,
     /// The paper's one-node view of the situation (later items win); the learning
     /// code embeds it. Derived from `situation`, or from the raw boxes on import.
     pub situation_flat: Condition,
+    #[serde(deserialize_with = "conditions_one_subject_each")]
     pub end_conditions: Vec<Condition>,
     pub steps: Vec<Step>,
     pub outcome: Option<Outcome>,
@@ -192,6 +237,8 @@ impl PatternContent {
         while self.steps.last().is_some_and(Step::is_empty) {
             self.steps.pop();
         }
+        self.situation = Condition::one_subject_each(std::mem::take(&mut self.situation));
+        self.end_conditions = Condition::one_subject_each(std::mem::take(&mut self.end_conditions));
         if self.situation.is_empty() {
             return Err(ValidationError::new(
                 "situation",
@@ -325,6 +372,39 @@ mod tests {
         assert_eq!(flat.object, text("Large rock"));
         assert_eq!(flat.location, text("A"));
         assert_eq!(flat.actor, text("Human"));
+    }
+
+    #[test]
+    fn an_object_and_an_actor_are_two_conditions_at_the_same_location() {
+        let both = |object: &str, actor: &str| Condition {
+            object: text(object),
+            location: text("Top of rock pile"),
+            actor: text(actor),
+        };
+        let at = |object: Option<&str>, actor: Option<&str>| Condition {
+            object: object.and_then(text),
+            location: text("Top of rock pile"),
+            actor: actor.and_then(text),
+        };
+        let mut c = content();
+        c.situation = vec![both("Large rock", "Robot"), both("Small rock", "Robot")];
+        let c = c.validated().unwrap();
+        assert_eq!(
+            c.situation,
+            vec![
+                at(Some("Large rock"), None),
+                at(None, Some("Robot")),
+                at(Some("Small rock"), None),
+            ]
+        );
+        // A CP stored before the rule is read under it.
+        let mut stored = serde_json::to_value(content()).unwrap();
+        stored["situation"] = serde_json::to_value(vec![both("Large rock", "Robot")]).unwrap();
+        stored["end_conditions"] = stored["situation"].clone();
+        let read: PatternContent = serde_json::from_value(stored).unwrap();
+        let want = vec![at(Some("Large rock"), None), at(None, Some("Robot"))];
+        assert_eq!(read.situation, want);
+        assert_eq!(read.end_conditions, want);
     }
 
     #[test]

@@ -59,6 +59,10 @@ pub struct StudyPattern {
     pub HumanAction: Vec<Vec<StudyItem>>,
     #[serde(default)]
     pub RobotAction: Vec<Vec<StudyItem>>,
+    /// The end situation (the editor's `postsitu`): boxes as in `situation`; when they
+    /// all hold the robot stops the CP. The study's export has none.
+    #[serde(default)]
+    pub end_situation: Vec<Vec<StudyItem>>,
 }
 
 impl StudyPattern {
@@ -79,6 +83,7 @@ impl StudyPattern {
         let event_time = self.event_time()?;
         let situation_flat = flatten_items(self.situation.iter().flatten());
         let situation = boxes_to_conditions(&self.situation);
+        let end_conditions = boxes_to_conditions(&self.end_situation);
         let slots = self.HumanAction.len().max(self.RobotAction.len());
         let slot = |slots: &[Vec<StudyItem>], k: usize| {
             slots.get(k).and_then(|items| action_from_items(items))
@@ -107,7 +112,7 @@ impl StudyPattern {
             event_time,
             situation,
             situation_flat,
-            end_conditions: Vec::new(),
+            end_conditions,
             steps,
             outcome,
         }
@@ -132,10 +137,10 @@ impl StudyPattern {
 /// Turns situation boxes into conditions (DESIGN.md, "Domain model"):
 /// - a location with an `<Object>`/`<Actor>` placeholder is filled by the box's last
 ///   object/actor item, which is then no subject itself;
-/// - each remaining object is a subject: one condition per object, sharing the box's
-///   location (and its remaining actor);
-/// - a box without objects is one condition of its location and actor; an empty box
-///   is none.
+/// - every remaining object and every remaining actor is a subject: one condition per
+///   subject, at the box's location (`Large rock, Robot, Top of rock pile` is the rock
+///   there and the robot there);
+/// - a box without subjects is one condition of its location; an empty box is none.
 pub fn boxes_to_conditions(boxes: &[Vec<StudyItem>]) -> Vec<Condition> {
     let mut conditions = Vec::new();
     for items in boxes {
@@ -159,22 +164,30 @@ pub fn boxes_to_conditions(boxes: &[Vec<StudyItem>]) -> Vec<Condition> {
                 loc.clone()
             }
         });
-        let actor = actors.last().map(|a| (*a).clone());
-        if objects.is_empty() {
-            let condition = Condition {
-                object: None,
-                location,
-                actor,
-            };
-            if !condition.is_empty() {
-                conditions.push(condition);
-            }
-        } else {
-            conditions.extend(objects.into_iter().map(|object| Condition {
+        let subjects = objects
+            .into_iter()
+            .map(|object| Condition {
                 object: Some(object.clone()),
                 location: location.clone(),
-                actor: actor.clone(),
+                actor: None,
+            })
+            .chain(actors.into_iter().map(|actor| Condition {
+                object: None,
+                location: location.clone(),
+                actor: Some(actor.clone()),
             }));
+        let before = conditions.len();
+        for condition in subjects {
+            if !conditions[before..].contains(&condition) {
+                conditions.push(condition);
+            }
+        }
+        if conditions.len() == before && location.is_some() {
+            conditions.push(Condition {
+                object: None,
+                location,
+                actor: None,
+            });
         }
     }
     conditions
@@ -276,23 +289,39 @@ mod tests {
                     cond(Some("Small rock"), Some("Top of rock pile"), None),
                 ],
             ),
-            // no objects: location and actor
+            // an actor alone is the subject
             (
                 vec![item(Actor, "Human"), item(Location, "<Left> side of field")],
                 vec![cond(None, Some("<Left> side of field"), Some("Human"))],
             ),
-            // remaining actor is shared by the subjects
+            // an object and an actor are two subjects at the box's location (CPs 113-117)
+            (
+                vec![
+                    item(Object, "Large rock"),
+                    item(Actor, "Robot"),
+                    item(Location, "Top of rock pile"),
+                ],
+                vec![
+                    cond(Some("Large rock"), Some("Top of rock pile"), None),
+                    cond(None, Some("Top of rock pile"), Some("Robot")),
+                ],
+            ),
+            // every actor is a subject
             (
                 vec![
                     item(Actor, "Robot"),
-                    item(Object, "Large rock"),
-                    item(Location, "Top of rock pile"),
+                    item(Actor, "Human"),
+                    item(Location, "Bottom of rock pile"),
                 ],
-                vec![cond(
-                    Some("Large rock"),
-                    Some("Top of rock pile"),
-                    Some("Robot"),
-                )],
+                vec![
+                    cond(None, Some("Bottom of rock pile"), Some("Robot")),
+                    cond(None, Some("Bottom of rock pile"), Some("Human")),
+                ],
+            ),
+            // a location alone is one condition of that location
+            (
+                vec![item(Location, "Top of rock pile")],
+                vec![cond(None, Some("Top of rock pile"), None)],
             ),
             // placeholder with nothing to fill it
             (

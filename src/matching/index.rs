@@ -5,6 +5,9 @@
 //! tick"). Each CP is filed under one `(key, value)` that some condition of it names
 //! (the rarest one): any fact set that makes the CP hold contains a fact carrying that
 //! value, so looking up the facts' values finds every CP that can hold.
+//!
+//! Besides the active CPs it knows every disabled and recently deleted one by id,
+//! cp_num and name, so a robot running one learns why it must stop.
 
 use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, RwLock};
@@ -12,15 +15,20 @@ use std::sync::{Arc, RwLock};
 use serde_json::value::RawValue;
 use uuid::Uuid;
 
+use serde::Serialize;
+use utoipa::ToSchema;
+
 use super::facts::NormFact;
-use crate::domain::{Condition, Pattern, Status};
+use crate::domain::{Condition, CpRef, Pattern, Status, ValidationError, normalize};
 
 type Sym = u32;
 /// A string the index has never seen: no condition names it.
 const UNKNOWN: Sym = Sym::MAX;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-enum Key {
+/// Which key of a fact a term came in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Key {
     Object,
     Location,
     Actor,
@@ -81,20 +89,88 @@ impl Entry {
         }
     }
 
-    /// Ordering key, higher first: preloaded/pinned, then success, then fewer remaining
-    /// rocks, then more conditions. Returned to clients as `score`.
-    fn score(&self, preferred: bool) -> f64 {
+    /// Ordering key, higher first: the preload, then the team's own CPs, then success,
+    /// then fewer remaining rocks, then more conditions. Returned to clients as `score`.
+    fn score(&self, source: Source) -> f64 {
         let (class, rocks) = self.outcome_rank();
         let rocks_part = if class == 0 {
             0.0
         } else {
             f64::from(9_999 - rocks.min(9_999)) + 1.0
         };
-        f64::from(u8::from(preferred)) * 1e9
+        let source_rank = match source {
+            Source::Preload => 2.0,
+            Source::Own => 1.0,
+            Source::Other => 0.0,
+        };
+        source_rank * 1e9
             + f64::from(class) * 1e7
             + rocks_part * 100.0
             + self.conditions.len() as f64
     }
+
+    fn source(&self, memory: &Memory<'_>) -> Source {
+        if memory.preload.contains(&self.pattern.id) {
+            Source::Preload
+        } else if memory.participant.is_some()
+            && self
+                .pattern
+                .content
+                .participant
+                .as_ref()
+                .map(|p| p.as_str())
+                == memory.participant
+        {
+            Source::Own
+        } else {
+            Source::Other
+        }
+    }
+}
+
+/// Where a matching CP comes from, seen from the robot asking.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// Handed over at episode start (or pinned, outside an episode).
+    Preload,
+    /// Written by the episode's own participant (team), in any of its episodes.
+    Own,
+    /// Another team's: matched only with `scope: all`.
+    Other,
+}
+
+/// The robot's memory: what the study's robot matched (DESIGN.md, "Serving the robot").
+#[derive(Debug, Clone, Copy)]
+pub struct Memory<'a> {
+    pub preload: &'a HashSet<Uuid>,
+    /// The episode's participant (team); `None` outside an episode.
+    pub participant: Option<&'a str>,
+}
+
+/// Which CPs a tick is matched against.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Scope {
+    /// The preload plus the team's own active CPs.
+    #[default]
+    Memory,
+    /// Every active CP.
+    All,
+}
+
+/// What the index knows of a CP that is not active, or of any CP by number and name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Standing {
+    Active,
+    Disabled,
+    Deleted,
+}
+
+/// A CP as name and number lookups see it, whatever its standing.
+struct Known {
+    participant: Option<String>,
+    standing: Standing,
 }
 
 /// Which fact satisfied each condition of a CP (`None`: no fact did).
@@ -103,7 +179,7 @@ pub type TruthTable = Vec<Option<usize>>;
 pub struct Hit<'a> {
     pub entry: &'a Entry,
     pub score: f64,
-    pub preferred: bool,
+    pub source: Source,
     /// Filled for the first `detailed` hits only (see [`Snapshot::query`]).
     pub end_conditions_hold: bool,
     pub truth: Option<TruthTable>,
@@ -126,6 +202,12 @@ pub struct Snapshot {
     by_id: HashMap<Uuid, usize>,
     symbols: HashMap<String, Sym>,
     postings: HashMap<(Key, Sym), Vec<u32>>,
+    /// Every `(key, term)` some active CP's conditions or end conditions use.
+    used: HashSet<(Key, Sym)>,
+    known: HashMap<Uuid, Known>,
+    by_cp_num: HashMap<u32, Uuid>,
+    /// Normalised name → ids, newest first.
+    by_name: HashMap<String, Vec<Uuid>>,
 }
 
 fn intern(symbols: &mut HashMap<String, Sym>, raw: &str) -> Sym {
@@ -150,9 +232,29 @@ fn sym_conditions(
 impl Snapshot {
     /// Indexes the active CPs among `patterns` (disabled ones never match).
     pub fn build<'a>(seq: u64, patterns: impl IntoIterator<Item = &'a Arc<Pattern>>) -> Self {
+        Self::build_with_deleted(seq, patterns, [])
+    }
+
+    /// As [`Snapshot::build`], also knowing CPs deleted lately (so a robot running
+    /// one is told it was deleted, by whatever name it knows it).
+    pub fn build_with_deleted<'a>(
+        seq: u64,
+        patterns: impl IntoIterator<Item = &'a Arc<Pattern>>,
+        deleted: impl IntoIterator<Item = &'a Arc<Pattern>>,
+    ) -> Self {
         let mut symbols = HashMap::new();
         let mut entries = Vec::new();
+        let mut known = HashMap::new();
+        let mut named: Vec<(&Arc<Pattern>, Standing)> = Vec::new();
+        for pattern in deleted {
+            named.push((pattern, Standing::Deleted));
+        }
         for pattern in patterns {
+            let standing = match pattern.status {
+                Status::Active => Standing::Active,
+                Status::Disabled => Standing::Disabled,
+            };
+            named.push((pattern, standing));
             if pattern.status != Status::Active || pattern.content.situation.is_empty() {
                 continue;
             }
@@ -197,13 +299,125 @@ impl Snapshot {
             .enumerate()
             .map(|(i, e)| (e.pattern.id, i))
             .collect();
+        let mut used = HashSet::new();
+        for entry in &entries {
+            for condition in entry.conditions.iter().chain(&entry.end_conditions) {
+                used.extend(condition.keys());
+            }
+        }
+        // Newest first, so a name used twice finds the latest CP.
+        named.sort_by_key(|(p, _)| std::cmp::Reverse((p.created_at, p.id)));
+        let mut by_cp_num = HashMap::new();
+        let mut by_name: HashMap<String, Vec<Uuid>> = HashMap::new();
+        for (pattern, standing) in named {
+            if known.contains_key(&pattern.id) {
+                continue;
+            }
+            if let Some(num) = pattern.content.cp_num {
+                by_cp_num.entry(num).or_insert(pattern.id);
+            }
+            by_name
+                .entry(normalize(pattern.content.name.as_str()))
+                .or_default()
+                .push(pattern.id);
+            known.insert(
+                pattern.id,
+                Known {
+                    participant: pattern
+                        .content
+                        .participant
+                        .as_ref()
+                        .map(|p| p.as_str().to_owned()),
+                    standing,
+                },
+            );
+        }
         Self {
             seq,
             entries,
             by_id,
             symbols,
             postings,
+            used,
+            known,
+            by_cp_num,
+            by_name,
         }
+    }
+
+    /// Whether the CP is active, disabled or deleted lately; `None`: never known here.
+    pub fn standing(&self, id: &Uuid) -> Option<Standing> {
+        self.known.get(id).map(|k| k.standing)
+    }
+
+    /// The CP a request names. An id is taken as it is; a cp_num must be known; a name
+    /// is looked up in the robot's memory: the preload first, then the team's newest.
+    pub fn resolve(
+        &self,
+        cp: &CpRef,
+        memory: &Memory<'_>,
+        field: &str,
+    ) -> Result<Uuid, ValidationError> {
+        match cp {
+            CpRef::Id(id) => Ok(*id),
+            CpRef::Num(num) => self
+                .by_cp_num
+                .get(num)
+                .copied()
+                .ok_or_else(|| ValidationError::new(field, format!("no CP with cp_num {num}"))),
+            CpRef::Name(name) => {
+                let ids = self
+                    .by_name
+                    .get(&normalize(name))
+                    .map_or(&[][..], Vec::as_slice);
+                let in_preload = ids.iter().find(|id| memory.preload.contains(id));
+                let own = || {
+                    ids.iter().find(|id| {
+                        memory.participant.is_some()
+                            && self.known.get(id).and_then(|k| k.participant.as_deref())
+                                == memory.participant
+                    })
+                };
+                in_preload.or_else(own).copied().ok_or_else(|| {
+                    ValidationError::new(
+                        field,
+                        format!("no CP named `{name}` in this episode's memory (the preload and the team's own CPs); name it by id or cp_num"),
+                    )
+                })
+            }
+        }
+    }
+
+    /// The terms of these facts that no active CP uses: a world translated into other
+    /// words than the CPs' (MATRX object ids such as `large1`) shows here at once.
+    pub fn unknown_terms(&self, facts: &[NormFact]) -> Vec<(Key, String)> {
+        let mut unknown: Vec<(Key, String)> = Vec::new();
+        let mut note = |key: Key, term: &str| {
+            let known = self
+                .symbols
+                .get(term)
+                .is_some_and(|sym| self.used.contains(&(key, *sym)));
+            if !known && !unknown.iter().any(|(k, t)| *k == key && t == term) {
+                unknown.push((key, term.to_owned()));
+            }
+        };
+        for fact in facts {
+            if let Some(object) = &fact.object {
+                note(Key::Object, object);
+            }
+            for location in fact.locations.iter().flatten() {
+                note(Key::Location, location);
+            }
+            if let Some(actor) = &fact.actor {
+                note(Key::Actor, actor);
+            }
+        }
+        unknown
+    }
+
+    /// Whether the CP's start conditions all hold for these facts.
+    pub fn conditions_hold(&self, entry: &Entry, facts: &[NormFact]) -> bool {
+        Self::all_hold(&entry.conditions, &self.sym_facts(facts))
     }
 
     pub fn len(&self) -> usize {
@@ -255,14 +469,15 @@ impl Snapshot {
         Self::all_hold(&entry.end_conditions, &self.sym_facts(facts))
     }
 
-    /// Every active CP that holds for `facts`, best first; `preferred` CPs (the
-    /// episode's preload or the operator's pins) rank before all others. Only the first
-    /// `detailed` hits get their end conditions (and with `explain` their truth table)
-    /// evaluated: the answer shows no more than that.
+    /// Every active CP in `scope` that holds for `facts`, best first: the preload (the
+    /// episode's, or the operator's pins outside one), then the team's own, then the
+    /// rest. Only the first `detailed` hits get their end conditions (and with `explain`
+    /// their truth table) evaluated: the answer shows no more than that.
     pub fn query(
         &self,
         facts: &[NormFact],
-        preferred: &HashSet<Uuid>,
+        memory: &Memory<'_>,
+        scope: Scope,
         explain: bool,
         detailed: usize,
     ) -> Matches<'_> {
@@ -288,14 +503,17 @@ impl Snapshot {
         }
         candidates.sort_unstable();
         candidates.dedup();
-        // (score, index, preferred) of every CP that holds.
-        let mut holding: Vec<(f64, u32, bool)> = Vec::new();
+        // (score, index, source) of every CP that holds.
+        let mut holding: Vec<(f64, u32, Source)> = Vec::new();
         let mut near_misses = Vec::new();
         for i in candidates {
             let entry = &self.entries[i as usize];
+            let source = entry.source(memory);
+            if scope == Scope::Memory && source == Source::Other {
+                continue;
+            }
             if Self::all_hold(&entry.conditions, &facts) {
-                let is_preferred = preferred.contains(&entry.pattern.id);
-                holding.push((entry.score(is_preferred), i, is_preferred));
+                holding.push((entry.score(source), i, source));
             } else if explain && near_misses.len() < detailed {
                 near_misses.push((entry, Self::truth(&entry.conditions, &facts)));
             }
@@ -305,13 +523,13 @@ impl Snapshot {
         let hits = holding
             .into_iter()
             .enumerate()
-            .map(|(rank, (score, i, preferred))| {
+            .map(|(rank, (score, i, source))| {
                 let entry = &self.entries[i as usize];
                 let detail = rank < detailed;
                 Hit {
                     entry,
                     score,
-                    preferred,
+                    source,
                     end_conditions_hold: detail && Self::all_hold(&entry.end_conditions, &facts),
                     truth: (detail && explain).then(|| Self::truth(&entry.conditions, &facts)),
                 }
@@ -383,6 +601,13 @@ mod tests {
         })
     }
 
+    fn everyone(preload: &HashSet<Uuid>) -> Memory<'_> {
+        Memory {
+            preload,
+            participant: None,
+        }
+    }
+
     fn cond(object: Option<&str>, location: Option<&str>, actor: Option<&str>) -> Condition {
         Condition {
             object: object.and_then(t),
@@ -418,7 +643,13 @@ mod tests {
         let human = fact(None, Some(&["Left side of field"]), Some("Human"));
         assert_eq!(
             snapshot
-                .query(&[rock.clone(), human.clone()], &none, false, usize::MAX)
+                .query(
+                    &[rock.clone(), human.clone()],
+                    &everyone(&none),
+                    Scope::All,
+                    false,
+                    usize::MAX
+                )
                 .hits
                 .len(),
             1
@@ -426,13 +657,25 @@ mod tests {
         // One condition alone is not enough.
         assert!(
             snapshot
-                .query(std::slice::from_ref(&rock), &none, false, usize::MAX)
+                .query(
+                    std::slice::from_ref(&rock),
+                    &everyone(&none),
+                    Scope::All,
+                    false,
+                    usize::MAX
+                )
                 .hits
                 .is_empty()
         );
         // The rock fact without a location does not satisfy a condition naming one.
         let bare_rock = fact(Some("Large rock"), None, None);
-        let m = snapshot.query(&[bare_rock, human], &none, true, usize::MAX);
+        let m = snapshot.query(
+            &[bare_rock, human],
+            &everyone(&none),
+            Scope::All,
+            true,
+            usize::MAX,
+        );
         assert!(m.hits.is_empty());
         assert_eq!(m.near_misses[0].1, vec![None, Some(1)]);
     }
@@ -471,7 +714,7 @@ mod tests {
             fact(None, None, Some("human")),
         ];
         let order: Vec<Uuid> = snapshot
-            .query(&facts, &preferred, false, usize::MAX)
+            .query(&facts, &everyone(&preferred), Scope::All, false, usize::MAX)
             .hits
             .iter()
             .map(|h| h.entry.pattern.id)
@@ -500,7 +743,13 @@ mod tests {
         let facts = [fact(Some("Purple rock"), Some(&["Nowhere"]), Some("Alien"))];
         assert!(
             snapshot
-                .query(&facts, &HashSet::new(), false, usize::MAX)
+                .query(
+                    &facts,
+                    &everyone(&HashSet::new()),
+                    Scope::All,
+                    false,
+                    usize::MAX
+                )
                 .hits
                 .is_empty()
         );

@@ -17,6 +17,8 @@ use crate::store::{Store, StoreResult};
 pub const POLL_INTERVAL: Duration = Duration::from_millis(250);
 /// Episodes remembered per replica; the cache starts over when full.
 const EPISODE_CACHE: usize = 10_000;
+/// Deleted CPs remembered, so a robot running one hears it was deleted.
+const DELETED_CACHE: usize = 10_000;
 
 fn read<T: Clone>(lock: &RwLock<T>) -> T {
     lock.read()
@@ -37,8 +39,14 @@ pub struct LiveMemory {
     pins: RwLock<Arc<HashSet<Uuid>>>,
     rewards: RwLock<Arc<RewardTable>>,
     episodes: RwLock<HashMap<Uuid, Arc<Episode>>>,
-    /// Every CP the refresher knows, disabled ones included.
-    patterns: tokio::sync::Mutex<HashMap<Uuid, Arc<Pattern>>>,
+    /// Every CP the refresher knows, disabled ones included, and the ones deleted lately.
+    patterns: tokio::sync::Mutex<Known>,
+}
+
+#[derive(Default)]
+struct Known {
+    patterns: HashMap<Uuid, Arc<Pattern>>,
+    deleted: HashMap<Uuid, Arc<Pattern>>,
 }
 
 impl LiveMemory {
@@ -76,22 +84,42 @@ impl LiveMemory {
         episode
     }
 
-    /// One poll: applies the CP changes since the last one and reloads pins and rewards.
-    pub async fn refresh(&self, store: &dyn Store) -> StoreResult<()> {
-        let mut patterns = self.patterns.lock().await;
+    /// Applies the CP changes since the index was built. A handler that wrote a CP
+    /// calls this before answering, so this replica's next request sees the write.
+    pub async fn catch_up(&self, store: &dyn Store) -> StoreResult<()> {
+        let mut known = self.patterns.lock().await;
         let seq = self.index.snapshot().seq;
         let changes = store.changes_since(seq).await?;
         if changes.latest != seq || !changes.changes.is_empty() {
             for change in changes.changes {
                 match change.pattern {
-                    Some(p) => patterns.insert(change.id, Arc::new(p)),
-                    None => patterns.remove(&change.id),
-                };
+                    Some(p) => {
+                        known.deleted.remove(&change.id);
+                        known.patterns.insert(change.id, Arc::new(p));
+                    }
+                    None => {
+                        if let Some(gone) = known.patterns.remove(&change.id) {
+                            if known.deleted.len() >= DELETED_CACHE {
+                                known.deleted.clear();
+                            }
+                            known.deleted.insert(change.id, gone);
+                        }
+                    }
+                }
             }
-            let snapshot = Snapshot::build(changes.latest, patterns.values());
+            let snapshot = Snapshot::build_with_deleted(
+                changes.latest,
+                known.patterns.values(),
+                known.deleted.values(),
+            );
             self.index.replace(snapshot);
         }
-        drop(patterns);
+        Ok(())
+    }
+
+    /// One poll: applies the CP changes since the last one and reloads pins and rewards.
+    pub async fn refresh(&self, store: &dyn Store) -> StoreResult<()> {
+        self.catch_up(store).await?;
         self.set_pins(store.preload_pins().await?);
         write(&self.rewards, Arc::new(store.reward_table().await?));
         Ok(())

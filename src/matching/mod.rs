@@ -6,8 +6,12 @@ pub mod decision;
 pub mod facts;
 pub mod index;
 pub mod live;
+pub mod tick;
 
 pub use decision::{AgentState, Contributor, UcbScore, choose, ucb_scores};
 pub use facts::{FactInput, LocationInput, NormFact, normalize_facts};
-pub use index::{Entry, Hit, MatchIndex, Matches, Snapshot, TruthTable};
+pub use index::{
+    Entry, Hit, Key, MatchIndex, Matches, Memory, Scope, Snapshot, Source, Standing, TruthTable,
+};
 pub use live::LiveMemory;
+pub use tick::{StopReason, Tick, TickAnswer};

@@ -40,7 +40,8 @@ pub fn routes() -> Vec<Route> {
         route(Method::GET, "/metrics", None, 200),
         route(Method::POST, "/v1/cps", Some(Robot), 201),
         route(Method::GET, "/v1/cps", Some(Operator), 200),
-        route(Method::GET, "/v1/cps/{id}", Some(Operator), 200),
+        // Robots read the CPs they can match (this one is active).
+        route(Method::GET, "/v1/cps/{id}", Some(Robot), 200),
         route(Method::PATCH, "/v1/cps/{id}", Some(Operator), 200),
         route(Method::DELETE, "/v1/cps/{id}", Some(Admin), 204),
         route(Method::POST, "/v1/cps/{id}/disable", Some(Operator), 200),

@@ -8,6 +8,7 @@ mod durability;
 mod health;
 mod helpers;
 mod janusgraph;
+mod memory;
 mod openapi;
 mod robot;
 mod training;

@@ -61,7 +61,7 @@ fn ids(answer: &Value) -> Vec<String> {
         .as_array()
         .unwrap()
         .iter()
-        .map(|m| m["cp"]["id"].as_str().unwrap().to_owned())
+        .map(|m| m["id"].as_str().unwrap().to_owned())
         .collect()
 }
 
@@ -139,10 +139,10 @@ async fn a_pinned_cp_is_preloaded_until_disabled_and_then_stops_matching() {
     assert_eq!(control["selection"]["source"], "control");
 
     let match_path = format!("/v1/episodes/{}/match", episode["id"].as_str().unwrap());
-    let body = json!({"facts": facts_for(&cp), "limit": 1000});
+    let body = json!({"facts": facts_for(&cp), "limit": 1000, "include": ["cp"]});
     let answer = tick(&app, &match_path, &body).await;
     assert_eq!(ids(&answer)[0], id, "the preloaded CP ranks first");
-    assert_eq!(answer["matches"][0]["preloaded"], true);
+    assert_eq!(answer["matches"][0]["source"], "preload");
     assert_eq!(answer["matches"][0]["cp"], cp);
 
     let response = app
@@ -406,7 +406,7 @@ async fn matches_are_ordered_limited_and_explained() {
     let answer = tick(
         &app,
         "/v1/match",
-        &json!({"facts": facts, "limit": 100000, "explain": true}),
+        &json!({"facts": facts, "limit": 100000, "explain": true, "include": ["cp"]}),
     )
     .await;
     let matches = answer["matches"].as_array().unwrap();
@@ -631,8 +631,10 @@ fn ucb(rewards: &[f64], total: usize) -> f64 {
 async fn the_decision_follows_ucb_over_cps_that_hold_only() {
     let app = spawn_app().await;
     let make = |name: &str, object: &str, end: Option<&str>| {
+        // The episode's own team's CPs: its memory.
         let mut cp = json!({
             "name": name,
+            "participant": "4081",
             "situation": [{"object": object, "location": "Decision field"}],
             "steps": [{"robot": {"action": "Pick up <object> in <location>", "object": object}}]
         });
@@ -728,7 +730,7 @@ async fn the_decision_follows_ucb_over_cps_that_hold_only() {
         .as_array()
         .unwrap()
         .iter()
-        .find(|m| m["cp"]["id"] == a)
+        .find(|m| m["id"] == a)
         .unwrap();
     assert_eq!(a_match["end_conditions_hold"], true);
 }
