@@ -750,7 +750,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '403':
-          description: The key's role may not do this
+          description: Not the key that opened the episode, nor an operator
           content:
             application/json:
               schema:
@@ -809,7 +809,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '403':
-          description: The key's role may not do this
+          description: Not the key that opened the episode, nor an operator
           content:
             application/json:
               schema:
@@ -1829,6 +1829,14 @@ components:
         id:
           type: string
           format: uuid
+        opened_by:
+          type:
+          - string
+          - 'null'
+          format: uuid
+          description: |-
+            The API key that opened it; only that key (or an operator) reports its rewards
+            and outcome. `null` for imported rounds.
         outcome:
           oneOf:
           - $ref: '#/components/schemas/EpisodeOutcome'

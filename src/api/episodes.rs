@@ -14,7 +14,7 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{JsonBody, PathId, PatternBody};
 use super::state::AppState;
 use crate::auth::Principal;
-use crate::domain::{Outcome, Pattern, Status, Text, ValidationError, normalize};
+use crate::domain::{Outcome, Pattern, Role, Status, Text, ValidationError, normalize};
 use crate::store::StoreError;
 use crate::store::episodes::{Episode, NewEpisode, PreloadSource};
 
@@ -126,6 +126,7 @@ pub async fn open_episode(
                 preload: preload.iter().map(|p| p.id).collect(),
                 preload_source: source,
                 selection_id: selection.as_ref().map(|s| s.id),
+                opened_by: principal.key_id,
             },
             &principal.actor(),
         )
@@ -160,6 +161,18 @@ pub async fn episode(state: &AppState, id: Uuid) -> ApiResult<Arc<Episode>> {
         .await?
         .ok_or(ApiError::NotFound("episode"))?;
     Ok(state.memory.remember_episode(episode))
+}
+
+/// An episode's rewards and outcome come from the robot running it: the key that
+/// opened it, or an operator correcting the record.
+pub fn check_owner(episode: &Episode, principal: &Principal) -> ApiResult<()> {
+    if principal.role >= Role::Operator || episode.opened_by == Some(principal.key_id) {
+        Ok(())
+    } else {
+        Err(ApiError::NotPermitted(
+            "only the key that opened this episode (or an operator) may report its rewards and outcome",
+        ))
+    }
 }
 
 /// After a CP write: this replica's index takes it in before the answer goes out, so
@@ -220,6 +233,7 @@ pub async fn add_episode_cp(
     request_body = Outcome,
     responses(
         (status = 200, description = "Recorded", body = Episode),
+        (status = 403, description = "Not the key that opened the episode, nor an operator", body = ErrorBody),
         (status = 404, description = "No such episode", body = ErrorBody),
         (status = 409, description = "The episode already has an outcome", body = ErrorBody),
         (status = 422, description = "Bad outcome", body = ErrorBody),
@@ -231,6 +245,7 @@ pub async fn report_outcome(
     PathId(id): PathId,
     JsonBody(outcome): JsonBody<Outcome>,
 ) -> ApiResult<Json<Episode>> {
+    check_owner(&*episode(&state, id).await?, &principal)?;
     outcome.validate("").map_err(|e| {
         ApiError::Invalid(ValidationError::new(
             e.field.trim_start_matches('.'),

@@ -33,6 +33,9 @@ pub enum ApiError {
         required: &'static str,
         actual: &'static str,
     },
+    /// The role would do, but this record is another key's.
+    #[error("{0}")]
+    NotPermitted(&'static str),
     #[error("{0} not found")]
     NotFound(&'static str),
     #[error("send If-Match with the version you last read")]
@@ -82,7 +85,9 @@ impl ApiError {
                 (StatusCode::UNAUTHORIZED, "unauthorized")
             }
             ApiError::Auth(AuthError::Store(_)) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
-            ApiError::Forbidden { .. } => (StatusCode::FORBIDDEN, "forbidden"),
+            ApiError::Forbidden { .. } | ApiError::NotPermitted(_) => {
+                (StatusCode::FORBIDDEN, "forbidden")
+            }
             ApiError::NotFound(_) => (StatusCode::NOT_FOUND, "not_found"),
             ApiError::PreconditionRequired => {
                 (StatusCode::PRECONDITION_REQUIRED, "if_match_required")

@@ -1,15 +1,16 @@
 //! Rewards: how well a CP did in a state, for the UCB choice of what to start.
 
 use axum::Json;
-use axum::extract::State;
+use axum::extract::{Extension, State};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use uuid::Uuid;
 
-use super::episodes::episode;
+use super::episodes::{check_owner, episode};
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{JsonBody, PathId};
 use super::state::AppState;
+use crate::auth::Principal;
 use crate::domain::CpRef;
 use crate::matching::{AgentState, Memory};
 
@@ -37,16 +38,19 @@ pub struct RewardStats {
     request_body = RewardReport,
     responses(
         (status = 200, description = "The CP's statistics in this state", body = RewardStats),
+        (status = 403, description = "Not the key that opened the episode, nor an operator", body = ErrorBody),
         (status = 404, description = "No such episode", body = ErrorBody),
         (status = 422, description = "Bad CP, state or reward", body = ErrorBody),
     ),
     security(("api_key" = ["robot"])))]
 pub async fn report_reward(
     State(state): State<AppState>,
+    Extension(principal): Extension<Principal>,
     PathId(id): PathId,
     JsonBody(report): JsonBody<RewardReport>,
 ) -> ApiResult<Json<RewardStats>> {
     let episode = episode(&state, id).await?;
+    check_owner(&episode, &principal)?;
     report.state.validate("state")?;
     if !report.reward.is_finite() || report.reward.abs() > 1e9 {
         return Err(ApiError::invalid(

@@ -75,6 +75,9 @@ pub struct Episode {
     pub created_at: DateTime<Utc>,
     pub outcome: Option<EpisodeOutcome>,
     pub outcome_at: Option<DateTime<Utc>>,
+    /// The API key that opened it; only that key (or an operator) reports its rewards
+    /// and outcome. `null` for imported rounds.
+    pub opened_by: Option<Uuid>,
 }
 
 #[derive(Debug, Clone)]
@@ -85,6 +88,8 @@ pub struct NewEpisode {
     pub preload: Vec<Uuid>,
     pub preload_source: PreloadSource,
     pub selection_id: Option<Uuid>,
+    /// The key opening it.
+    pub opened_by: Uuid,
 }
 
 impl NewEpisode {
@@ -102,6 +107,7 @@ impl NewEpisode {
             created_at: super::now(),
             outcome: None,
             outcome_at: None,
+            opened_by: Some(self.opened_by),
         }
     }
 }

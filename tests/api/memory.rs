@@ -577,3 +577,62 @@ async fn a_malformed_editor_message_names_the_part_and_stores_nothing() {
     }
     assert_eq!(app.cp_count().await, 0, "nothing was stored");
 }
+
+#[tokio::test]
+async fn only_the_key_that_opened_an_episode_reports_its_rewards_and_outcome() {
+    let app = spawn_app().await;
+    app.create_cp(&cp_at("Clear the top", "4081", "Top of rock pile"))
+        .await;
+    let episode = open(&app, "4081").await;
+    let (_, other_robot) = cpmem::auth::create_key(
+        app.store.as_ref(),
+        "another-robot",
+        Role::Robot,
+        &Actor::cli(),
+    )
+    .await
+    .unwrap();
+    let reward = json!({"cp": "Clear the top", "reward": 1.0,
+        "state": {"progress_quartile": 1, "contributed_more": "robot", "human_standing_still": false}});
+    let outcome =
+        json!({"time_elapsed": 900, "remaining_rocks": 0, "victim_harm": 0, "success": true});
+    for (path, body) in [("reward", &reward), ("outcome", &outcome)] {
+        let response = app
+            .client
+            .post(format!("{}/v1/episodes/{episode}/{path}", app.base))
+            .bearer_auth(&other_robot)
+            .json(body)
+            .send()
+            .await
+            .unwrap();
+        let (status, code, _) = error_of(response).await;
+        assert_eq!((status, code.as_str()), (403, "forbidden"), "{path}");
+    }
+    // The opening key may, and so may an operator.
+    let response = app
+        .post_json(
+            &format!("/v1/episodes/{episode}/reward"),
+            Role::Robot,
+            &reward,
+        )
+        .await;
+    assert_eq!(response.status(), 200);
+    let response = app
+        .post_json(
+            &format!("/v1/episodes/{episode}/reward"),
+            Role::Operator,
+            &reward,
+        )
+        .await;
+    assert_eq!(response.status(), 200);
+    let response = app
+        .post_json(
+            &format!("/v1/episodes/{episode}/outcome"),
+            Role::Robot,
+            &outcome,
+        )
+        .await;
+    assert_eq!(response.status(), 200);
+    let recorded: Value = response.json().await.unwrap();
+    assert_eq!(recorded["outcome"]["success"], true);
+}

@@ -14,7 +14,8 @@ use crate::store::{AuditEntry, StoreError, StoreResult};
 
 const EPISODE_COLUMNS: &str =
     "id, participant, round, condition, source, preload, preload_source, selection_id,
-     created_us, has_outcome, outcome_us, time_elapsed, remaining_rocks, victim_harm, success";
+     created_us, has_outcome, outcome_us, time_elapsed, remaining_rocks, victim_harm, success,
+     opened_by";
 
 fn to_u32(v: Option<i64>) -> Option<u32> {
     v.and_then(|v| u32::try_from(v).ok())
@@ -38,6 +39,7 @@ fn episode_from_row(row: &Row<'_>) -> rusqlite::Result<StoreResult<Episode>> {
         victim_harm: to_u32(row.get(13)?),
         success: row.get::<_, Option<bool>>(14)?,
     };
+    let opened_by: Option<String> = row.get(15)?;
     let corrupt = |what: &str| StoreError::Internal(format!("stored episode {id}: bad {what}"));
     Ok((|| {
         Ok(Episode {
@@ -57,6 +59,11 @@ fn episode_from_row(row: &Row<'_>) -> rusqlite::Result<StoreResult<Episode>> {
             created_at: from_micros(created),
             outcome: has_outcome.then_some(outcome),
             outcome_at: outcome_us.map(from_micros),
+            opened_by: opened_by
+                .as_deref()
+                .map(Uuid::parse_str)
+                .transpose()
+                .map_err(|_| corrupt("opened_by"))?,
         })
     })())
 }
@@ -121,8 +128,8 @@ impl EpisodeStore for EmbeddedStore {
         self.write(move |tx| {
             let episode = new.open();
             tx.execute(
-                "INSERT INTO episodes (id, participant, round, condition, source, preload, preload_source, selection_id, created_us)
-                 VALUES (?1, ?2, ?3, ?4, 'robot', ?5, ?6, ?7, ?8)",
+                "INSERT INTO episodes (id, participant, round, condition, source, preload, preload_source, selection_id, created_us, opened_by)
+                 VALUES (?1, ?2, ?3, ?4, 'robot', ?5, ?6, ?7, ?8, ?9)",
                 params![
                     episode.id.to_string(),
                     episode.participant,
@@ -132,6 +139,7 @@ impl EpisodeStore for EmbeddedStore {
                     episode.preload_source.as_str(),
                     episode.selection_id.map(|s| s.to_string()),
                     micros(episode.created_at),
+                    episode.opened_by.map(|k| k.to_string()),
                 ],
             )
             .map_err(internal)?;

@@ -22,6 +22,11 @@ const STEPS: &[(u32, &str, &str)] = &[
         "0003_training_runs",
         include_str!("../../../migrations/embedded/0003_training_runs.sql"),
     ),
+    (
+        4,
+        "0004_episode_owner",
+        include_str!("../../../migrations/embedded/0004_episode_owner.sql"),
+    ),
 ];
 
 /// Applies the pending steps; returns how many ran.

@@ -38,6 +38,8 @@ struct EpisodeRow {
     remaining_rocks: Option<u32>,
     victim_harm: Option<u32>,
     success: Option<bool>,
+    #[serde(default)]
+    opened_by: Option<String>,
 }
 
 impl EpisodeRow {
@@ -68,6 +70,12 @@ impl EpisodeRow {
             created_at: from_micros(self.created_us),
             outcome: self.has_outcome.unwrap_or(false).then_some(outcome),
             outcome_at: self.outcome_us.map(from_micros),
+            opened_by: self
+                .opened_by
+                .as_deref()
+                .map(Uuid::parse_str)
+                .transpose()
+                .map_err(|_| corrupt("opened_by"))?,
         })
     }
 }
@@ -164,6 +172,7 @@ impl EpisodeStore for JanusGraphStore {
                 "selection_id": episode.selection_id.map(|s| s.to_string()),
                 "created_us": micros(episode.created_at),
                 "has_outcome": false,
+                "opened_by": episode.opened_by.map(|k| k.to_string()),
             },
             "audit": audit_props(&audit),
         });

@@ -28,6 +28,11 @@ pub const STEPS: &[(u32, &str, &str)] = &[
         "0003_training_runs",
         include_str!("../../../migrations/janusgraph/0003_training_runs.groovy"),
     ),
+    (
+        4,
+        "0004_episode_owner",
+        include_str!("../../../migrations/janusgraph/0004_episode_owner.groovy"),
+    ),
 ];
 
 #[derive(Debug, Deserialize)]
