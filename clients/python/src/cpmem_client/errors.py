@@ -13,20 +13,30 @@ class TransportError(CpmemError):
     """cpmem could not be reached, or it answered something that is not cpmem JSON."""
 
 
+class RequestTimeout(TransportError):
+    """cpmem did not answer within the call's timeout (on the tick path, a few ms)."""
+
+
 class ApiError(CpmemError):
     """cpmem answered with an error status."""
 
-    def __init__(self, status: int, code: str, message: str, field: Optional[str] = None):
+    def __init__(self, status: Optional[int], code: str, message: str, field: Optional[str] = None):
         self.status = status
         self.code = code
         self.message = message
         self.field = field
         where = f" (field {field!r})" if field else ""
-        super().__init__(f"{status} {code}: {message}{where}")
+        super().__init__(f"{status or 'refused before sending'} {code}: {message}{where}")
 
 
-class ValidationError(ApiError):
-    """400/413/415/422: the request was malformed; `field` names the culprit."""
+class ValidationError(ApiError, ValueError):
+    """400/413/415/422: the request was malformed; `field` names the culprit. The client
+    raises it too, with `status` None, for a value it refuses before sending (a location
+    that is not text, a NaN reward): an agent's `except CpmemError` catches both."""
+
+    @classmethod
+    def refused(cls, field: str, message: str) -> "ValidationError":
+        return cls(None, "invalid_input", message, field)
 
 
 class AuthError(ApiError):
