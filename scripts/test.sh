@@ -29,3 +29,6 @@ CPMEM_JANUSGRAPH_OUTAGE_TEST=1 cargo test --test api -- --exact \
 
 step "Python client against a live cpmem"
 scripts/python-client-test.sh
+
+step "the robot in a MATRX 2.3.3 world against a live cpmem"
+scripts/matrx-test.sh

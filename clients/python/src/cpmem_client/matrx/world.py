@@ -278,7 +278,7 @@ def study_distance(state: Any, pile: Optional[RockPile] = None, cells: Optional[
     something (the reward counts its decrease as progress)."""
     pile = pile or RockPile()
     wanted = set(cells) if cells is not None else {
-        (x, y) for x in range(pile.left, pile.right) for y in range(0, pile.floor + 1)
+        (x, y) for x in range(pile.left, pile.right + 1) for y in range(0, pile.floor + 1)
     }
     n = 0
     for obj_id, obj in _objects_of(state).items():
