@@ -98,7 +98,7 @@ class Record:
     sent_cp: Optional[Tuple[int, str]] = None  # (tick the participant sent it, its name)
     outcome: Optional[Dict[str, Any]] = None
     final: Optional[Dict[str, Any]] = None
-    match_ms: List[float] = field(default_factory=list)
+    tick_ms: List[float] = field(default_factory=list)
 
 
 class ScriptedHuman(HumanAgentBrain):
@@ -235,7 +235,7 @@ class MemoryRobot(AgentBrain):
 
         t0 = time.perf_counter()
         tick = self.memory.tick(state, agent_state)
-        self.record.match_ms.append((time.perf_counter() - t0) * 1000)
+        self.record.tick_ms.append((time.perf_counter() - t0) * 1000)
         result = tick.result
         self.record.ticks.append(
             {
@@ -246,6 +246,7 @@ class MemoryRobot(AgentBrain):
                 "unknown": list(result.unknown) if result else [],
                 "facts": tick.view.facts,
                 "running": tick.running.cp.name if tick.running else None,
+                "running_id": tick.running.cp.id if tick.running else None,
             }
         )
         if tick.stopped is not None:

@@ -273,7 +273,9 @@ class RobotMemory:
         start = result.start_cp
         if start is None and agent_state is None and result.matches:
             start = result.matches[0].id
-        if start is None:
+        if start is None or any(m.id == start and m.end_conditions_hold for m in result.matches):
+            # A CP whose end already holds would stop on the next tick having done
+            # nothing (the study started it anyway, and stopped it at once).
             return Tick(view, result, None)
         body = self.cp(start)
         if body is None:
