@@ -18,7 +18,7 @@ from ..client import Client
 from ..errors import ApiError, AuthError, CpmemError, ForbiddenError, UnavailableError, ValidationError
 from ..types import Action, AgentState, CpRef, Episode, MatchResult, Pattern, Step
 from .editor import is_editor_message
-from .world import WorldReader, WorldView
+from .world import WorldReader, WorldView, _own_id
 
 log = logging.getLogger("cpmem_client.matrx")
 
@@ -158,6 +158,7 @@ class RobotMemory:
         self._refused: Set[Tuple[str, Optional[str]]] = set()
         self._pending_cps: List[Mapping[str, Any]] = []
         self.finished = False
+        self._self_id: Optional[str] = None
 
     # ---- calls that never raise -------------------------------------------------
 
@@ -220,6 +221,7 @@ class RobotMemory:
         self.last_stopped = None
         self.finished = False
         self.ticks = 0
+        self._self_id = None
         self.episode = self._guard(
             "the episode's opening",
             lambda: self.client.open_episode(self.participant, self.round, self.condition, timeout=self.call_timeout),
@@ -235,6 +237,9 @@ class RobotMemory:
         the CP run accordingly. `agent_state` lets cpmem choose between several holding
         CPs by their rewards (UCB); without it the best match starts."""
         self.ticks += 1
+        if self_id is None:
+            # Looking the robot up in a MATRX State is a search; its id never changes.
+            self_id = self._self_id = self._self_id or _own_id(state)
         view = self.reader.read(state, self_id)
         running = self.running
         if running is not None:

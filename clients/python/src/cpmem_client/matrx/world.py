@@ -11,7 +11,7 @@ geometry. It needs no MATRX import: a `State` or any mapping of id -> properties
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, FrozenSet, Iterable, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, FrozenSet, Iterable, List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 Obj = Mapping[str, Any]
 Predicate = Callable[[Obj], bool]
@@ -92,8 +92,7 @@ class RockPile:
         return None
 
 
-@dataclass(frozen=True)
-class Seen:
+class Seen(NamedTuple):
     """One thing in the world, named in the study's words."""
 
     obj_id: str
@@ -181,88 +180,116 @@ class WorldReader:
         of object id -> properties (then pass `self_id` for the robot)."""
         objs = _objects_of(state)
         me = self_id if self_id is not None else _own_id(state)
-        rocks: List[Tuple[str, str, Cell, List[Cell]]] = []
+        rocks: List[Tuple[str, str, Cell, int, int]] = []
         agents: List[Tuple[str, str, Cell]] = []
         occupied: Dict[Cell, str] = {}
+        # Per column, the highest and the lowest occupied row: enough to tell whether
+        # anything lies above or below a rock.
+        highest: Dict[int, int] = {}
+        lowest: Dict[int, int] = {}
+        objects, actors, footprint = self.objects, self.actors, self.footprint
         for obj_id, obj in objs.items():
-            if obj_id == "World" or not isinstance(obj, Mapping):
+            if type(obj) is not dict and not isinstance(obj, Mapping):
                 continue
             loc = obj.get("location")
-            if loc is None:
+            if loc is None or obj_id == "World":
                 continue
             cell = (int(loc[0]), int(loc[1]))
             if obj_id == me:
                 agents.append((obj_id, self.robot_word, cell))
                 continue
             if obj.get("isAgent"):
-                word = _classify(obj, self.actors)
+                word = _classify(obj, actors)
                 if word is not None:
                     agents.append((obj_id, word, cell))
                 continue
             if self.skip_carried and obj.get("carried_by"):
                 continue
-            word = _classify(obj, self.objects)
+            word = _classify(obj, objects)
             if word is None:
                 continue
-            w, h = self.footprint(obj)
-            cells = [(cell[0] + dx, cell[1] + dy) for dy in range(h) for dx in range(w)]
-            for c in cells:
-                occupied[c] = word
-            rocks.append((obj_id, word, cell, cells))
+            w, h = footprint(obj)
+            x0, y0 = cell
+            for x in range(x0, x0 + w):
+                for y in range(y0, y0 + h):
+                    occupied[(x, y)] = word
+                if highest.get(x, y0) >= y0:
+                    highest[x] = y0
+                if lowest.get(x, y0 + h - 1) <= y0 + h - 1:
+                    lowest[x] = y0 + h - 1
+            rocks.append((obj_id, word, cell, w, h))
 
         seen: List[Seen] = []
         facts: List[Dict[str, Any]] = []
         sent = set()
-        for obj_id, word, cell, cells in rocks:
-            areas = self._rock_areas(cell, cells, occupied)
+        for obj_id, word, cell, w, h in rocks:
+            areas = self._rock_areas(cell, w, h, occupied, highest, lowest)
             seen.append(Seen(obj_id, word, False, cell, areas))
-            key = ("object", word, areas)
+            key = (False, word, areas)
             if key not in sent:  # ten small rocks on top of the pile are one fact
                 sent.add(key)
                 facts.append({"object": word, "location": list(areas)})
         for obj_id, word, cell in agents:
-            areas = self.pile.victim_areas if word == VICTIM else self._agent_areas(cell, occupied)
+            areas = self.pile.victim_areas if word == VICTIM else self._agent_areas(cell, occupied, highest)
             seen.append(Seen(obj_id, word, True, cell, areas))
-            key = ("actor", word, areas)
+            key = (True, word, areas)
             if key not in sent:
                 sent.add(key)
                 facts.append({"actor": word, "location": list(areas)})
         return WorldView(facts, seen)
 
-    def _rock_areas(self, cell: Cell, cells: Sequence[Cell], occupied: Mapping[Cell, str]) -> Tuple[str, ...]:
+    def _rock_areas(
+        self,
+        cell: Cell,
+        w: int,
+        h: int,
+        occupied: Mapping[Cell, str],
+        highest: Mapping[int, int],
+        lowest: Mapping[int, int],
+    ) -> Tuple[str, ...]:
         pile = self.pile
-        outside = pile.side(cell[0])
+        x0, top = cell
+        outside = pile.side(x0)
         if outside is not None:
             return (outside,)
-        own = set(cells)
-        columns = {c[0] for c in cells}
-        top = min(c[1] for c in cells)
-        bottom = max(c[1] for c in cells)
+        bottom = top + h - 1
+        columns = range(x0, x0 + w)
         areas: List[str] = []
         # Top: nothing above it in its columns; bottom: nothing under it down to the floor.
-        if not any((x, y) in occupied for x in columns for y in range(0, top)):
+        if all(highest[x] >= top for x in columns):
             areas.append(TOP)
-        if not any((x, y) in occupied and (x, y) not in own for x in columns for y in range(bottom + 1, pile.floor + 1)):
+        if all(self._free_below(x, bottom, occupied, lowest) for x in columns):
             areas.append(BOTTOM)
-        for x in sorted(columns):
+        for x in columns:
             below = occupied.get((x, bottom + 1))
-            if below is not None and (x, bottom + 1) not in own:
+            if below is not None:
                 on = ON_TOP_OF + below
                 if on not in areas:
                     areas.append(on)
-        if any(c in pile.victim or (c[0], c[1] + 1) in pile.victim for c in cells):
+        victim = pile.victim
+        if victim and any((x, y) in victim for x in columns for y in range(top, bottom + 2)):
             areas.append(ON_TOP_OF + VICTIM)
-        areas.append(LEFT_PILE if cell[0] <= pile.split else RIGHT_PILE)
+        areas.append(LEFT_PILE if x0 <= pile.split else RIGHT_PILE)
         return tuple(areas)
 
-    def _agent_areas(self, cell: Cell, occupied: Mapping[Cell, str]) -> Tuple[str, ...]:
+    def _free_below(self, x: int, bottom: int, occupied: Mapping[Cell, str], lowest: Mapping[int, int]) -> bool:
+        lo = lowest[x]
+        if lo <= bottom:
+            return True
+        floor = self.pile.floor
+        if lo <= floor:
+            return False
+        # Something lies below the floor: only the rows down to the floor count.
+        return not any((x, y) in occupied for y in range(bottom + 1, floor + 1))
+
+    def _agent_areas(self, cell: Cell, occupied: Mapping[Cell, str], highest: Mapping[int, int]) -> Tuple[str, ...]:
         pile = self.pile
         outside = pile.side(cell[0])
         if outside is not None:
             return (outside,)
         x, y = cell
         areas: List[str] = []
-        if not any((x, yy) in occupied for yy in range(0, y + 1)):
+        if highest.get(x, pile.floor + 1) > y:
             areas.append(ABOVE)
             below = occupied.get((x, y + 1))
             if below is not None:
