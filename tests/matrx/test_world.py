@@ -84,7 +84,7 @@ def test_a_cp_starts_when_it_holds(played):
     r = played.record
     assert r.starts, "no CP ever started"
     first_tick, first = r.starts[0]
-    assert first == PINNED_NAME and first_tick <= 3
+    assert first == PINNED_NAME and first_tick <= 10  # once the participant has left the field's left
     for tick, name in r.starts:
         t = at(r, tick)
         assert name in [n for _, n, _ in t["matches"]], f"{name} started at tick {tick} without holding"

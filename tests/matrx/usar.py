@@ -199,6 +199,7 @@ class MemoryRobot(AgentBrain):
         self.robot_removed = 0
         self.human_removed = 0
         self.tick_no = 0
+        self.grabbed: Optional[str] = None  # the rock the robot reached for
 
     def initialize(self):
         super().initialize()
@@ -314,15 +315,19 @@ class MemoryRobot(AgentBrain):
         carrying = me.get("is_carrying") or []
         verb = (action.action or "").casefold()
         if verb.startswith("pick up"):
-            if carrying:
+            if self.grabbed is not None and any(c["obj_id"] == self.grabbed for c in carrying):
+                self.grabbed = None
+                self.robot_removed += 1
                 self._done(run, "picked up")
                 return None, {}
+            if carrying:  # hands full of something else: put it down first
+                return self._carry_home(state)
             candidates = view.find(action.object or "", action.location)
             if not candidates:
                 self._done(run, "found nothing to pick up")
                 return None, {}
             target = min(candidates, key=lambda s: (s.location[1], s.location[0]))
-            self.robot_removed += 1
+            self.grabbed = target.obj_id
             return GrabObject.__name__, {"object_id": target.obj_id, "grab_range": 100, "max_objects": 1}
         if verb.startswith("drop"):
             if not carrying:

@@ -13,6 +13,7 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Union
 import httpx
 
 from .errors import ApiError, RequestTimeout, TransportError, ValidationError, error_for
+from .tickline import TickLine
 from .types import AgentState, CpRef, Episode, Fact, MatchResult, Pattern, check_cp_ref, check_reward
 
 FactLike = Union[Fact, Mapping[str, Any]]
@@ -35,6 +36,27 @@ def _facts_json(facts: Iterable[FactLike]) -> List[Any]:
     return out
 
 
+def _encode(body: Any) -> bytes:
+    try:
+        # allow_nan=False: NaN is not JSON, and the server would refuse it anyway.
+        return json.dumps(body, allow_nan=False, separators=(",", ":")).encode()
+    except (TypeError, ValueError) as e:
+        raise ValidationError.refused("body", f"cannot be sent as JSON: {e}") from None
+
+
+def _decode(method: str, path: str, status: int, content: bytes) -> Any:
+    if 200 <= status < 300:
+        try:
+            return json.loads(content)
+        except ValueError as e:
+            raise TransportError(f"{method} {path}: answer is not JSON") from e
+    try:
+        error = json.loads(content)["error"]
+        raise error_for(status, error["code"], error["message"], error.get("field"))
+    except (ValueError, KeyError, TypeError):
+        raise ApiError(status, "unknown", content[:200].decode("utf-8", "replace")) from None
+
+
 class Client:
     """`Client("http://127.0.0.1:8080", api_key="cpmem_...")`; a robot key suffices.
     `timeout` is the default per call in seconds; each call can pass its own."""
@@ -46,16 +68,18 @@ class Client:
         timeout: float = 2.0,
         transport: Optional[httpx.BaseTransport] = None,
     ):
-        self._http = httpx.Client(
-            base_url=base_url.rstrip("/"),
-            headers={"Authorization": f"Bearer {api_key}"},
-            timeout=timeout,
-            transport=transport,
-        )
+        headers = {"Authorization": f"Bearer {api_key}"}
+        self._http = httpx.Client(base_url=base_url.rstrip("/"), headers=headers, timeout=timeout, transport=transport)
+        self._timeout = timeout
+        # The tick path (match) has a lighter connection of its own; a caller's httpx
+        # transport takes every request, ticks included.
+        self._tick = TickLine(base_url, headers) if transport is None else None
         self._bodies: Dict[str, Pattern] = {}
 
     def close(self) -> None:
         self._http.close()
+        if self._tick is not None:
+            self._tick.close()
 
     def __enter__(self) -> "Client":
         return self
@@ -64,13 +88,10 @@ class Client:
         self.close()
 
     def _call(self, method: str, path: str, body: Any = None, timeout: Optional[float] = None) -> Any:
-        content = None
-        if body is not None:
-            try:
-                # allow_nan=False: NaN is not JSON, and the server would refuse it anyway.
-                content = json.dumps(body, allow_nan=False, separators=(",", ":")).encode()
-            except (TypeError, ValueError) as e:
-                raise ValidationError.refused("body", f"cannot be sent as JSON: {e}") from None
+        content = _encode(body) if body is not None else None
+        if method == "POST" and self._tick is not None and path.endswith("/match"):
+            status, answer = self._tick.post(path, content, self._timeout if timeout is None else timeout)
+            return _decode(method, path, status, answer)
         kwargs: Dict[str, Any] = {}
         if timeout is not None:
             kwargs["timeout"] = timeout
@@ -82,16 +103,7 @@ class Client:
             raise RequestTimeout(f"{method} {path}: no answer in time ({e.__class__.__name__})") from e
         except (httpx.HTTPError, httpx.InvalidURL, httpx.StreamError) as e:
             raise TransportError(f"{method} {path}: {e}") from e
-        if response.is_success:
-            try:
-                return json.loads(response.content)
-            except ValueError as e:
-                raise TransportError(f"{method} {path}: answer is not JSON") from e
-        try:
-            error = json.loads(response.content)["error"]
-            raise error_for(response.status_code, error["code"], error["message"], error.get("field"))
-        except (ValueError, KeyError, TypeError):
-            raise ApiError(response.status_code, "unknown", response.text[:200]) from None
+        return _decode(method, path, response.status_code, response.content)
 
     def _remember(self, p: Pattern) -> Pattern:
         self._bodies[p.id] = p
