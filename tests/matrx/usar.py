@@ -103,8 +103,9 @@ class Record:
 
 class ScriptedHuman(HumanAgentBrain):
     """Presses the study's keys (arrows, `b` to pick up, `n` to drop): walks to one of
-    the left columns, digs out its top rock, carries it to the left of the field, rests
-    a few ticks there, and again. At `send_cp_at` it sends the editor's CP message."""
+    the left columns (once they are dug out, the leftmost column with rocks), digs out
+    its top rock, carries it to the left of the field, rests a few ticks there, and
+    again. At `send_cp_at` it sends the editor's CP message."""
 
     def __init__(self, record: Record, cp_message: Dict[str, Any], send_cp_at: int, rest: int = 6):
         super().__init__(max_carry_objects=1, grab_range=1)
@@ -138,9 +139,12 @@ class ScriptedHuman(HumanAgentBrain):
             return None
         x = HUMAN_COLUMNS[self.column % len(HUMAN_COLUMNS)]
         top = self._top_of(x)
-        if top is None:
-            self.column += 1
-            return None
+        if top is None:  # dug out: the next column with rocks, the leftmost first
+            dug = [c for c in range(5, 16) if self._top_of(c) is not None]
+            if not dug:
+                return None
+            x = dug[0]
+            top = self._top_of(x)
         target = (x, top - 1)
         if here == target:
             self.column += 1

@@ -58,7 +58,7 @@ def test_a_bad_reward_is_refused_before_sending(reward):
         ({"executing_cp": "  "}, "executing_cp"),
         ({"scope": "team"}, "scope"),
         ({"include": ["body"]}, "include[0]"),
-        ({"limit": -1}, "limit"),
+        ({"limit": 0}, "limit"),
     ],
 )
 def test_bad_match_arguments_are_refused_before_sending(kwargs, field):

@@ -146,8 +146,8 @@ class Client:
         `state`/`executing_cp` add a `decision` (with `stop_reason` when it says stop)."""
         body: Dict[str, Any] = {"facts": _facts_json(facts)}
         if limit is not None:
-            if isinstance(limit, bool) or not isinstance(limit, int) or limit < 0:
-                raise ValidationError.refused("limit", f"must be a non-negative integer, got {limit!r}")
+            if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+                raise ValidationError.refused("limit", f"must be a positive integer, got {limit!r}")
             body["limit"] = limit
         if explain:
             body["explain"] = True
