@@ -66,7 +66,7 @@ def test_episode_match_decides_and_cp_and_outcome_round_trip(client):
     state = AgentState(progress_quartile=1, contributed_more="human", human_standing_still=True)
     wait_until(lambda: client.match(ROCK_ON_PILE).total, "the study CPs are indexed")
     result = client.match(ROCK_ON_PILE, episode.id, state=state)
-    assert result.start_cp in {m.cp.id for m in result.matches}
+    assert result.start_cp in {m.id for m in result.matches}
     stats = client.report_reward(episode.id, result.start_cp, state, 1.0)
     assert stats["n"] == 1
 
@@ -164,5 +164,6 @@ def test_robots_read_cps_by_id_and_a_disabled_one_is_gone(server, client):
 
 def test_unknown_names_the_terms_no_cp_uses(client):
     wait_until(lambda: client.match(ROCK_ON_PILE).total, "the study CPs are indexed")
-    result = client.match([Fact(object="large1", location="Top of rock pile")])
+    # (a location-only CP, 166, holds wherever anything is: no location here)
+    result = client.match([Fact(object="large1")])
     assert result.matches == [] and UnknownTerm("object", "large1") in result.unknown

@@ -52,9 +52,10 @@ def _decode(method: str, path: str, status: int, content: bytes) -> Any:
             raise TransportError(f"{method} {path}: answer is not JSON") from e
     try:
         error = json.loads(content)["error"]
-        raise error_for(status, error["code"], error["message"], error.get("field"))
+        problem = error_for(status, error["code"], error["message"], error.get("field"))
     except (ValueError, KeyError, TypeError):
-        raise ApiError(status, "unknown", content[:200].decode("utf-8", "replace")) from None
+        problem = ApiError(status, "unknown", content[:200].decode("utf-8", "replace"))
+    raise problem
 
 
 class Client:
