@@ -79,7 +79,7 @@ def main():
                          condition="memory", tick_timeout=args.tick_timeout)
     match_ms, http_ms, sizes = [], [], []
     inner_match = memory.client.match
-    inner_request = memory.client._http.request
+    inner_post = memory.client._tick.post
 
     def timed_match(*a, **k):
         t0 = time.perf_counter()
@@ -88,16 +88,15 @@ def main():
         finally:
             match_ms.append((time.perf_counter() - t0) * 1000)
 
-    def sized_request(method, path, **k):
+    def sized_post(path, content, timeout):
         t0 = time.perf_counter()
-        r = inner_request(method, path, **k)
-        if path.endswith("/match"):
-            http_ms.append((time.perf_counter() - t0) * 1000)
-            sizes.append(len(r.content))
-        return r
+        status, body = inner_post(path, content, timeout)
+        http_ms.append((time.perf_counter() - t0) * 1000)
+        sizes.append(len(body))
+        return status, body
 
     memory.client.match = timed_match
-    memory.client._http.request = sized_request
+    memory.client._tick.post = sized_post
     record = usar.Record()
     builder = usar.build_world(memory, record, args.ticks, usar.the_participants_cp("Bench: large rock away"),
                                args.ticks // 4, tick_duration=args.tick_duration)

@@ -346,7 +346,10 @@ class RobotMemory:
         run = run or self.last_stopped or self.running
         ref = cp if cp is not None else (run.cp.id if run is not None else None)
         cell = state if state is not None else (run.start_state if run is not None else None)
-        if self.episode is None or ref is None or cell is None:
+        if self.episode is None or ref is None:
+            return None
+        if cell is None:
+            self._refused_once("a reward", ValidationError.refused("state", "a reward needs the state the CP started in"))
             return None
         episode_id = self.episode.id
         return self._guard(

@@ -11,7 +11,7 @@ geometry. It needs no MATRX import: a `State` or any mapping of id -> properties
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, FrozenSet, Iterable, List, Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, FrozenSet, Iterable, List, Mapping, NamedTuple, Optional, Tuple
 
 Obj = Mapping[str, Any]
 Predicate = Callable[[Obj], bool]
