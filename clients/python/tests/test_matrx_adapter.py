@@ -206,3 +206,15 @@ def test_a_silent_cpmem_costs_a_tick_at_most_its_timeout():
         assert memory.tick(WORLD, self_id="robot").result is None
         assert memory.failures == 2
         memory.close()
+
+
+def test_a_failing_table_does_not_raise_into_the_loop(caplog):
+    def broken(obj):
+        raise KeyError("size")
+
+    memory = RobotMemory("http://127.0.0.1:9", "cpmem_x", participant=1, round=1,
+                         reader=WorldReader(objects={"Small rock": broken}))
+    with caplog.at_level(logging.ERROR, logger="cpmem_client.matrx"):
+        ticks = [memory.tick(WORLD, self_id="robot") for _ in range(3)]
+    assert all(t.result is None and t.view.facts == [] for t in ticks)
+    assert len([r for r in caplog.records if "a tick failed" in r.message]) == 1

@@ -159,6 +159,7 @@ class RobotMemory:
         self._pending_cps: List[Mapping[str, Any]] = []
         self.finished = False
         self._self_id: Optional[str] = None
+        self._tick_failed = False
 
     # ---- calls that never raise -------------------------------------------------
 
@@ -222,11 +223,14 @@ class RobotMemory:
         self.finished = False
         self.ticks = 0
         self._self_id = None
+        self._open()
+        return self.episode is not None
+
+    def _open(self) -> None:
         self.episode = self._guard(
             "the episode's opening",
             lambda: self.client.open_episode(self.participant, self.round, self.condition, timeout=self.call_timeout),
         )
-        return self.episode is not None
 
     @property
     def preload(self) -> List[Pattern]:
@@ -237,6 +241,15 @@ class RobotMemory:
         the CP run accordingly. `agent_state` lets cpmem choose between several holding
         CPs by their rewards (UCB); without it the best match starts."""
         self.ticks += 1
+        try:
+            return self._tick(state, agent_state, self_id)
+        except Exception as e:  # e.g. a user's predicate failing on an odd object
+            if not self._tick_failed:
+                self._tick_failed = True
+                log.exception("a tick failed (%s); the robot carries on without memory this tick (logged once)", e)
+            return Tick(WorldView([], []), None, self.running)
+
+    def _tick(self, state: Any, agent_state: Optional[AgentState], self_id: Optional[str]) -> Tick:
         if self_id is None:
             # Looking the robot up in a MATRX State is a search; its id never changes.
             self_id = self._self_id = self._self_id or _own_id(state)
@@ -249,7 +262,7 @@ class RobotMemory:
         if self.episode is None:
             if self.clock() < self._retry_at:
                 return Tick(view, None, running)
-            self.initialize_again()
+            self._open()
             if self.episode is None:
                 return Tick(view, None, running)
         self._flush_pending()
@@ -288,11 +301,6 @@ class RobotMemory:
         run = CpRun(body, agent_state, self.ticks)
         self.running = run
         return Tick(view, result, run, started=run)
-
-    def initialize_again(self) -> None:
-        running = self.running
-        self.initialize()
-        self.running = running
 
     def cp(self, ref: CpRef) -> Optional[Pattern]:
         """A body the robot knows, by id, cp_num or name; an unknown id is fetched."""
