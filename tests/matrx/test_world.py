@@ -162,3 +162,22 @@ def test_the_outcome_arrives(played):
     assert {k: outcome[k] for k in r.final} == r.final
     with pytest.raises(ConflictError):
         m.client.report_outcome(m.episode.id, time_elapsed=1, remaining_rocks=0, victim_harm=0, success=True)
+
+
+def test_without_cpmem_the_world_runs_on_and_the_outage_is_logged_once(server, caplog):
+    import logging
+    import socket
+
+    import usar
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        dead = s.getsockname()[1]
+    memory = RobotMemory(f"http://127.0.0.1:{dead}", server["robot_key"], participant="nobody", round=1)
+    record = usar.Record()
+    with caplog.at_level(logging.WARNING, logger="cpmem_client.matrx"):
+        usar.run(usar.build_world(memory, record, 300, usar.the_participants_cp("Never stored"), 50))
+    assert len(record.ticks) >= 299 and not any(t["answered"] for t in record.ticks)
+    assert record.starts == [] and record.outcome is None and record.sent_cp == (50, "Never stored")
+    assert len([r for r in caplog.records if "without memory" in r.message]) == 1
+    assert memory._pending_cps, "the participant's CP waits for cpmem's return"
