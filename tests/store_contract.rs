@@ -639,6 +639,7 @@ async fn an_episode_outcome_fills_its_cps_once(store: Backend) {
         role: Role::Robot,
     };
     let preload = vec![Uuid::new_v4()];
+    let opener = Uuid::new_v4();
     let episode = store
         .create_episode(
             NewEpisode {
@@ -648,6 +649,7 @@ async fn an_episode_outcome_fills_its_cps_once(store: Backend) {
                 preload: preload.clone(),
                 preload_source: PreloadSource::Pin,
                 selection_id: None,
+                opened_by: opener,
             },
             &robot,
         )
@@ -658,6 +660,8 @@ async fn an_episode_outcome_fills_its_cps_once(store: Backend) {
         Some(episode.clone())
     );
     assert_eq!(episode.preload, preload);
+    // The key that opened it is kept: it alone reports the episode's rewards and outcome.
+    assert_eq!(episode.opened_by, Some(opener));
     assert!(store.get_episode(Uuid::new_v4()).await.unwrap().is_none());
 
     let mut with_ticks = sample("in episode", None, "4081");

@@ -177,13 +177,6 @@ impl Jobs {
         tracing::info!(run = %id, by = %actor.name, "training run cancelled");
         Ok(run)
     }
-
-    /// Waits until nothing is queued or running (for the CLI, which trains in-process).
-    pub async fn wait_idle(&self) {
-        while self.busy_with().is_some() {
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-    }
 }
 
 impl Inner {

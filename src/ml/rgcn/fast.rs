@@ -19,7 +19,7 @@
 // Index loops over fixed-size rows read like the algebra and are what LLVM vectorises.
 #![allow(clippy::needless_range_loop)]
 
-use crate::ml::graph::{CP_FEATURES, GraphBatch, NODE_CLASSES, NodeInput, RELATIONS};
+use crate::ml::graph::{CP_FEATURES, GraphBatch, NODE_CLASSES, NodeInput};
 
 use super::params::{HIDDEN, Params, ROOT, SLABS};
 
@@ -755,15 +755,6 @@ impl Adam {
             adam_update(p, g, m, v, step, inv_sqrt_bc2);
         }
     }
-}
-
-/// Relations that actually carry messages in `batch` (for reports).
-pub fn used_relations(batch: &GraphBatch) -> [bool; RELATIONS] {
-    let mut used = [false; RELATIONS];
-    for e in batch.messages() {
-        used[e.rel] = true;
-    }
-    used
 }
 
 #[cfg(test)]

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-pub use fast::{Adam, Eval, FastRgcn, used_relations};
+pub use fast::{Adam, Eval, FastRgcn};
 pub use params::{HIDDEN, Params, ROOT, SLABS, parameter_count};
 pub use reference::{BatchTensors, RelationTensors, RgcnModule};
 
