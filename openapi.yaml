@@ -118,7 +118,7 @@ paths:
       parameters:
       - name: status
         in: query
-        description: '`active` or `disabled`.'
+        description: '`active`, `disabled` or `pending`.'
         required: false
         schema:
           $ref: '#/components/schemas/Status'
@@ -2808,6 +2808,7 @@ components:
       enum:
       - active
       - disabled
+      - pending
     StatusChange:
       type: object
       required:

@@ -6,7 +6,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use serde::Deserialize;
 use utoipa::{IntoParams, ToSchema};
 
-use super::episodes::catch_up;
+use super::episodes::{catch_up, status_of_new_cp};
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{IfMatch, JsonBody, PathId, PatternBody, QueryParams};
 use super::state::AppState;
@@ -29,7 +29,7 @@ pub enum PatternInputShape {
 #[serde(deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
 pub struct ListQuery {
-    /// `active` or `disabled`.
+    /// `active`, `disabled` or `pending`.
     pub status: Option<Status>,
     pub participant: Option<String>,
     pub round: Option<u32>,
@@ -97,7 +97,12 @@ pub async fn create_cp(
 ) -> ApiResult<(StatusCode, HeaderMap, Json<Pattern>)> {
     let pattern = state
         .store
-        .create_pattern(content, None, &principal.actor())
+        .create_pattern_as(
+            content,
+            None,
+            status_of_new_cp(&state, &principal),
+            &principal.actor(),
+        )
         .await?;
     catch_up(&state).await;
     let (mut headers, body) = with_etag(pattern);

@@ -14,6 +14,7 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{JsonBody, PathId, PatternBody};
 use super::state::AppState;
 use crate::auth::Principal;
+use crate::config::RobotWrites;
 use crate::domain::{Outcome, Pattern, Role, Status, Text, ValidationError, normalize};
 use crate::store::StoreError;
 use crate::store::episodes::{Episode, NewEpisode, PreloadSource};
@@ -175,6 +176,15 @@ pub fn check_owner(episode: &Episode, principal: &Principal) -> ApiResult<()> {
     }
 }
 
+/// The status a new CP starts in: a robot's waits for an operator when
+/// `cps.robot_writes = "pending"`; an operator's is active.
+pub fn status_of_new_cp(state: &AppState, principal: &Principal) -> Status {
+    match (principal.role, state.settings.cps.robot_writes) {
+        (Role::Robot, RobotWrites::Pending) => Status::Pending,
+        _ => Status::Active,
+    }
+}
+
 /// After a CP write: this replica's index takes it in before the answer goes out, so
 /// the writer's next request sees it. A failure here is no failure of the write; the
 /// poller catches up.
@@ -222,7 +232,12 @@ pub async fn add_episode_cp(
     }
     let pattern = state
         .store
-        .create_pattern(content, Some(id), &principal.actor())
+        .create_pattern_as(
+            content,
+            Some(id),
+            status_of_new_cp(&state, &principal),
+            &principal.actor(),
+        )
         .await?;
     catch_up(&state).await;
     Ok((StatusCode::CREATED, Json(pattern)))

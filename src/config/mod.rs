@@ -22,6 +22,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_JANUSGRAPH_URL", "janusgraph.url"),
     ("CPMEM_JANUSGRAPH_POOL", "janusgraph.pool_size"),
     ("CPMEM_JANUSGRAPH_NAMESPACE", "janusgraph.namespace"),
+    ("CPMEM_CPS_ROBOT_WRITES", "cps.robot_writes"),
     ("CPMEM_TRAINING_ACTIVATION", "training.activation"),
     ("CPMEM_TRAINING_WHEN_BUSY", "training.when_busy"),
     ("CPMEM_TRAINING_CRON", "training.schedule.cron"),
@@ -56,6 +57,22 @@ pub struct JanusGraphSettings {
     pub pool_size: u32,
     /// Isolates this service's data from others on the same server (tests use one each).
     pub namespace: String,
+}
+
+/// What a CP a robot stores is until an operator looks at it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotWrites {
+    /// Active at once, for everyone.
+    Active,
+    /// Pending: in its own team's memory only, until an operator enables it.
+    Pending,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CpSettings {
+    pub robot_writes: RobotWrites,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -106,6 +123,7 @@ pub struct Settings {
     #[serde(default)]
     pub admin_key: Option<SecretString>,
     pub janusgraph: JanusGraphSettings,
+    pub cps: CpSettings,
     pub training: TrainingSettings,
 }
 

@@ -189,6 +189,9 @@ impl Outcome {
 pub enum Status {
     Active,
     Disabled,
+    /// Stored by a robot and waiting for an operator (`cps.robot_writes = "pending"`):
+    /// in its own team's memory only until enabled.
+    Pending,
 }
 
 impl Status {
@@ -196,6 +199,7 @@ impl Status {
         match self {
             Status::Active => "active",
             Status::Disabled => "disabled",
+            Status::Pending => "pending",
         }
     }
 
@@ -203,6 +207,7 @@ impl Status {
         match raw {
             "active" => Some(Status::Active),
             "disabled" => Some(Status::Disabled),
+            "pending" => Some(Status::Pending),
             _ => None,
         }
     }

@@ -78,6 +78,8 @@ pub struct Entry {
     pub json: Arc<RawValue>,
     conditions: Vec<SymCondition>,
     end_conditions: Vec<SymCondition>,
+    /// Waiting for an operator: it matches for its own team only.
+    pending: bool,
 }
 
 impl Entry {
@@ -163,6 +165,7 @@ pub enum Scope {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Standing {
     Active,
+    Pending,
     Disabled,
     Deleted,
 }
@@ -230,7 +233,8 @@ fn sym_conditions(
 }
 
 impl Snapshot {
-    /// Indexes the active CPs among `patterns` (disabled ones never match).
+    /// Indexes the active CPs among `patterns`, and the pending ones for their own team
+    /// only (disabled ones never match).
     pub fn build<'a>(seq: u64, patterns: impl IntoIterator<Item = &'a Arc<Pattern>>) -> Self {
         Self::build_with_deleted(seq, patterns, [])
     }
@@ -252,10 +256,11 @@ impl Snapshot {
         for pattern in patterns {
             let standing = match pattern.status {
                 Status::Active => Standing::Active,
+                Status::Pending => Standing::Pending,
                 Status::Disabled => Standing::Disabled,
             };
             named.push((pattern, standing));
-            if pattern.status != Status::Active || pattern.content.situation.is_empty() {
+            if pattern.status == Status::Disabled || pattern.content.situation.is_empty() {
                 continue;
             }
             let Ok(json) = serde_json::value::to_raw_value(pattern.as_ref()) else {
@@ -266,6 +271,7 @@ impl Snapshot {
                 end_conditions: sym_conditions(&mut symbols, &pattern.content.end_conditions),
                 pattern: pattern.clone(),
                 json: Arc::from(json),
+                pending: pattern.status == Status::Pending,
             });
         }
         // Stable answers regardless of map order: sort by creation, then id.
@@ -509,7 +515,7 @@ impl Snapshot {
         for i in candidates {
             let entry = &self.entries[i as usize];
             let source = entry.source(memory);
-            if scope == Scope::Memory && source == Source::Other {
+            if (scope == Scope::Memory || entry.pending) && source == Source::Other {
                 continue;
             }
             if Self::all_hold(&entry.conditions, &facts) {

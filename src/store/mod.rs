@@ -26,11 +26,11 @@ pub fn now() -> DateTime<Utc> {
 }
 
 /// A new CP as every store first records it: a fresh id, active, version 1, made now.
-pub fn new_pattern(content: PatternContent, episode_id: Option<Uuid>) -> Pattern {
+pub fn new_pattern(content: PatternContent, episode_id: Option<Uuid>, status: Status) -> Pattern {
     let now = now();
     Pattern {
         id: Uuid::new_v4(),
-        status: Status::Active,
+        status,
         status_reason: None,
         version: 1,
         created_at: now,
@@ -165,6 +165,19 @@ pub trait PatternStore: Send + Sync {
         &self,
         content: PatternContent,
         episode_id: Option<Uuid>,
+        actor: &Actor,
+    ) -> StoreResult<Pattern> {
+        self.create_pattern_as(content, episode_id, Status::Active, actor)
+            .await
+    }
+
+    /// As [`PatternStore::create_pattern`], in the status it starts in (a robot's CP may
+    /// wait for an operator: `pending`).
+    async fn create_pattern_as(
+        &self,
+        content: PatternContent,
+        episode_id: Option<Uuid>,
+        status: Status,
         actor: &Actor,
     ) -> StoreResult<Pattern>;
 

@@ -636,3 +636,58 @@ async fn only_the_key_that_opened_an_episode_reports_its_rewards_and_outcome() {
     let recorded: Value = response.json().await.unwrap();
     assert_eq!(recorded["outcome"]["success"], true);
 }
+
+#[tokio::test]
+async fn a_pending_robot_cp_is_its_own_teams_memory_until_an_operator_enables_it() {
+    let app = crate::helpers::spawn_app_with(&[("cps.robot_writes", "pending")]).await;
+    let ours = open(&app, "4081").await;
+    let theirs = open(&app, "77").await;
+    let facts = json!([{"object": "Large rock", "location": "Top of rock pile"}]);
+    let response = app
+        .post_json(
+            &format!("/v1/episodes/{ours}/cps"),
+            Role::Robot,
+            &cp_at("Ours, unreviewed", "ignored", "Top of rock pile"),
+        )
+        .await;
+    assert_eq!(response.status(), 201);
+    let cp: Value = response.json().await.unwrap();
+    assert_eq!(cp["status"], "pending");
+    // An operator's own CP is active at once.
+    let mut by_operator = cp_at("Reviewed", "77", "Top of rock pile");
+    by_operator["participant"] = json!("77");
+    let response = app.post_json("/v1/cps", Role::Operator, &by_operator).await;
+    let reviewed: Value = response.json().await.unwrap();
+    assert_eq!(reviewed["status"], "active");
+
+    let own = tick(&app, &ours, json!({"facts": facts, "scope": "all"})).await;
+    assert_eq!(names(&own), ["Ours, unreviewed", "Reviewed"]);
+    assert_eq!(own["matches"][0]["source"], "own");
+    let other = tick(&app, &theirs, json!({"facts": facts, "scope": "all"})).await;
+    assert_eq!(
+        names(&other),
+        ["Reviewed"],
+        "no other team sees a pending CP"
+    );
+    let stateless: Value = app
+        .post_json("/v1/match", Role::Robot, &json!({"facts": facts}))
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(names(&stateless), ["Reviewed"]);
+    let listed: Value = app.get_json("/v1/cps?status=pending", Role::Operator).await;
+    assert_eq!(listed["items"].as_array().unwrap().len(), 1);
+
+    let id = cp["id"].as_str().unwrap();
+    let response = app
+        .post_json(
+            &format!("/v1/cps/{id}/enable"),
+            Role::Operator,
+            &json!({"reason": "reviewed"}),
+        )
+        .await;
+    assert_eq!(response.status(), 200);
+    let other = tick(&app, &theirs, json!({"facts": facts, "scope": "all"})).await;
+    assert_eq!(names(&other).len(), 2, "approved: every team's now");
+}

@@ -27,6 +27,11 @@ const STEPS: &[(u32, &str, &str)] = &[
         "0004_episode_owner",
         include_str!("../../../migrations/embedded/0004_episode_owner.sql"),
     ),
+    (
+        5,
+        "0005_pending_cps",
+        include_str!("../../../migrations/embedded/0005_pending_cps.sql"),
+    ),
 ];
 
 /// Applies the pending steps; returns how many ran.

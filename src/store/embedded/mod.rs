@@ -263,6 +263,7 @@ fn insert_pattern(
     tx: &Transaction<'_>,
     content: PatternContent,
     episode_id: Option<Uuid>,
+    status: Status,
     actor: &Actor,
 ) -> StoreResult<Pattern> {
     if let Some(cp_num) = content.cp_num {
@@ -278,13 +279,13 @@ fn insert_pattern(
             )));
         }
     }
-    let pattern = super::new_pattern(content, episode_id);
+    let pattern = super::new_pattern(content, episode_id, status);
     let seq = next_seq(tx)?;
     let c = &pattern.content;
     tx.execute(
         "INSERT INTO patterns (id, cp_num, name, participant, round, status, status_reason, version,
                                created_us, updated_us, episode_id, change_seq, search_text, content)
-         VALUES (?1, ?2, ?3, ?4, ?5, 'active', NULL, 1, ?6, ?6, ?7, ?8, ?9, ?10)",
+         VALUES (?1, ?2, ?3, ?4, ?5, ?11, NULL, 1, ?6, ?6, ?7, ?8, ?9, ?10)",
         params![
             pattern.id.to_string(),
             c.cp_num,
@@ -296,6 +297,7 @@ fn insert_pattern(
             seq,
             search_text(c),
             serde_json::to_string(c).map_err(|e| StoreError::Internal(e.to_string()))?,
+            pattern.status.as_str(),
         ],
     )
     .map_err(internal)?;
@@ -354,14 +356,15 @@ fn pattern_where(
 
 #[async_trait]
 impl PatternStore for EmbeddedStore {
-    async fn create_pattern(
+    async fn create_pattern_as(
         &self,
         content: PatternContent,
         episode_id: Option<Uuid>,
+        status: Status,
         actor: &Actor,
     ) -> StoreResult<Pattern> {
         let actor = actor.clone();
-        self.write(move |tx| insert_pattern(tx, content, episode_id, &actor))
+        self.write(move |tx| insert_pattern(tx, content, episode_id, status, &actor))
             .await
     }
 
@@ -376,7 +379,7 @@ impl PatternStore for EmbeddedStore {
         self.write(move |tx| {
             let mut report = ImportReport::default();
             for content in contents {
-                match insert_pattern(tx, content, None, &actor) {
+                match insert_pattern(tx, content, None, Status::Active, &actor) {
                     Ok(_) => report.created += 1,
                     Err(StoreError::Conflict(_)) => report.already_present += 1,
                     Err(e) => return Err(e),
@@ -511,6 +514,7 @@ impl PatternStore for EmbeddedStore {
             let action = match status {
                 Status::Active => "cp.enable",
                 Status::Disabled => "cp.disable",
+                Status::Pending => "cp.pend",
             };
             insert_audit(
                 tx,

@@ -319,15 +319,16 @@ impl JanusGraphStore {
         &self,
         content: PatternContent,
         episode_id: Option<Uuid>,
+        status: Status,
         actor: &Actor,
     ) -> StoreResult<(Value, Pattern)> {
-        let pattern = super::new_pattern(content, episode_id);
+        let pattern = super::new_pattern(content, episode_id, status);
         let c = &pattern.content;
         let mut props = content_props(c)?;
         for (k, v) in [
             ("cp_id", json!(pattern.id.to_string())),
             ("cp_num", json!(c.cp_num)),
-            ("status", json!("active")),
+            ("status", json!(pattern.status.as_str())),
             ("version", json!(1)),
             ("created_us", json!(micros(pattern.created_at))),
             ("updated_us", json!(micros(pattern.updated_at))),
@@ -346,14 +347,15 @@ impl JanusGraphStore {
 
 #[async_trait]
 impl PatternStore for JanusGraphStore {
-    async fn create_pattern(
+    async fn create_pattern_as(
         &self,
         content: PatternContent,
         episode_id: Option<Uuid>,
+        status: Status,
         actor: &Actor,
     ) -> StoreResult<Pattern> {
         let cp_num = content.cp_num;
-        let (entry, pattern) = self.new_cp(content, episode_id, actor)?;
+        let (entry, pattern) = self.new_cp(content, episode_id, status, actor)?;
         let results: Vec<CreateResult> = self
             .write(scripts::CP_CREATE, json!({ "cps": [entry] }))
             .await?;
@@ -383,7 +385,10 @@ impl PatternStore for JanusGraphStore {
         // store does); each CP is then trivially all-or-nothing.
         let entries = contents
             .into_iter()
-            .map(|c| self.new_cp(c, None, actor).map(|(entry, _)| entry))
+            .map(|c| {
+                self.new_cp(c, None, Status::Active, actor)
+                    .map(|(entry, _)| entry)
+            })
             .collect::<StoreResult<Vec<_>>>()?;
         let results: Vec<CreateResult> = self
             .write(scripts::CP_CREATE, json!({ "cps": entries }))
@@ -469,6 +474,7 @@ impl PatternStore for JanusGraphStore {
         let action = match status {
             Status::Active => "cp.enable",
             Status::Disabled => "cp.disable",
+            Status::Pending => "cp.pend",
         };
         let audit =
             AuditEntry::new(actor, action, id.to_string()).detail(json!({ "reason": reason }));
