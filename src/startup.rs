@@ -1,6 +1,7 @@
 //! Building and running the service: store, state, router, listener, shutdown.
 
 use std::sync::{Arc, OnceLock};
+use std::time::Duration;
 
 use anyhow::Context;
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
@@ -8,7 +9,7 @@ use secrecy::ExposeSecret;
 use tokio::net::TcpListener;
 
 use crate::api::{self, AppState};
-use crate::auth::{self, Authenticator};
+use crate::auth::{self, Authenticator, Bootstrap};
 use crate::config::{Settings, StoreKind};
 use crate::jobs::{self, Jobs, Trainer, spawn_schedule};
 use crate::matching::LiveMemory;
@@ -41,8 +42,14 @@ pub async fn open_store(settings: &Settings) -> anyhow::Result<Arc<dyn Store>> {
     }
 }
 
-/// The process-wide Prometheus recorder (the `metrics` macros need a global one).
-fn metrics_handle() -> PrometheusHandle {
+/// How often the recorder folds its raw histogram samples into bounded summaries. A scrape
+/// of `/metrics` does it too, but a service nobody scrapes would otherwise keep every sample
+/// of every request (about 8 bytes each, for ever).
+pub const METRICS_UPKEEP: Duration = Duration::from_secs(5);
+
+/// The process-wide Prometheus recorder (the `metrics` macros need a global one), with its
+/// upkeep running.
+pub fn metrics_handle() -> PrometheusHandle {
     static HANDLE: OnceLock<PrometheusHandle> = OnceLock::new();
     HANDLE
         .get_or_init(|| {
@@ -50,6 +57,18 @@ fn metrics_handle() -> PrometheusHandle {
             let handle = recorder.handle();
             // Fails only if another recorder is installed, in which case ours stays empty.
             let _ = metrics::set_global_recorder(recorder);
+            // A thread rather than a task: the recorder outlives any one runtime (tests
+            // run many in one process), and the work is a short lock-and-drain.
+            let upkeep = handle.clone();
+            std::thread::Builder::new()
+                .name("metrics-upkeep".into())
+                .spawn(move || {
+                    loop {
+                        std::thread::sleep(METRICS_UPKEEP);
+                        upkeep.run_upkeep();
+                    }
+                })
+                .expect("spawning the metrics upkeep thread");
             handle
         })
         .clone()
@@ -65,6 +84,10 @@ impl Application {
     /// Opens the store, registers the bootstrap admin key and binds the listener
     /// (port 0 picks a free one, as tests do).
     pub async fn build(settings: Settings) -> anyhow::Result<Self> {
+        // Before the store: a bad key is refused at once, whatever state the store is in.
+        if let Some(secret) = &settings.admin_key {
+            auth::check_key_form(secret.expose_secret())?;
+        }
         let store = open_store(&settings).await?;
         Self::with_store(settings, store).await
     }
@@ -81,9 +104,21 @@ impl Application {
         trainer: Arc<dyn Trainer>,
     ) -> anyhow::Result<Self> {
         if let Some(secret) = &settings.admin_key {
-            auth::ensure_bootstrap_admin(store.as_ref(), secret.expose_secret())
+            let secret = secret.expose_secret();
+            auth::check_key_form(secret)?;
+            match auth::ensure_bootstrap_admin(store.as_ref(), secret)
                 .await
-                .context("registering CPMEM_ADMIN_KEY")?;
+                .context("registering CPMEM_ADMIN_KEY")?
+            {
+                Bootstrap::Registered => {
+                    tracing::info!("CPMEM_ADMIN_KEY registered as the admin key bootstrap-admin");
+                }
+                Bootstrap::Live => {}
+                Bootstrap::Revoked => tracing::warn!(
+                    "CPMEM_ADMIN_KEY was revoked and stays revoked: it grants nothing. Unset it, \
+                     or set it to a live admin key (`cpmem keys create --role admin` makes one)"
+                ),
+            }
         }
         let listener = TcpListener::bind(settings.bind)
             .await
@@ -102,7 +137,7 @@ impl Application {
         let state = AppState {
             memory,
             jobs,
-            auth: Arc::new(Authenticator::new(store.clone())),
+            auth: Arc::new(Authenticator::new(store.clone(), &settings.auth)),
             store,
             settings: Arc::new(settings),
             metrics: metrics_handle(),
