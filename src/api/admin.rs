@@ -99,11 +99,12 @@ pub async fn list_keys(State(state): State<AppState>) -> ApiResult<Json<Vec<ApiK
     Ok(Json(state.store.list_keys().await?))
 }
 
-/// Revoke an API key.
+/// Revoke an API key. The last live admin key cannot be revoked.
 #[utoipa::path(delete, path = "/v1/keys/{id}", tag = "admin", params(("id" = uuid::Uuid, Path)),
     responses(
         (status = 200, description = "Revoked", body = ApiKey),
         (status = 404, description = "No live key with this id", body = ErrorBody),
+        (status = 409, description = "The last live admin key: create another admin key first", body = ErrorBody),
     ),
     security(("api_key" = ["admin"])))]
 pub async fn revoke_key(

@@ -19,6 +19,12 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_LOG_FORMAT", "log_format"),
     ("CPMEM_MODEL_DIR", "model_dir"),
     ("CPMEM_REQUEST_TIMEOUT_SECS", "request_timeout_secs"),
+    ("CPMEM_STUDY_DATA", "study_data"),
+    ("CPMEM_AUTH_RECHECK_SECS", "auth.recheck_secs"),
+    (
+        "CPMEM_AUTH_OUTAGE_GRACE_SECS",
+        "auth.outage_grace_secs",
+    ),
     ("CPMEM_JANUSGRAPH_URL", "janusgraph.url"),
     ("CPMEM_JANUSGRAPH_POOL", "janusgraph.pool_size"),
     ("CPMEM_JANUSGRAPH_NAMESPACE", "janusgraph.namespace"),
@@ -56,6 +62,18 @@ pub struct JanusGraphSettings {
     pub pool_size: u32,
     /// Isolates this service's data from others on the same server (tests use one each).
     pub namespace: String,
+}
+
+/// How long a verified API key is trusted without the store (see [`crate::auth::Authenticator`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthSettings {
+    /// Seconds a verified key is used without asking the store again; also the longest a
+    /// key revoked on another replica keeps working here while the store answers.
+    pub recheck_secs: u64,
+    /// While the store is unreachable, a key verified within this many seconds keeps
+    /// working; 0: every request that needs a re-check fails with 503 during an outage.
+    pub outage_grace_secs: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -105,8 +123,56 @@ pub struct Settings {
     /// `SecretString` keeps the key out of `Debug` output and logs.
     #[serde(default)]
     pub admin_key: Option<SecretString>,
+    /// The co-learning study's data folder (`raw-data.json`, `data_aggregate_complete.csv`).
+    pub study_data: PathBuf,
+    pub auth: AuthSettings,
     pub janusgraph: JanusGraphSettings,
     pub training: TrainingSettings,
+}
+
+/// The study's CP export, in [`Settings::study_data`].
+pub const STUDY_CPS: &str = "raw-data.json";
+/// The study's round outcomes, in [`Settings::study_data`].
+pub const STUDY_ROUNDS: &str = "data_aggregate_complete.csv";
+
+/// A study file that is not where `study_data` says.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "the co-learning study data is not at {}: {} is missing. It is the co-learning study's CP \
+     export (raw-data.json) and round outcomes (data_aggregate_complete.csv), published with \
+     the paper's code (see the README, \"Study data\"); set CPMEM_STUDY_DATA (or study_data \
+     in the config file) to the folder that holds them",
+    .dir.display(),
+    .file
+)]
+pub struct StudyDataMissing {
+    pub dir: PathBuf,
+    pub file: &'static str,
+}
+
+/// The study data folder as the tests, benchmarks and scripts see it: `CPMEM_STUDY_DATA`,
+/// else the compiled-in default (relative to the working directory).
+pub fn study_data_dir() -> PathBuf {
+    match std::env::var_os("CPMEM_STUDY_DATA") {
+        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
+        _ => {
+            let defaults: toml::Table = DEFAULTS.parse().expect("compiled-in defaults are valid TOML");
+            PathBuf::from(defaults["study_data"].as_str().expect("study_data is a string"))
+        }
+    }
+}
+
+/// `file` (e.g. [`STUDY_CPS`]) in the study data folder `dir`, if it is there.
+pub fn study_file(dir: &Path, file: &'static str) -> Result<PathBuf, StudyDataMissing> {
+    let path = dir.join(file);
+    if path.is_file() {
+        Ok(path)
+    } else {
+        Err(StudyDataMissing {
+            dir: dir.to_owned(),
+            file,
+        })
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -168,6 +234,11 @@ impl Settings {
         if self.request_timeout_secs == 0 {
             return Err(ConfigError::Invalid(
                 "request_timeout_secs must be at least 1".into(),
+            ));
+        }
+        if self.auth.recheck_secs == 0 {
+            return Err(ConfigError::Invalid(
+                "auth.recheck_secs must be at least 1".into(),
             ));
         }
         if self.janusgraph.pool_size == 0 {
@@ -289,6 +360,17 @@ mod tests {
             !format!("{s:?}").contains("cpmem_secret"),
             "the key must not show in Debug"
         );
+    }
+
+    #[test]
+    fn the_study_data_folder_is_a_setting_and_a_missing_file_names_it() {
+        let s = Settings::from_layers(None, &[], &[]).unwrap();
+        assert_eq!(s.study_data, PathBuf::from("../shared/data/co-learning"));
+        let s = Settings::from_layers(None, &[("study_data", "/data/study".into())], &[]).unwrap();
+        assert_eq!(s.study_data, PathBuf::from("/data/study"));
+        let missing = study_file(Path::new("/nowhere"), STUDY_CPS).unwrap_err().to_string();
+        assert!(missing.contains("CPMEM_STUDY_DATA"), "{missing}");
+        assert!(missing.contains("/nowhere"), "{missing}");
     }
 
     #[test]

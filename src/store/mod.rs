@@ -52,14 +52,23 @@ pub enum StoreError {
     /// A uniqueness rule was hit (e.g. a `cp_num` already stored).
     #[error("{0}")]
     Conflict(String),
-    /// The backend cannot be reached right now; the client may retry.
+    /// The backend cannot be reached right now and nothing was written; the client may retry.
     #[error("store unavailable: {0}")]
     Unavailable(String),
+    /// A write was sent but its answer never came (the connection dropped, the server
+    /// stopped): it may or may not have been applied.
+    #[error("store stopped answering, the write may or may not have been applied: {0}")]
+    OutcomeUnknown(String),
     #[error("store failure: {0}")]
     Internal(String),
 }
 
 pub type StoreResult<T> = Result<T, StoreError>;
+
+/// Why revoking the one live admin key is refused: nobody could manage keys afterwards.
+pub const LAST_ADMIN: &str = "this is the last live admin key: revoking it would leave nobody \
+     able to manage keys. Create another admin key first (POST /v1/keys with role admin, or \
+     `cpmem keys create --role admin`), then revoke this one";
 
 /// Which CPs a listing returns; all given filters must match.
 #[derive(Debug, Clone, Default)]

@@ -9,7 +9,7 @@ use serde_json::Value;
 
 use crate::helpers::sample_cp;
 
-const ADMIN_KEY: &str = "cpmem_durabilitytestadminkey0000000000000000000";
+const ADMIN_KEY: &str = "cpmem_durabilitytestadminkey000000000000000000000";
 
 struct Server {
     child: Child,
@@ -161,7 +161,7 @@ async fn a_run_killed_mid_training_is_failed_interrupted_and_the_selection_stays
         ("CPMEM_MODEL_DIR", model_dir.as_str()),
     ];
     let mut server = start_with(dir.path(), &env).await;
-    let study = std::fs::read(crate::helpers::STUDY_FILE).unwrap();
+    let study = std::fs::read(crate::helpers::study_cps()).unwrap();
     let imported = client
         .post(format!("{}/v1/import", server.base))
         .bearer_auth(ADMIN_KEY)

@@ -8,7 +8,29 @@ use cpmem::startup::{Application, open_store};
 use reqwest::{Method, RequestBuilder, Response};
 use serde_json::Value;
 
-pub const STUDY_FILE: &str = "../shared/data/co-learning/raw-data.json";
+/// A file of the co-learning study data (`CPMEM_STUDY_DATA`, default
+/// `../shared/data/co-learning`). The folder is checked once: without it every test that
+/// needs it fails at once, with the same one-line reason naming the setting.
+pub fn study_file(file: &'static str) -> std::path::PathBuf {
+    static DIR: std::sync::OnceLock<Result<std::path::PathBuf, String>> =
+        std::sync::OnceLock::new();
+    let dir = DIR.get_or_init(|| {
+        let dir = cpmem::config::study_data_dir();
+        for needed in [cpmem::config::STUDY_CPS, cpmem::config::STUDY_ROUNDS] {
+            cpmem::config::study_file(&dir, needed).map_err(|e| e.to_string())?;
+        }
+        Ok(dir)
+    });
+    match dir {
+        Ok(dir) => dir.join(file),
+        Err(why) => panic!("{why}"),
+    }
+}
+
+/// The study's CP export.
+pub fn study_cps() -> std::path::PathBuf {
+    study_file(cpmem::config::STUDY_CPS)
+}
 
 pub struct Keys {
     pub robot: String,
@@ -99,6 +121,27 @@ pub async fn spawn_app_with(extra: &[(&str, &str)]) -> TestApp {
     }
 }
 
+/// Another replica of `of`'s service: the same store, its own caches and port, the same
+/// keys. Fails as the service's start would (e.g. on a bad `admin_key` in `extra`).
+pub async fn spawn_replica(of: &TestApp, extra: &[(&str, &str)]) -> anyhow::Result<TestApp> {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let settings = test_settings_with(dir.path(), extra);
+    let app = Application::with_store(settings, of.store.clone()).await?;
+    let port = app.port();
+    tokio::spawn(app.run_until_stopped());
+    Ok(TestApp {
+        base: format!("http://127.0.0.1:{port}"),
+        client: reqwest::Client::new(),
+        keys: Keys {
+            robot: of.keys.robot.clone(),
+            operator: of.keys.operator.clone(),
+            admin: of.keys.admin.clone(),
+        },
+        store: of.store.clone(),
+        _dir: dir,
+    })
+}
+
 impl TestApp {
     pub fn request(&self, method: Method, path: &str, role: Option<Role>) -> RequestBuilder {
         let builder = self.client.request(method, format!("{}{path}", self.base));
@@ -141,7 +184,7 @@ impl TestApp {
     }
 
     pub async fn import_study(&self) -> Value {
-        let body = std::fs::read(STUDY_FILE).expect("study file next to the repository");
+        let body = std::fs::read(study_cps()).expect("the study's CP export reads");
         let response = self
             .request(Method::POST, "/v1/import", Some(Role::Admin))
             .header("content-type", "application/json")

@@ -705,6 +705,28 @@ fn key_from_row(row: &Row<'_>) -> rusqlite::Result<StoreResult<ApiKey>> {
 
 const KEY_COLUMNS: &str = "id, name, role, prefix, created_us, revoked_us";
 
+/// Inside the revoking transaction, so two revocations cannot both pass the count.
+fn refuse_revoking_the_last_admin(tx: &rusqlite::Transaction<'_>, id: Uuid) -> StoreResult<()> {
+    let live_admins: i64 = tx
+        .query_row(
+            "SELECT COUNT(*) FROM api_keys WHERE role = 'admin' AND revoked_us IS NULL",
+            [],
+            |row| row.get(0),
+        )
+        .map_err(internal)?;
+    let is_live_admin: bool = tx
+        .query_row(
+            "SELECT EXISTS(SELECT 1 FROM api_keys WHERE id = ?1 AND role = 'admin' AND revoked_us IS NULL)",
+            [id.to_string()],
+            |row| row.get(0),
+        )
+        .map_err(internal)?;
+    if is_live_admin && live_admins <= 1 {
+        return Err(StoreError::Conflict(super::LAST_ADMIN.into()));
+    }
+    Ok(())
+}
+
 #[async_trait]
 impl KeyStore for EmbeddedStore {
     async fn create_key(&self, key: &ApiKey, secret_hash: &str, actor: &Actor) -> StoreResult<()> {
@@ -764,6 +786,7 @@ impl KeyStore for EmbeddedStore {
     async fn revoke_key(&self, id: Uuid, actor: &Actor) -> StoreResult<ApiKey> {
         let actor = actor.clone();
         self.write(move |tx| {
+            refuse_revoking_the_last_admin(tx, id)?;
             let now = micros(crate::store::now());
             let changed = tx
                 .execute(

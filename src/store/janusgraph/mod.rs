@@ -309,6 +309,7 @@ fn refused(error: &str, id: Uuid, expected: u64, current: Option<u64>) -> StoreE
         },
         "cp_num" => StoreError::Conflict("cp_num cannot be changed".into()),
         "conflict" => StoreError::Conflict("this key is already registered".into()),
+        "last_admin" => StoreError::Conflict(super::LAST_ADMIN.into()),
         other => StoreError::Internal(format!("JanusGraph refused a write to {id}: {other}")),
     }
 }
