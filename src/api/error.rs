@@ -43,6 +43,9 @@ pub enum ApiError {
     Conflict(String),
     #[error("{0}")]
     Unavailable(String),
+    /// A write whose answer was lost: the client should read before it retries.
+    #[error("{0}")]
+    OutcomeUnknown(String),
     #[error("internal error")]
     Internal(String),
 }
@@ -54,7 +57,9 @@ pub struct ErrorBody {
 
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ErrorDetail {
-    /// Stable, machine-readable: `invalid_json`, `validation_failed`, `not_found`, ...
+    /// Stable, machine-readable: `invalid_json`, `validation_failed`, `not_found`, ...;
+    /// `unavailable` (503: nothing was written, retry after `Retry-After`) and
+    /// `outcome_unknown` (503: a write may or may not have been applied; read it back first).
     pub code: &'static str,
     pub message: String,
     /// The JSON path of the offending field, when one is to blame.
@@ -92,6 +97,7 @@ impl ApiError {
             }
             ApiError::Conflict(_) => (StatusCode::CONFLICT, "conflict"),
             ApiError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
+            ApiError::OutcomeUnknown(_) => (StatusCode::SERVICE_UNAVAILABLE, "outcome_unknown"),
             ApiError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal"),
         }
     }
@@ -129,6 +135,10 @@ impl From<StoreError> for ApiError {
             StoreError::Unavailable(message) => {
                 ApiError::Unavailable(format!("the store is unreachable, retry later: {message}"))
             }
+            StoreError::OutcomeUnknown(message) => ApiError::OutcomeUnknown(format!(
+                "the store stopped answering after this write was sent, so it may or may not \
+                 have been applied: read the resource back before you retry ({message})"
+            )),
             StoreError::Internal(message) => ApiError::Internal(message),
         }
     }
@@ -168,3 +178,28 @@ impl IntoResponse for ApiError {
 }
 
 pub type ApiResult<T> = Result<T, ApiError>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_outage_is_a_503_with_retry_after_and_a_lost_write_says_to_check_first() {
+        for (store, code) in [
+            (StoreError::Unavailable("refused".into()), "unavailable"),
+            (StoreError::OutcomeUnknown("reset".into()), "outcome_unknown"),
+        ] {
+            let error = ApiError::from(store);
+            assert_eq!(
+                error.status_and_code(),
+                (StatusCode::SERVICE_UNAVAILABLE, code)
+            );
+            let message = error.to_string();
+            let response = error.into_response();
+            assert_eq!(response.headers()[header::RETRY_AFTER], RETRY_AFTER_SECS);
+            if code == "outcome_unknown" {
+                assert!(message.contains("read the resource back"), "{message}");
+            }
+        }
+    }
+}

@@ -122,9 +122,68 @@ fn janusgraph_script(command: &str) {
     assert!(status.success(), "scripts/janusgraph.sh {command} failed");
 }
 
+async fn run_script(command: &'static str) {
+    tokio::task::spawn_blocking(move || janusgraph_script(command))
+        .await
+        .expect("the script ran");
+}
+
+/// Ticks as a robot sends them, every 50 ms until `stop`; the statuses, in order.
+fn tick_until(
+    app: &TestApp,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> tokio::task::JoinHandle<Vec<u16>> {
+    let request = app
+        .request(Method::POST, "/v1/match", Some(Role::Robot))
+        .json(&serde_json::json!({"facts": [{"object": "Large rock", "location": "Top of rock pile"}]}));
+    tokio::spawn(async move {
+        let mut statuses = Vec::new();
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            let request = request.try_clone().expect("a JSON request clones");
+            statuses.push(request.send().await.map_or(0, |r| r.status().as_u16()));
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        statuses
+    })
+}
+
+/// Writes CPs back to back until `stop`; each answer as (status, code, Retry-After).
+fn write_until(
+    app: &TestApp,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> tokio::task::JoinHandle<Vec<(u16, String, Option<String>)>> {
+    let request = app
+        .request(Method::POST, "/v1/cps", Some(Role::Robot))
+        .json(&sample_cp());
+    tokio::spawn(async move {
+        let mut answers = Vec::new();
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            let request = request.try_clone().expect("a JSON request clones");
+            let Ok(response) = request.send().await else {
+                answers.push((0, "no answer".into(), None));
+                continue;
+            };
+            let status = response.status().as_u16();
+            let retry_after = response
+                .headers()
+                .get("retry-after")
+                .map(|v| v.to_str().unwrap_or_default().to_owned());
+            let body: Value = response.json().await.unwrap_or_default();
+            let code = body["error"]["code"].as_str().unwrap_or_default().to_owned();
+            answers.push((status, code, retry_after));
+            if status != 201 {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        }
+        answers
+    })
+}
+
 /// Stops and restarts the shared server, so only with `CPMEM_JANUSGRAPH_OUTAGE_TEST=1`
-/// (and a server that scripts/janusgraph.sh manages).
-#[tokio::test]
+/// (and a server that scripts/janusgraph.sh manages). Ticks go on answering 200 all
+/// through (their keys were verified before), and writes during the shutdown get 503s
+/// that say whether they may have been applied, never a 500.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
     if !std::env::var("CPMEM_JANUSGRAPH_OUTAGE_TEST").is_ok_and(|v| v == "1") {
         eprintln!(
@@ -140,7 +199,29 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
     let id = before["id"].as_str().unwrap().to_owned();
     assert_eq!(ready(&app).await.0, 200);
 
-    janusgraph_script("stop");
+    let stop_ticks = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let ticks = tick_until(&app, stop_ticks.clone());
+    let stop_writes = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let writes = write_until(&app, stop_writes.clone());
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    run_script("stop").await;
+    stop_writes.store(true, std::sync::atomic::Ordering::Relaxed);
+    let writes = writes.await.unwrap();
+    assert!(writes.iter().any(|w| w.0 == 201), "no write before the stop: {writes:?}");
+    for (status, code, retry_after) in &writes {
+        match status {
+            201 => {}
+            503 => {
+                assert!(
+                    code == "unavailable" || code == "outcome_unknown",
+                    "503 with code {code}"
+                );
+                assert_eq!(retry_after.as_deref(), Some("5"));
+            }
+            other => panic!("a write during the shutdown got {other} ({code}): {writes:?}"),
+        }
+    }
+
     let (status, body) = ready(&app).await;
     assert_eq!(status, 503, "{body}");
     assert_eq!(body["status"], "unavailable");
@@ -150,7 +231,7 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
     let (status, code, _) = error_of(response).await;
     assert_eq!((status, code.as_str()), (503, "unavailable"));
 
-    janusgraph_script("start");
+    run_script("start").await;
     // No restart of the service: its pool reconnects on its own.
     let mut recovered = false;
     for _ in 0..60 {
@@ -161,6 +242,15 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
         tokio::time::sleep(Duration::from_millis(500)).await;
     }
     assert!(recovered, "/ready stayed 503 after JanusGraph came back");
+    stop_ticks.store(true, std::sync::atomic::Ordering::Relaxed);
+    let ticks = ticks.await.unwrap();
+    let failed: Vec<_> = ticks.iter().filter(|s| **s != 200).collect();
+    assert!(
+        failed.is_empty(),
+        "{} of {} ticks during the outage did not answer 200: {failed:?}",
+        failed.len(),
+        ticks.len()
+    );
     // What was acknowledged before the outage is still there, and writes work again.
     let response = app.get(&format!("/v1/cps/{id}"), Role::Operator).await;
     assert_eq!(response.status(), 200);

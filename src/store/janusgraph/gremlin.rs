@@ -40,15 +40,18 @@ pub struct Gremlin {
 enum Failure {
     /// Another transaction held what this one needed; the server rolled it back.
     Contention(String),
+    /// The request was sent and its answer never came: the server may have run it.
+    NoAnswer(String),
     Store(StoreError),
 }
 
 impl Failure {
-    /// For calls that are not retried: contention is then just unavailability.
+    /// For calls that are not retried and write nothing the caller cannot read back:
+    /// contention and a lost answer are then just unavailability.
     fn into_store_error(self) -> StoreError {
         match self {
             Failure::Store(e) => e,
-            Failure::Contention(m) => StoreError::Unavailable(m),
+            Failure::Contention(m) | Failure::NoAnswer(m) => StoreError::Unavailable(m),
         }
     }
 }
@@ -117,12 +120,24 @@ impl Gremlin {
         script: &str,
         params: &serde_json::Value,
     ) -> StoreResult<T> {
+        self.call_as(script, params, false).await
+    }
+
+    async fn call_as<T: DeserializeOwned>(
+        &self,
+        script: &str,
+        params: &serde_json::Value,
+        writes: bool,
+    ) -> StoreResult<T> {
         let binding = params.to_string();
         let mut last = String::new();
         for attempt in 0..ATTEMPTS {
             match self.eval(script, Some(&binding), CALL_TIMEOUT).await {
                 Ok(text) => return parse_answer(&text),
                 Err(Failure::Store(e)) => return Err(e),
+                // Not re-run: a write that was applied must not be applied twice.
+                Err(Failure::NoAnswer(m)) if writes => return Err(StoreError::OutcomeUnknown(m)),
+                Err(Failure::NoAnswer(m)) => return Err(StoreError::Unavailable(m)),
                 Err(Failure::Contention(message)) => {
                     last = message;
                     let jitter = rand::random_range(0..20u64);
@@ -143,7 +158,7 @@ impl Gremlin {
         params: &serde_json::Value,
     ) -> StoreResult<T> {
         let _one_writer = WRITE_LOCK.lock().await;
-        self.call(script, params).await
+        self.call_as(script, params, true).await
     }
 
     /// Has the server compile `scripts` (each starts with the prelude, which returns at once
@@ -202,9 +217,10 @@ impl Gremlin {
             Ok::<_, GremlinError>(text)
         };
         match tokio::time::timeout(timeout, run).await {
-            Err(_) => Err(Failure::Store(StoreError::Unavailable(format!(
+            // Waiting for a pooled connection gives up sooner (5 s), so the request was sent.
+            Err(_) => Err(Failure::NoAnswer(format!(
                 "JanusGraph did not answer within {timeout:?}"
-            )))),
+            ))),
             Ok(Err(e)) => Err(classify(e)),
             Ok(Ok(None)) => Ok(String::new()),
             Ok(Ok(Some(GValue::String(s)))) => Ok(s),
@@ -221,9 +237,23 @@ fn parse_answer<T: DeserializeOwned>(text: &str) -> StoreResult<T> {
     })
 }
 
+/// What JanusGraph says when it refuses a script because it is shutting down (the graph,
+/// its ID pools or its storage closed under the request). The script did not commit.
+/// ("Graph has been closed", "ID Pool has been closed for partition ...", BerkeleyJE's
+/// "Database was closed" wrapped in a backend exception, ...)
+const SHUTTING_DOWN: &[&str] = &[
+    "has been closed",
+    "has been shut down",
+    "Database was closed",
+    "Environment is invalid",
+    "Could not execute operation due to backend exception",
+];
+
 /// Script errors all arrive as code 597 (598 is the server's own time-out): tell them
-/// apart by message.
+/// apart by message. A script error means the server answered, so nothing it refused was
+/// committed; only a socket that broke while the answer was awaited leaves that unknown.
 fn classify(e: GremlinError) -> Failure {
+    use tungstenite::Error as Ws;
     match e {
         GremlinError::Request((code, message)) => {
             let contention = [
@@ -242,6 +272,10 @@ fn classify(e: GremlinError) -> Failure {
                 ))
             } else if contention.iter().any(|c| message.contains(c)) {
                 Failure::Contention(message)
+            } else if SHUTTING_DOWN.iter().any(|m| message.contains(m)) {
+                Failure::Store(StoreError::Unavailable(format!(
+                    "JanusGraph is shutting down: {message}"
+                )))
             } else if code == 598 {
                 Failure::Store(StoreError::Unavailable(format!(
                     "JanusGraph timed out: {message}"
@@ -255,6 +289,16 @@ fn classify(e: GremlinError) -> Failure {
         GremlinError::Serde(e) => Failure::Store(StoreError::Internal(format!(
             "unreadable answer from JanusGraph: {e}"
         ))),
+        // The client's reader reports a socket error to every request awaiting an answer
+        // as "Error from ws ..." (or as a closed connection, which a send onto an already
+        // closed socket reports too: then the request may not have gone out, but it cannot
+        // be told apart, so it counts as sent).
+        GremlinError::Generic(m) if m.starts_with("Error from ws") => {
+            Failure::NoAnswer(format!("JanusGraph connection lost: {m}"))
+        }
+        GremlinError::WebSocketAsync(e @ (Ws::ConnectionClosed | Ws::AlreadyClosed)) => {
+            Failure::NoAnswer(format!("JanusGraph connection lost: {e}"))
+        }
         // Connection refused, closed socket, pool time-out: the server is away.
         other => Failure::Store(StoreError::Unavailable(format!(
             "JanusGraph unreachable: {other}"
@@ -311,5 +355,27 @@ mod tests {
             classify(GremlinError::Generic("Async pool timeout".into())),
             Failure::Store(StoreError::Unavailable(_))
         ));
+    }
+
+    #[test]
+    fn a_clean_shutdown_is_an_outage_and_a_lost_answer_is_told_apart() {
+        // What a stopping JanusGraph answered in issue 11: an outage, not a bug.
+        assert!(matches!(
+            classify(GremlinError::Request((597, "Graph has been closed".into()))),
+            Failure::Store(StoreError::Unavailable(_))
+        ));
+        // Nothing was sent: the server was not there.
+        let refused = std::io::Error::from(std::io::ErrorKind::ConnectionRefused);
+        assert!(matches!(
+            classify(GremlinError::WebSocketAsync(tungstenite::Error::Io(refused))),
+            Failure::Store(StoreError::Unavailable(_))
+        ));
+        // The socket broke while the answer was awaited.
+        for lost in [
+            GremlinError::Generic("Error from ws IO error: Connection reset by peer".into()),
+            GremlinError::WebSocketAsync(tungstenite::Error::ConnectionClosed),
+        ] {
+            assert!(matches!(classify(lost), Failure::NoAnswer(_)));
+        }
     }
 }
