@@ -11,10 +11,11 @@ use cpmem::domain::{Actor, Role};
 use cpmem::importer;
 use cpmem::startup::{Application, open_store};
 
-const STUDY_FILE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/co-learning/raw-data.json"
-);
+/// The study's CP export, in the folder `CPMEM_STUDY_DATA` names.
+fn study_file() -> Result<std::path::PathBuf, cpmem::config::StudyDataMissing> {
+    let dir = cpmem::config::study_data_dir();
+    cpmem::config::study_file(&dir, cpmem::config::STUDY_CPS)
+}
 const GETS: usize = 5_000;
 const IMPORT_ROUNDS: usize = 5;
 
@@ -46,7 +47,7 @@ fn percentile(sorted: &[Duration], p: f64) -> Duration {
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
-    let bytes = std::fs::read(STUDY_FILE)?;
+    let bytes = std::fs::read(study_file()?)?;
 
     // Import: a fresh store per round, so every round writes all 209 CPs.
     let mut rates = Vec::new();

@@ -13,10 +13,11 @@ use rand::rngs::StdRng;
 use rand::seq::IndexedRandom;
 use rand::{Rng, SeedableRng};
 
-const STUDY_FILE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/co-learning/raw-data.json"
-);
+/// The study's CP export, in the folder `CPMEM_STUDY_DATA` names.
+fn study_file() -> Result<std::path::PathBuf, cpmem::config::StudyDataMissing> {
+    let dir = cpmem::config::study_data_dir();
+    cpmem::config::study_file(&dir, cpmem::config::STUDY_CPS)
+}
 const QUERIES: usize = 20_000;
 
 fn pattern(content: PatternContent) -> Arc<Pattern> {
@@ -138,7 +139,7 @@ fn measure(label: &str, snapshot: &Snapshot, v: &Vocab, n_facts: usize) {
 }
 
 fn main() -> anyhow::Result<()> {
-    let bytes = std::fs::read(STUDY_FILE)?;
+    let bytes = std::fs::read(study_file()?)?;
     let study = cpmem::importer::parse_study(&bytes)?.patterns;
     assert_eq!(study.len(), 209);
     let v = vocab(&study);

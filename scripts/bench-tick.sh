@@ -34,7 +34,7 @@ for _ in $(seq 100); do curl -fs "$base/health" >/dev/null && break; sleep 0.1; 
 robot="$(curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
     -d '{"name":"bench","role":"robot"}' "$base/v1/keys" | python3 -c 'import json,sys; print(json.load(sys.stdin)["secret"])')"
 curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
-    --data-binary @../shared/data/co-learning/raw-data.json "$base/v1/import" >/dev/null
+    --data-binary @"${CPMEM_STUDY_DATA:-../shared/data/co-learning}/raw-data.json" "$base/v1/import" >/dev/null
 episode="$(curl -fs -H "authorization: Bearer $robot" -H 'content-type: application/json' \
     -d '{"participant":"bench","round":1,"condition":"memory"}' "$base/v1/episodes" \
     | python3 -c 'import json,sys; print(json.load(sys.stdin)["id"])')"

@@ -7,6 +7,18 @@ cd "$(dirname "$0")/.."
 
 step() { printf '\n== %s\n' "$*"; }
 
+step "study data (CPMEM_STUDY_DATA)"
+study="${CPMEM_STUDY_DATA:-../shared/data/co-learning}"
+for file in raw-data.json data_aggregate_complete.csv; do
+  if [ ! -f "$study/$file" ]; then
+    echo "the co-learning study data is not at $study: $file is missing. It is the co-learning" >&2
+    echo "study's CP export and round outcomes, published with the paper's code (README," >&2
+    echo "\"Study data\"); set CPMEM_STUDY_DATA to the folder that holds them." >&2
+    exit 1
+  fi
+done
+echo "$study"
+
 step "model weights (cpmem model fetch: a no-op when present)"
 cargo run --quiet -- model fetch
 

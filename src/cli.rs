@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 
-use crate::config::{Settings, StoreKind};
+use crate::config::{STUDY_CPS, STUDY_ROUNDS, Settings, StoreKind, study_file};
 use crate::domain::{Actor, Role};
 use crate::ml::encoder;
 use crate::startup::{Application, open_store};
@@ -47,10 +47,16 @@ pub enum Command {
         #[arg(long)]
         bind: Option<String>,
     },
-    /// Import CPs from a study file (raw-data.json); safe to repeat.
-    Import { file: PathBuf },
-    /// Import the earlier study's round outcomes (data_aggregate_complete.csv); safe to repeat.
-    ImportOutcomes { file: PathBuf },
+    /// Import CPs from a study file; safe to repeat.
+    Import {
+        /// Default: raw-data.json in the study data folder [env: CPMEM_STUDY_DATA].
+        file: Option<PathBuf>,
+    },
+    /// Import the earlier study's round outcomes; safe to repeat.
+    ImportOutcomes {
+        /// Default: data_aggregate_complete.csv in the study data folder [env: CPMEM_STUDY_DATA].
+        file: Option<PathBuf>,
+    },
     /// Apply the store's pending schema migrations (start does it too); safe to repeat.
     Migrate,
     /// Manage API keys.
@@ -160,7 +166,8 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Import { file } => {
             let settings = cli.settings(&[])?;
             telemetry::init(&settings.log, settings.log_format);
-            import(&settings, file).await
+            let file = study_file_or(&settings, file.as_ref(), STUDY_CPS)?;
+            import(&settings, &file).await
         }
         Command::Migrate => {
             let settings = cli.settings(&[])?;
@@ -170,6 +177,7 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::ImportOutcomes { file } => {
             let settings = cli.settings(&[])?;
             telemetry::init(&settings.log, settings.log_format);
+            let file = &study_file_or(&settings, file.as_ref(), STUDY_ROUNDS)?;
             let bytes =
                 std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
             let store = open_store(&settings).await?;
@@ -220,6 +228,18 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
                 }
             }
         }
+    }
+}
+
+/// The file given, or the study's own file in `study_data`.
+fn study_file_or(
+    settings: &Settings,
+    given: Option<&PathBuf>,
+    default: &'static str,
+) -> anyhow::Result<PathBuf> {
+    match given {
+        Some(file) => Ok(file.clone()),
+        None => Ok(study_file(&settings.study_data, default)?),
     }
 }
 

@@ -16,10 +16,11 @@ use serde_json::{Value, json};
 
 use support::backends::{fresh_namespace, janusgraph_settings, janusgraph_store, janusgraph_url};
 
-const STUDY_FILE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/co-learning/raw-data.json"
-);
+/// The study's CP export, in the folder `CPMEM_STUDY_DATA` names.
+fn study_file() -> std::path::PathBuf {
+    let dir = cpmem::config::study_data_dir();
+    cpmem::config::study_file(&dir, cpmem::config::STUDY_CPS).unwrap_or_else(|e| panic!("{e}"))
+}
 
 /// Vertex and edge counts of one namespace's CP graphs, by label.
 const COUNTS: &str = r#"
@@ -44,7 +45,8 @@ async fn cpmem_import_of_the_study_gives_the_graph_the_data_describes() {
     let namespace = fresh_namespace();
     let run = || {
         std::process::Command::new(env!("CARGO_BIN_EXE_cpmem"))
-            .args(["import", STUDY_FILE])
+            .arg("import")
+            .arg(study_file())
             .env("CPMEM_STORE", "janusgraph")
             .env("CPMEM_JANUSGRAPH_URL", janusgraph_url())
             .env("CPMEM_JANUSGRAPH_NAMESPACE", &namespace)
@@ -69,7 +71,7 @@ async fn cpmem_import_of_the_study_gives_the_graph_the_data_describes() {
     );
 
     // What the graph must hold, from the parsed study.
-    let bytes = std::fs::read(STUDY_FILE).expect("the study file");
+    let bytes = std::fs::read(study_file()).expect("the study file reads");
     let parsed = cpmem::importer::parse_study(&bytes).expect("the study parses");
     let n = parsed.patterns.len() as u64;
     let mut actions: BTreeMap<String, u64> = BTreeMap::new();

@@ -2,7 +2,7 @@ use cpmem::domain::Role;
 use reqwest::Method;
 use serde_json::{Value, json};
 
-use crate::helpers::{STUDY_FILE, error_of, sample_cp, spawn_app};
+use crate::helpers::{error_of, sample_cp, spawn_app, study_cps};
 
 #[tokio::test]
 async fn a_created_cp_reads_back_as_stored() {
@@ -127,7 +127,7 @@ async fn cp_90_round_trips_with_its_situation_steps_and_outcome() {
 async fn listing_filters_by_participant_and_pages_with_cursors() {
     let app = spawn_app().await;
     app.import_study().await;
-    let study: Vec<Value> = serde_json::from_slice(&std::fs::read(STUDY_FILE).unwrap()).unwrap();
+    let study: Vec<Value> = serde_json::from_slice(&std::fs::read(study_cps()).unwrap()).unwrap();
     let expected = study
         .iter()
         .filter(|cp| {
@@ -358,4 +358,32 @@ async fn a_duplicate_cp_num_is_a_conflict() {
     let response = app.post_json("/v1/cps", Role::Robot, &cp).await;
     assert_eq!(error_of(response).await.1, "conflict");
     assert_eq!(app.cp_count().await, 1);
+}
+
+#[test]
+fn cpmem_import_reads_the_study_from_the_folder_cpmem_study_data_names() {
+    let data = tempfile::tempdir().unwrap();
+    let import = |study: &std::path::Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_cpmem"))
+            .arg("import")
+            .env("CPMEM_STUDY_DATA", study)
+            .env("CPMEM_STORE", "embedded")
+            .env("CPMEM_DATA_DIR", data.path())
+            .env("CPMEM_LOG", "warn")
+            .output()
+            .expect("the cpmem binary runs")
+    };
+    let missing = import(std::path::Path::new("/nowhere/co-learning"));
+    assert!(!missing.status.success());
+    let stderr = String::from_utf8_lossy(&missing.stderr);
+    assert!(
+        stderr.contains("CPMEM_STUDY_DATA") && stderr.contains("/nowhere/co-learning"),
+        "{stderr}"
+    );
+
+    let study = study_cps();
+    let found = import(study.parent().unwrap());
+    let stdout = String::from_utf8_lossy(&found.stdout);
+    assert!(found.status.success(), "{stdout}{}", String::from_utf8_lossy(&found.stderr));
+    assert!(stdout.contains("imported 209 CPs"), "{stdout}");
 }

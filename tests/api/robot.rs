@@ -14,7 +14,9 @@ use serde_json::{Value, json};
 
 use crate::helpers::{TestApp, error_of, spawn_app};
 
-const OUTCOMES_CSV: &str = "../shared/data/co-learning/data_aggregate_complete.csv";
+fn outcomes_csv() -> std::path::PathBuf {
+    crate::helpers::study_file(cpmem::config::STUDY_ROUNDS)
+}
 
 async fn cp_by_num(app: &TestApp, cp_num: u32) -> Value {
     let page: Value = app
@@ -820,7 +822,7 @@ async fn an_episode_cp_is_linked_and_gets_the_round_outcome() {
 #[tokio::test]
 async fn study_rounds_after_importing_the_outcomes_equal_the_csv() {
     let app = spawn_app().await;
-    let bytes = std::fs::read(OUTCOMES_CSV).expect("the outcomes CSV next to the repository");
+    let bytes = std::fs::read(outcomes_csv()).expect("the outcomes CSV reads");
     let post = || async {
         app.request(Method::POST, "/v1/import-outcomes", Some(Role::Admin))
             .header("content-type", "text/csv")
@@ -831,7 +833,7 @@ async fn study_rounds_after_importing_the_outcomes_equal_the_csv() {
     };
     let first: Value = post().await.json().await.unwrap();
     // From the CSV itself: (condition, round) → wins, known, rows, time values.
-    let mut reader = csv::Reader::from_path(OUTCOMES_CSV).unwrap();
+    let mut reader = csv::Reader::from_path(outcomes_csv()).unwrap();
     let headers = reader.headers().unwrap().clone();
     let col = |name: &str| headers.iter().position(|h| h == name).unwrap();
     let (cond, round, success, tick_col) = (

@@ -6,14 +6,16 @@ use cpmem::importer::parse_study;
 use cpmem::ml::encoder::{CachedEncoder, EncoderError, FETCH_COMMAND, model_dir_from_env};
 use cpmem::ml::graph::TextEmbedder;
 
-pub const RAW_DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/co-learning/raw-data.json"
-);
+/// The study's CP export, in the folder `CPMEM_STUDY_DATA` names; a missing folder fails
+/// the test with the reason, naming the setting.
+pub fn raw_data() -> std::path::PathBuf {
+    let dir = cpmem::config::study_data_dir();
+    cpmem::config::study_file(&dir, cpmem::config::STUDY_CPS).unwrap_or_else(|e| panic!("{e}"))
+}
 
 /// The 209 usable study CPs, as the importer reads them.
 pub fn study_patterns() -> Vec<PatternContent> {
-    let bytes = std::fs::read(RAW_DATA).unwrap_or_else(|e| panic!("{RAW_DATA}: {e}"));
+    let bytes = std::fs::read(raw_data()).expect("raw-data.json reads");
     let parsed = parse_study(&bytes).expect("raw-data.json parses");
     assert_eq!(parsed.patterns.len(), 209, "the paper's 209 usable CPs");
     parsed.patterns

@@ -4,10 +4,12 @@
 use cpmem::ml::encoder::sentence_from_items;
 use serde_json::Value;
 
-pub const RAW_DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/co-learning/raw-data.json"
-);
+/// The study's CP export, in the folder `CPMEM_STUDY_DATA` names; a missing folder fails
+/// the test with the reason, naming the setting.
+pub fn raw_data() -> std::path::PathBuf {
+    let dir = cpmem::config::study_data_dir();
+    cpmem::config::study_file(&dir, cpmem::config::STUDY_CPS).unwrap_or_else(|e| panic!("{e}"))
+}
 
 fn items(list: &Value) -> impl Iterator<Item = (&str, &str)> {
     list.as_array()
@@ -50,6 +52,6 @@ pub fn node_sentences(raw: &Value) -> Vec<String> {
 }
 
 pub fn load_raw() -> Value {
-    let text = std::fs::read_to_string(RAW_DATA).unwrap_or_else(|e| panic!("{RAW_DATA}: {e}"));
+    let text = std::fs::read_to_string(raw_data()).expect("raw-data.json reads");
     serde_json::from_str(&text).expect("raw-data.json parses")
 }

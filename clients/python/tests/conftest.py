@@ -20,7 +20,9 @@ import pytest
 from cpmem_client import Client
 
 REPO = Path(__file__).resolve().parents[3]
-STUDY_FILE = REPO.parent / "shared" / "data" / "co-learning" / "raw-data.json"
+# The co-learning study data: CPMEM_STUDY_DATA, else the folder beside the repository
+# (a relative path is relative to the repository, as for cargo's tests).
+STUDY_FILE = REPO / os.environ.get("CPMEM_STUDY_DATA", "../shared/data/co-learning") / "raw-data.json"
 
 
 def _free_port() -> int:
