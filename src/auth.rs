@@ -313,7 +313,9 @@ impl Authenticator {
     }
 
     fn store_failed(&self, why: &str) {
-        let before = self.failed_at_ms.swap(self.now_ms().max(1), Ordering::Relaxed);
+        let before = self
+            .failed_at_ms
+            .swap(self.now_ms().max(1), Ordering::Relaxed);
         if before == 0 {
             tracing::warn!(
                 error.message = why,
@@ -374,7 +376,10 @@ mod tests {
         ] {
             let error = check_key_form(&bad).unwrap_err().to_string();
             assert!(error.contains("cpmem keys create"), "{error}");
-            assert!(!error.contains(&bad), "the value must not be echoed: {error}");
+            assert!(
+                !error.contains(&bad),
+                "the value must not be echoed: {error}"
+            );
         }
     }
 
@@ -387,7 +392,12 @@ mod tests {
 
     #[async_trait::async_trait]
     impl KeyStore for Outage {
-        async fn create_key(&self, key: &ApiKey, hash: &str, actor: &Actor) -> Result<(), StoreError> {
+        async fn create_key(
+            &self,
+            key: &ApiKey,
+            hash: &str,
+            actor: &Actor,
+        ) -> Result<(), StoreError> {
             self.store.create_key(key, hash, actor).await
         }
         async fn find_key(&self, hash: &str) -> Result<Option<ApiKey>, StoreError> {
@@ -413,7 +423,10 @@ mod tests {
         });
         let secret = generate_secret();
         let key = new_key("robot-1", Role::Robot, &secret);
-        store.create_key(&key, &hash_secret(&secret), &Actor::cli()).await.unwrap();
+        store
+            .create_key(&key, &hash_secret(&secret), &Actor::cli())
+            .await
+            .unwrap();
         (store, key, format!("Bearer {secret}"))
     }
 
@@ -428,13 +441,19 @@ mod tests {
     async fn a_recently_verified_key_keeps_working_while_the_store_is_down() {
         let (store, key, header) = outage_and_key().await;
         let auth = Authenticator::new(store.clone(), &settings(1, 600));
-        assert_eq!(auth.authenticate(Some(&header)).await.unwrap().key_id, key.id);
+        assert_eq!(
+            auth.authenticate(Some(&header)).await.unwrap().key_id,
+            key.id
+        );
 
         store.down.store(true, Ordering::Relaxed);
         tokio::time::sleep(Duration::from_millis(1100)).await;
         // Past the re-check interval: the store is asked, fails, and the cache answers.
         for _ in 0..3 {
-            assert_eq!(auth.authenticate(Some(&header)).await.unwrap().key_id, key.id);
+            assert_eq!(
+                auth.authenticate(Some(&header)).await.unwrap().key_id,
+                key.id
+            );
         }
         // A key this replica never verified cannot be vouched for.
         let stranger = format!("Bearer {}", generate_secret());

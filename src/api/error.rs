@@ -187,7 +187,10 @@ mod tests {
     fn an_outage_is_a_503_with_retry_after_and_a_lost_write_says_to_check_first() {
         for (store, code) in [
             (StoreError::Unavailable("refused".into()), "unavailable"),
-            (StoreError::OutcomeUnknown("reset".into()), "outcome_unknown"),
+            (
+                StoreError::OutcomeUnknown("reset".into()),
+                "outcome_unknown",
+            ),
         ] {
             let error = ApiError::from(store);
             assert_eq!(

@@ -21,10 +21,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_REQUEST_TIMEOUT_SECS", "request_timeout_secs"),
     ("CPMEM_STUDY_DATA", "study_data"),
     ("CPMEM_AUTH_RECHECK_SECS", "auth.recheck_secs"),
-    (
-        "CPMEM_AUTH_OUTAGE_GRACE_SECS",
-        "auth.outage_grace_secs",
-    ),
+    ("CPMEM_AUTH_OUTAGE_GRACE_SECS", "auth.outage_grace_secs"),
     ("CPMEM_JANUSGRAPH_URL", "janusgraph.url"),
     ("CPMEM_JANUSGRAPH_POOL", "janusgraph.pool_size"),
     ("CPMEM_JANUSGRAPH_NAMESPACE", "janusgraph.namespace"),
@@ -156,8 +153,14 @@ pub fn study_data_dir() -> PathBuf {
     match std::env::var_os("CPMEM_STUDY_DATA") {
         Some(dir) if !dir.is_empty() => PathBuf::from(dir),
         _ => {
-            let defaults: toml::Table = DEFAULTS.parse().expect("compiled-in defaults are valid TOML");
-            PathBuf::from(defaults["study_data"].as_str().expect("study_data is a string"))
+            let defaults: toml::Table = DEFAULTS
+                .parse()
+                .expect("compiled-in defaults are valid TOML");
+            PathBuf::from(
+                defaults["study_data"]
+                    .as_str()
+                    .expect("study_data is a string"),
+            )
         }
     }
 }
@@ -368,7 +371,9 @@ mod tests {
         assert_eq!(s.study_data, PathBuf::from("../shared/data/co-learning"));
         let s = Settings::from_layers(None, &[("study_data", "/data/study".into())], &[]).unwrap();
         assert_eq!(s.study_data, PathBuf::from("/data/study"));
-        let missing = study_file(Path::new("/nowhere"), STUDY_CPS).unwrap_err().to_string();
+        let missing = study_file(Path::new("/nowhere"), STUDY_CPS)
+            .unwrap_err()
+            .to_string();
         assert!(missing.contains("CPMEM_STUDY_DATA"), "{missing}");
         assert!(missing.contains("/nowhere"), "{missing}");
     }

@@ -167,7 +167,10 @@ async fn the_last_admin_key_cannot_be_revoked_and_the_answer_says_why() {
     let body: Value = response.json().await.unwrap();
     let message = body["error"]["message"].as_str().unwrap();
     assert!(message.contains("last live admin key"), "{message}");
-    assert!(message.contains("cpmem keys create --role admin"), "{message}");
+    assert!(
+        message.contains("cpmem keys create --role admin"),
+        "{message}"
+    );
     assert_eq!(
         app.get("/v1/keys", Role::Admin).await.status(),
         200,
@@ -176,7 +179,11 @@ async fn the_last_admin_key_cannot_be_revoked_and_the_answer_says_why() {
 
     // With a second admin key the first one can go.
     let second = app
-        .post_json("/v1/keys", Role::Admin, &json!({"name": "admin-2", "role": "admin"}))
+        .post_json(
+            "/v1/keys",
+            Role::Admin,
+            &json!({"name": "admin-2", "role": "admin"}),
+        )
         .await;
     assert_eq!(second.status(), 201);
     assert_eq!(revoke(&app, &only_admin).await.status(), 200);
@@ -205,7 +212,10 @@ async fn an_admin_key_of_the_wrong_form_stops_the_start_with_how_to_make_one() {
         .env("CPMEM_LOG", "warn")
         .output()
         .expect("the cpmem binary runs");
-    assert!(!output.status.success(), "cpmem serve started with a bad key");
+    assert!(
+        !output.status.success(),
+        "cpmem serve started with a bad key"
+    );
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("cpmem keys create"), "{stderr}");
 }
@@ -303,7 +313,11 @@ async fn a_key_revoked_on_one_replica_stops_working_on_another_within_the_rechec
     let one = spawn_app_with(&fast).await;
     let other = spawn_replica(&one, &fast).await.expect("second replica");
     let created: Value = one
-        .post_json("/v1/keys", Role::Admin, &json!({"name": "bot", "role": "robot"}))
+        .post_json(
+            "/v1/keys",
+            Role::Admin,
+            &json!({"name": "bot", "role": "robot"}),
+        )
         .await
         .json()
         .await
@@ -322,7 +336,11 @@ async fn a_key_revoked_on_one_replica_stops_working_on_another_within_the_rechec
 
     let id = created["key"]["id"].as_str().unwrap();
     assert_eq!(revoke(&one, id).await.status(), 200);
-    assert_eq!(tick(&one).await.unwrap().status(), 401, "at once where revoked");
+    assert_eq!(
+        tick(&one).await.unwrap().status(),
+        401,
+        "at once where revoked"
+    );
     // The other replica asks the store again once its verification is a second old.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(3);
     let mut status = tick(&other).await.unwrap().status();
@@ -330,5 +348,8 @@ async fn a_key_revoked_on_one_replica_stops_working_on_another_within_the_rechec
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
         status = tick(&other).await.unwrap().status();
     }
-    assert_eq!(status, 401, "the revocation did not reach the other replica");
+    assert_eq!(
+        status, 401,
+        "the revocation did not reach the other replica"
+    );
 }

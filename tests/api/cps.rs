@@ -384,6 +384,10 @@ fn cpmem_import_reads_the_study_from_the_folder_cpmem_study_data_names() {
     let study = study_cps();
     let found = import(study.parent().unwrap());
     let stdout = String::from_utf8_lossy(&found.stdout);
-    assert!(found.status.success(), "{stdout}{}", String::from_utf8_lossy(&found.stderr));
+    assert!(
+        found.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&found.stderr)
+    );
     assert!(stdout.contains("imported 209 CPs"), "{stdout}");
 }

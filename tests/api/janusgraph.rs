@@ -169,7 +169,10 @@ fn write_until(
                 .get("retry-after")
                 .map(|v| v.to_str().unwrap_or_default().to_owned());
             let body: Value = response.json().await.unwrap_or_default();
-            let code = body["error"]["code"].as_str().unwrap_or_default().to_owned();
+            let code = body["error"]["code"]
+                .as_str()
+                .unwrap_or_default()
+                .to_owned();
             answers.push((status, code, retry_after));
             if status != 201 {
                 tokio::time::sleep(Duration::from_millis(20)).await;
@@ -207,7 +210,10 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
     run_script("stop").await;
     stop_writes.store(true, std::sync::atomic::Ordering::Relaxed);
     let writes = writes.await.unwrap();
-    assert!(writes.iter().any(|w| w.0 == 201), "no write before the stop: {writes:?}");
+    assert!(
+        writes.iter().any(|w| w.0 == 201),
+        "no write before the stop: {writes:?}"
+    );
     for (status, code, retry_after) in &writes {
         match status {
             201 => {}

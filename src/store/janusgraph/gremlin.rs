@@ -367,7 +367,9 @@ mod tests {
         // Nothing was sent: the server was not there.
         let refused = std::io::Error::from(std::io::ErrorKind::ConnectionRefused);
         assert!(matches!(
-            classify(GremlinError::WebSocketAsync(tungstenite::Error::Io(refused))),
+            classify(GremlinError::WebSocketAsync(tungstenite::Error::Io(
+                refused
+            ))),
             Failure::Store(StoreError::Unavailable(_))
         ));
         // The socket broke while the answer was awaited.
