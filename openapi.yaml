@@ -1006,7 +1006,7 @@ paths:
     delete:
       tags:
       - admin
-      summary: Revoke an API key.
+      summary: Revoke an API key. The last live admin key cannot be revoked.
       operationId: revoke_key
       parameters:
       - name: id
@@ -1036,6 +1036,12 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
           description: No live key with this id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: 'The last live admin key: create another admin key first'
           content:
             application/json:
               schema:
@@ -1940,7 +1946,10 @@ components:
       properties:
         code:
           type: string
-          description: 'Stable, machine-readable: `invalid_json`, `validation_failed`, `not_found`, ...'
+          description: |-
+            Stable, machine-readable: `invalid_json`, `validation_failed`, `not_found`, ...;
+            `unavailable` (503: nothing was written, retry after `Retry-After`) and
+            `outcome_unknown` (503: a write may or may not have been applied; read it back first).
         field:
           type:
           - string
