@@ -5,6 +5,7 @@ cpmem's API afterwards."""
 
 from __future__ import annotations
 
+import os
 import secrets
 from pathlib import Path
 from types import SimpleNamespace
@@ -18,7 +19,9 @@ TICKS = 1200
 SEND_CP_AT = 300
 PINNED_NAME = "Clear the top of the pile (MATRX test)"
 OWN_NAME = "Large rock to the right (MATRX test)"
-STUDY_FILE = Path(__file__).resolve().parents[3] / "shared" / "data" / "co-learning" / "raw-data.json"
+# The co-learning study data: CPMEM_STUDY_DATA, else the folder beside the repository.
+STUDY_FILE = (Path(__file__).resolve().parents[2]
+              / os.environ.get("CPMEM_STUDY_DATA", "../shared/data/co-learning") / "raw-data.json")
 
 # In cpmem's model: while a small rock lies on top of the pile, the robot takes one to
 # the right of the field; it is over once the participant is on the left of the field.
