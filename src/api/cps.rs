@@ -10,7 +10,7 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{IfMatch, JsonBody, PathId, PatternBody, QueryParams};
 use super::state::AppState;
 use crate::auth::Principal;
-use crate::domain::{Pattern, PatternInput, PatternPatch, Status, StudyPattern, Text};
+use crate::domain::{MAX_INTEGER, Pattern, PatternInput, PatternPatch, Status, StudyPattern, Text};
 use crate::store::{Cursor, Page, PageRequest, PatternFilter, StoreError, page};
 
 /// A CP in the service's model or in the study/MATRX box format.
@@ -114,6 +114,14 @@ pub async fn list_cps(
     QueryParams(query): QueryParams<ListQuery>,
 ) -> ApiResult<Json<Page<Pattern>>> {
     let page = page_request(query.cursor.as_deref(), query.limit)?;
+    for (field, value) in [("round", query.round), ("cp_num", query.cp_num)] {
+        if value.is_some_and(|v| v > MAX_INTEGER) {
+            return Err(ApiError::invalid(
+                field,
+                format!("must be at most {MAX_INTEGER}"),
+            ));
+        }
+    }
     let filter = PatternFilter {
         status: query.status,
         participant: query.participant,

@@ -11,7 +11,7 @@ mod training;
 
 pub use input::{PatternInput, PatternPatch, from_json_value, parse_pattern_json};
 pub use pattern::{
-    Action, Condition, MAX_CONDITIONS, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
+    Action, Condition, MAX_CONDITIONS, MAX_INTEGER, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
     PatternContent, Status, Step,
 };
 pub use role::{Actor, Role};

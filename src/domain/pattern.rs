@@ -118,6 +118,10 @@ pub struct Outcome {
     pub success: bool,
 }
 
+/// Largest `round` or `cp_num`: the contract's integers are 32-bit signed, as
+/// JanusGraph stores them, so both stores accept the same range.
+pub const MAX_INTEGER: u32 = i32::MAX as u32;
+
 /// Upper bound for any tick or harm figure: generous, but keeps the normalised
 /// features of the learning code finite and meaningful.
 pub const MAX_OUTCOME_VALUE: u32 = 10_000_000;
@@ -227,6 +231,14 @@ impl PatternContent {
         }
         if self.round == Some(0) {
             return Err(ValidationError::new("round", "rounds count from 1"));
+        }
+        for (field, value) in [("round", self.round), ("cp_num", self.cp_num)] {
+            if value.is_some_and(|v| v > MAX_INTEGER) {
+                return Err(ValidationError::new(
+                    field,
+                    format!("must be at most {MAX_INTEGER}"),
+                ));
+            }
         }
         Ok(self)
     }
@@ -363,5 +375,17 @@ mod tests {
         let mut c = content();
         c.round = Some(0);
         assert_eq!(c.validated().unwrap_err().field, "round");
+
+        let mut c = content();
+        c.round = Some(MAX_INTEGER + 1);
+        assert_eq!(c.validated().unwrap_err().field, "round");
+
+        let mut c = content();
+        c.cp_num = Some(MAX_INTEGER + 1);
+        assert_eq!(c.validated().unwrap_err().field, "cp_num");
+
+        let mut c = content();
+        (c.round, c.cp_num) = (Some(MAX_INTEGER), Some(MAX_INTEGER));
+        assert!(c.validated().is_ok());
     }
 }

@@ -256,3 +256,72 @@ async fn bad_key_requests_are_refused() {
         .unwrap();
     assert_eq!(error_of(response).await.0, 404);
 }
+
+/// The contract's integers are 32-bit signed (JanusGraph's `Integer`): both stores refuse
+/// a `round` or `cp_num` past 2^31-1 with a 422 naming it, and store the largest one.
+#[tokio::test]
+async fn round_and_cp_num_past_the_contracts_integer_range_are_refused() {
+    let app = spawn_app().await;
+    let too_big = [2_147_483_648_u64, 4_294_967_295];
+    for value in too_big {
+        for field in ["round", "cp_num"] {
+            let body = cp_with(|cp| cp[field] = json!(value));
+            let (status, code, named) =
+                error_of(app.post_json("/v1/cps", Role::Robot, &body).await).await;
+            assert_eq!(
+                (status, code.as_str(), named.as_deref()),
+                (422, "validation_failed", Some(field)),
+                "{field} = {value}"
+            );
+        }
+        let study = json!({
+            "cp_name": "Free the victim", "participant": 4081, "round_num": value,
+            "situation": [[{"type": "object", "content": "Large rock"}]],
+            "RobotAction": [[{"type": "action", "content": "Pick up <object> in <location>"}]]
+        });
+        let (status, _, named) =
+            error_of(app.post_json("/v1/cps", Role::Robot, &study).await).await;
+        assert_eq!(
+            (status, named.as_deref()),
+            (422, Some("round")),
+            "study shape"
+        );
+        for filter in ["round", "cp_num"] {
+            let (status, _, named) = error_of(
+                app.get(&format!("/v1/cps?{filter}={value}"), Role::Operator)
+                    .await,
+            )
+            .await;
+            assert_eq!((status, named.as_deref()), (422, Some(filter)), "filter");
+        }
+    }
+    assert_eq!(app.cp_count().await, 0, "nothing stored");
+
+    // The largest value is stored and found again, on either store.
+    let max = 2_147_483_647_u64;
+    let created = app
+        .create_cp(&cp_with(|cp| {
+            cp["round"] = json!(max);
+            cp["cp_num"] = json!(max);
+        }))
+        .await;
+    assert_eq!(
+        (created["round"].as_u64(), created["cp_num"].as_u64()),
+        (Some(max), Some(max))
+    );
+    let found: Value = app
+        .get_json(&format!("/v1/cps?cp_num={max}&round={max}"), Role::Operator)
+        .await;
+    assert_eq!(found["items"].as_array().map(Vec::len), Some(1), "{found}");
+
+    let path = format!("/v1/cps/{}", created["id"].as_str().unwrap());
+    let response = app
+        .request(Method::PATCH, &path, Some(Role::Operator))
+        .header("if-match", created["version"].to_string())
+        .json(&json!({"round": too_big[0]}))
+        .send()
+        .await
+        .unwrap();
+    let (status, _, named) = error_of(response).await;
+    assert_eq!((status, named.as_deref()), (422, Some("round")), "patch");
+}
