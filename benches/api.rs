@@ -23,6 +23,9 @@ fn settings(dir: &std::path::Path) -> Settings {
         ("bind", "127.0.0.1:0".to_owned()),
         ("data_dir", dir.display().to_string()),
         ("log", "off".to_owned()),
+        // A benchmark is a client far over any per-key budget.
+        ("limits.key_rate", "0".to_owned()),
+        ("limits.robot_rate", "0".to_owned()),
     ];
     for (var, key) in [
         ("CPMEM_STORE", "store"),

@@ -100,6 +100,22 @@ pub async fn ensure_bootstrap_admin(store: &dyn Store, secret: &str) -> Result<(
     }
 }
 
+/// The secret of an `Authorization: Bearer` header, if it has cpmem's form.
+fn bearer_secret(header: Option<&str>) -> Result<&str, AuthError> {
+    let secret = header
+        .and_then(|h| {
+            h.strip_prefix("Bearer ")
+                .or_else(|| h.strip_prefix("bearer "))
+        })
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .ok_or(AuthError::Missing)?;
+    if !secret.starts_with(KEY_PREFIX) || secret.len() > 128 {
+        return Err(AuthError::Invalid);
+    }
+    Ok(secret)
+}
+
 /// Verifies bearer keys against the store, with a short-lived cache so the tick
 /// path does not ask the store on every request.
 pub struct Authenticator {
@@ -117,17 +133,7 @@ impl Authenticator {
 
     /// `header` is the value of `Authorization`, if any.
     pub async fn authenticate(&self, header: Option<&str>) -> Result<Principal, AuthError> {
-        let secret = header
-            .and_then(|h| {
-                h.strip_prefix("Bearer ")
-                    .or_else(|| h.strip_prefix("bearer "))
-            })
-            .map(str::trim)
-            .filter(|s| !s.is_empty())
-            .ok_or(AuthError::Missing)?;
-        if !secret.starts_with(KEY_PREFIX) || secret.len() > 128 {
-            return Err(AuthError::Invalid);
-        }
+        let secret = bearer_secret(header)?;
         let digest: [u8; 32] = Sha256::digest(secret.as_bytes()).into();
         if let Some(principal) = self.cached(&digest) {
             return Ok(principal);
@@ -147,6 +153,13 @@ impl Authenticator {
             cache.insert(digest, (principal.clone(), Instant::now()));
         }
         Ok(principal)
+    }
+
+    /// The caller, if its key was verified moments ago; never asks the store. This is
+    /// what a client address that sent too many wrong keys is still served with.
+    pub fn recently_verified(&self, header: Option<&str>) -> Option<Principal> {
+        let secret = bearer_secret(header).ok()?;
+        self.cached(&Sha256::digest(secret.as_bytes()).into())
     }
 
     fn cached(&self, digest: &[u8; 32]) -> Option<Principal> {

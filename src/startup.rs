@@ -1,12 +1,14 @@
 //! Building and running the service: store, state, router, listener, shutdown.
 
 use std::sync::{Arc, OnceLock};
+use std::time::Duration;
 
 use anyhow::Context;
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
 use secrecy::ExposeSecret;
 use tokio::net::TcpListener;
 
+use crate::api::limits::Limits;
 use crate::api::{self, AppState};
 use crate::auth::{self, Authenticator};
 use crate::config::{Settings, StoreKind};
@@ -103,6 +105,7 @@ impl Application {
             memory,
             jobs,
             auth: Arc::new(Authenticator::new(store.clone())),
+            limits: Arc::new(Limits::new(&settings.limits)),
             store,
             settings: Arc::new(settings),
             metrics: metrics_handle(),
@@ -126,10 +129,14 @@ impl Application {
     /// Serves until ctrl-c or SIGTERM, then lets in-flight requests finish.
     pub async fn run_until_stopped(self) -> anyhow::Result<()> {
         tracing::info!(addr = %self.listener.local_addr()?, store = self.state.store.backend(), "cpmem listening");
-        axum::serve(self.listener, self.router)
-            .with_graceful_shutdown(shutdown_signal())
-            .await
-            .context("serving HTTP")?;
+        let header_timeout = Duration::from_secs(self.state.settings.limits.header_timeout_secs);
+        api::server::serve(
+            self.listener,
+            self.router,
+            header_timeout,
+            shutdown_signal(),
+        )
+        .await;
         tracing::info!("cpmem stopped");
         Ok(())
     }

@@ -41,6 +41,19 @@ pub enum ApiError {
     VersionMismatch { expected: u64, current: u64 },
     #[error("{0}")]
     Conflict(String),
+    #[error("this method is not allowed on this path")]
+    MethodNotAllowed,
+    /// A budget of [`super::limits::Limits`] is spent.
+    #[error("{what}; retry in {retry_after} s")]
+    TooManyRequests {
+        what: &'static str,
+        retry_after: u64,
+    },
+    /// The request took longer than `request_timeout_secs`.
+    #[error(
+        "the request did not finish within {0} s; a write it carried may or may not have been applied"
+    )]
+    TimedOut(u64),
     #[error("{0}")]
     Unavailable(String),
     #[error("internal error")]
@@ -63,11 +76,30 @@ pub struct ErrorDetail {
 }
 
 /// Seconds a client should wait before retrying while the store is unreachable.
-const RETRY_AFTER_SECS: &str = "5";
+const RETRY_AFTER_SECS: u64 = 5;
 
 impl ApiError {
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self::Invalid(ValidationError::new(field, reason))
+    }
+
+    /// A budget error for `wait`, rounded up to whole seconds as `Retry-After` needs.
+    pub fn too_many(what: &'static str, wait: std::time::Duration) -> Self {
+        ApiError::TooManyRequests {
+            what,
+            retry_after: wait.as_secs() + u64::from(wait.subsec_nanos() > 0),
+        }
+    }
+
+    /// Seconds for `Retry-After`, on the answers that tell a client to come back.
+    fn retry_after(&self) -> Option<u64> {
+        match self {
+            ApiError::TooManyRequests { retry_after, .. } => Some((*retry_after).max(1)),
+            _ if self.status_and_code().0 == StatusCode::SERVICE_UNAVAILABLE => {
+                Some(RETRY_AFTER_SECS)
+            }
+            _ => None,
+        }
     }
 
     fn status_and_code(&self) -> (StatusCode, &'static str) {
@@ -91,6 +123,9 @@ impl ApiError {
                 (StatusCode::PRECONDITION_FAILED, "version_mismatch")
             }
             ApiError::Conflict(_) => (StatusCode::CONFLICT, "conflict"),
+            ApiError::MethodNotAllowed => (StatusCode::METHOD_NOT_ALLOWED, "method_not_allowed"),
+            ApiError::TooManyRequests { .. } => (StatusCode::TOO_MANY_REQUESTS, "rate_limited"),
+            ApiError::TimedOut(_) => (StatusCode::SERVICE_UNAVAILABLE, "timeout"),
             ApiError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
             ApiError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal"),
         }
@@ -147,6 +182,9 @@ impl IntoResponse for ApiError {
                 tracing::error!(error.message = %cause, "request failed");
                 "internal error; see the server log for this request id".to_owned()
             }
+            ApiError::Invalid(e) => format!("{}: {}", e.field, plain_reason(&e.reason))
+                .trim_start_matches(": ")
+                .to_owned(),
             other => other.to_string(),
         };
         let body = ErrorBody {
@@ -156,15 +194,100 @@ impl IntoResponse for ApiError {
                 field,
             },
         };
+        let retry_after = self.retry_after();
         let mut response = (status, Json(body)).into_response();
-        if status == StatusCode::SERVICE_UNAVAILABLE {
-            response.headers_mut().insert(
-                header::RETRY_AFTER,
-                HeaderValue::from_static(RETRY_AFTER_SECS),
-            );
+        if let Some(secs) = retry_after {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(secs));
         }
         response
     }
 }
 
 pub type ApiResult<T> = Result<T, ApiError>;
+
+/// serde describes a mismatch in Rust's terms ("expected struct PatternInput", "untagged
+/// enum ParticipantInput", "expected u32"); a client should read JSON's.
+fn plain_reason(reason: &str) -> String {
+    if reason.contains("untagged enum") {
+        return "does not match any accepted form".to_owned();
+    }
+    const NAMED: [(&str, &str); 4] = [
+        ("expected tuple struct ", "expected a list"),
+        ("expected unit struct ", "expected null"),
+        ("expected struct ", "expected an object"),
+        ("expected enum ", "expected one of the accepted values"),
+    ];
+    const NUMBERS: [(&str, &str); 11] = [
+        ("u8", "an integer from 0 to 255"),
+        ("u16", "an integer from 0 to 65535"),
+        ("u32", "an integer from 0 to 4294967295"),
+        ("u64", "a non-negative integer"),
+        ("usize", "a non-negative integer"),
+        ("i8", "an integer"),
+        ("i16", "an integer"),
+        ("i32", "an integer"),
+        ("i64", "an integer"),
+        ("f32", "a number"),
+        ("f64", "a number"),
+    ];
+    let is_ident = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == ':';
+    let mut out = reason.to_owned();
+    for (prefix, plain) in NAMED {
+        while let Some(at) = out.find(prefix) {
+            let rest = &out[at + prefix.len()..];
+            let end = at + prefix.len() + rest.find(|c| !is_ident(c)).unwrap_or(rest.len());
+            out.replace_range(at..end, plain);
+        }
+    }
+    let mut plain = String::with_capacity(out.len());
+    let mut rest = out.as_str();
+    while let Some(at) = rest.find("expected ") {
+        let (head, tail) = rest.split_at(at + "expected ".len());
+        plain.push_str(head);
+        let word_len = tail.find(|c| !is_ident(c)).unwrap_or(tail.len());
+        let (word, after) = tail.split_at(word_len);
+        match NUMBERS.iter().find(|(rust, _)| *rust == word) {
+            Some((_, json)) => plain.push_str(json),
+            None => plain.push_str(word),
+        }
+        rest = after;
+    }
+    plain.push_str(rest);
+    plain
+}
+
+#[cfg(test)]
+mod tests {
+    use super::plain_reason;
+
+    #[test]
+    fn reasons_speak_json_not_rust() {
+        for (serde, plain) in [
+            (
+                "data did not match any variant of untagged enum ParticipantInput",
+                "does not match any accepted form",
+            ),
+            (
+                "invalid type: integer `5`, expected struct PatternInput",
+                "invalid type: integer `5`, expected an object",
+            ),
+            (
+                "invalid value: integer `-1`, expected u32",
+                "invalid value: integer `-1`, expected an integer from 0 to 4294967295",
+            ),
+            (
+                "invalid type: string \"x\", expected f64 at line 1",
+                "invalid type: string \"x\", expected a number at line 1",
+            ),
+            (
+                "unknown variant `x`, expected one of `active`, `disabled`",
+                "unknown variant `x`, expected one of `active`, `disabled`",
+            ),
+            ("expected a string", "expected a string"),
+        ] {
+            assert_eq!(plain_reason(serde), plain);
+        }
+    }
+}

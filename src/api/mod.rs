@@ -7,9 +7,12 @@ pub mod cps;
 pub mod error;
 pub mod extract;
 pub mod health;
+mod layers;
+pub mod limits;
 pub mod openapi;
 pub mod robot;
 pub mod runs;
+pub mod server;
 pub mod state;
 pub mod study;
 
@@ -17,12 +20,11 @@ use std::time::{Duration, Instant};
 
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, MatchedPath, Request};
-use axum::http::{HeaderName, StatusCode};
+use axum::http::HeaderName;
 use axum::middleware::{self, Next};
 use axum::response::Response;
 use axum::routing::{get, post};
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
-use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
 use error::ApiError;
@@ -85,19 +87,23 @@ pub fn router(state: AppState) -> Router {
         .route("/metrics", get(health::metrics));
 
     let timeout = Duration::from_secs(state.settings.request_timeout_secs);
-    Router::new()
+    let cors = layers::cors(&state.settings.cors);
+    let router = Router::new()
         .merge(robot)
         .merge(operator)
         .merge(admin)
         .merge(open)
         .fallback(|| async { ApiError::NotFound("route") })
-        .method_not_allowed_fallback(|| async {
-            (StatusCode::METHOD_NOT_ALLOWED, ApiError::invalid("method", "this method is not allowed on this path"))
-        })
+        .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
         .with_state(state)
         .layer(DefaultBodyLimit::max(extract::BODY_LIMIT))
         .layer(middleware::from_fn(record_metrics))
-        .layer(TimeoutLayer::with_status_code(StatusCode::SERVICE_UNAVAILABLE, timeout))
+        .layer(middleware::from_fn_with_state(timeout, layers::time_limit));
+    let router = match cors {
+        Some(cors) => router.layer(cors),
+        None => router,
+    };
+    let router = router
         .layer(PropagateRequestIdLayer::new(REQUEST_ID))
         .layer(TraceLayer::new_for_http().make_span_with(|req: &Request| {
             let request_id = req.headers().get(&REQUEST_ID).and_then(|v| v.to_str().ok()).unwrap_or("-");
@@ -105,6 +111,15 @@ pub fn router(state: AppState) -> Router {
             tracing::info_span!("request", request_id, method = %req.method(), path, key = tracing::field::Empty)
         }))
         .layer(SetRequestIdLayer::new(REQUEST_ID, MakeRequestUuid))
+        .layer(middleware::from_fn(layers::cap_request_id))
+        .layer(middleware::from_fn(layers::security_headers));
+    // Around the finished router, not inside it: see `answer_options`.
+    Router::new()
+        .fallback_service(router.clone())
+        .layer(middleware::from_fn_with_state(
+            router,
+            layers::answer_options,
+        ))
 }
 
 /// Request counts and latencies by route and status, for `/metrics`.

@@ -20,6 +20,8 @@ use crate::store::{Page, StoreError};
 
 /// The plots a succeeded run has.
 pub const PLOTS: [&str; 2] = ["loss.svg", "clusters.svg"];
+/// What a plot may load and do when a browser opens it: its own inline styles, no more.
+pub const PLOT_CSP: &str = "default-src 'none'; style-src 'unsafe-inline'; sandbox";
 
 /// A run as the API shows it: the stored run, its freshest progress, links to its plots.
 #[derive(Debug, Serialize, ToSchema)]
@@ -177,7 +179,15 @@ pub async fn get_plot(
         StoreError::NotFound => ApiError::NotFound("plot"),
         other => other.into(),
     })?;
-    Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            // An SVG opened on its own is a document that could run script: it may not.
+            (header::CONTENT_SECURITY_POLICY, PLOT_CSP),
+        ],
+        svg,
+    )
+        .into_response())
 }
 
 /// Cancel a queued or running run; a running one stops within an epoch and activates nothing.

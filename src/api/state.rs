@@ -4,6 +4,7 @@ use std::sync::Arc;
 
 use metrics_exporter_prometheus::PrometheusHandle;
 
+use super::limits::Limits;
 use crate::auth::Authenticator;
 use crate::config::Settings;
 use crate::jobs::Jobs;
@@ -20,4 +21,6 @@ pub struct AppState {
     pub memory: Arc<LiveMemory>,
     /// The training queue.
     pub jobs: Jobs,
+    /// Per-key and per-address budgets.
+    pub limits: Arc<Limits>,
 }

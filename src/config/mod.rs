@@ -19,6 +19,20 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_LOG_FORMAT", "log_format"),
     ("CPMEM_MODEL_DIR", "model_dir"),
     ("CPMEM_REQUEST_TIMEOUT_SECS", "request_timeout_secs"),
+    ("CPMEM_LIMITS_ROBOT_RATE", "limits.robot_rate"),
+    ("CPMEM_LIMITS_ROBOT_BURST", "limits.robot_burst"),
+    ("CPMEM_LIMITS_KEY_RATE", "limits.key_rate"),
+    ("CPMEM_LIMITS_KEY_BURST", "limits.key_burst"),
+    (
+        "CPMEM_LIMITS_AUTH_FAILURES_PER_MIN",
+        "limits.auth_failures_per_min",
+    ),
+    (
+        "CPMEM_LIMITS_HEADER_TIMEOUT_SECS",
+        "limits.header_timeout_secs",
+    ),
+    ("CPMEM_CORS_ORIGINS", "cors.allowed_origins"),
+    ("CPMEM_METRICS_ACCESS", "metrics.access"),
     ("CPMEM_JANUSGRAPH_URL", "janusgraph.url"),
     ("CPMEM_JANUSGRAPH_POOL", "janusgraph.pool_size"),
     ("CPMEM_JANUSGRAPH_NAMESPACE", "janusgraph.namespace"),
@@ -92,6 +106,71 @@ pub struct TrainingSettings {
     pub schedule: ScheduleSettings,
 }
 
+/// Budgets per client. A rate of 0 turns that limit off.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitSettings {
+    /// Requests per second a robot key may make, sustained.
+    pub robot_rate: u32,
+    /// Requests a robot key may make at once before the rate applies.
+    pub robot_burst: u32,
+    /// The same for operator and admin keys.
+    pub key_rate: u32,
+    pub key_burst: u32,
+    /// Wrong keys one client address may send per minute before it is answered 429.
+    pub auth_failures_per_min: u32,
+    /// Seconds a connection may take to send a request head, counted from its opening or
+    /// from its previous response (so it also closes idle keep-alive connections).
+    pub header_timeout_secs: u64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CorsSettings {
+    /// Origins browsers may call the API from; empty turns CORS off.
+    #[serde(deserialize_with = "list_or_commas")]
+    pub allowed_origins: Vec<String>,
+    /// How long a browser may keep a preflight's answer.
+    pub max_age_secs: u64,
+}
+
+/// Who may read `GET /metrics`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MetricsAccess {
+    /// Anyone connecting from a loopback address; others need a key.
+    Loopback,
+    /// Any valid API key.
+    Key,
+    /// Anyone.
+    Open,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricsSettings {
+    pub access: MetricsAccess,
+}
+
+/// A list from a TOML array, or from one comma-separated string (environment variables).
+fn list_or_commas<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Raw {
+        List(Vec<String>),
+        Commas(String),
+    }
+    let list = match Raw::deserialize(d)? {
+        Raw::List(list) => list,
+        Raw::Commas(s) => s.split(',').map(str::to_owned).collect(),
+    };
+    Ok(list
+        .into_iter()
+        .map(|s| s.trim().to_owned())
+        .filter(|s| !s.is_empty())
+        .collect())
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Settings {
@@ -107,6 +186,9 @@ pub struct Settings {
     pub admin_key: Option<SecretString>,
     pub janusgraph: JanusGraphSettings,
     pub training: TrainingSettings,
+    pub limits: LimitSettings,
+    pub cors: CorsSettings,
+    pub metrics: MetricsSettings,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -169,6 +251,20 @@ impl Settings {
             return Err(ConfigError::Invalid(
                 "request_timeout_secs must be at least 1".into(),
             ));
+        }
+        if self.limits.header_timeout_secs == 0 {
+            return Err(ConfigError::Invalid(
+                "limits.header_timeout_secs must be at least 1".into(),
+            ));
+        }
+        for origin in &self.cors.allowed_origins {
+            let valid = (origin.starts_with("http://") || origin.starts_with("https://"))
+                && axum::http::HeaderValue::from_str(origin).is_ok();
+            if !valid && origin != "*" {
+                return Err(ConfigError::Invalid(format!(
+                    "cors.allowed_origins: {origin:?} is not an origin such as https://console.example.org"
+                )));
+            }
         }
         if self.janusgraph.pool_size == 0 {
             return Err(ConfigError::Invalid(

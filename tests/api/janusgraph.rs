@@ -168,3 +168,53 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
     let after = app.create_cp(&sample_cp()).await;
     assert_ne!(after["id"], before["id"]);
 }
+
+/// Forwards a local port to the JanusGraph server until the returned handle is dropped
+/// (or aborted), which cuts every connection: an outage of this app's store alone,
+/// without stopping the server other tests share.
+async fn proxy_to_janusgraph() -> (String, tokio::task::JoinHandle<()>) {
+    let upstream = janusgraph_url();
+    let target = upstream
+        .trim_start_matches("ws://")
+        .split('/')
+        .next()
+        .unwrap()
+        .to_owned();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let url = format!("ws://{}/gremlin", listener.local_addr().unwrap());
+    let handle = tokio::spawn(async move {
+        let mut pipes = tokio::task::JoinSet::new();
+        while let Ok((mut client, _)) = listener.accept().await {
+            let target = target.clone();
+            pipes.spawn(async move {
+                if let Ok(mut server) = tokio::net::TcpStream::connect(&target).await {
+                    let _ = tokio::io::copy_bidirectional(&mut client, &mut server).await;
+                }
+            });
+        }
+    });
+    (url, handle)
+}
+
+#[tokio::test]
+async fn ready_tells_anonymous_callers_only_that_the_store_is_unreachable() {
+    if !janusgraph_answers().await {
+        return;
+    }
+    let (url, proxy) = proxy_to_janusgraph().await;
+    let app = spawn_app_with(&[("store", "janusgraph"), ("janusgraph.url", &url)]).await;
+    assert_eq!(ready(&app).await.0, 200);
+    // The operator's key is verified while the store answers.
+    assert_eq!(app.get("/v1/cps", Role::Operator).await.status(), 200);
+
+    proxy.abort();
+    let _ = proxy.await;
+    let (status, body) = ready(&app).await;
+    assert_eq!(status, 503, "{body}");
+    assert_eq!(body["reason"], "unreachable", "{body}");
+    let response = app.get("/ready", Role::Operator).await;
+    assert_eq!(response.status(), 503);
+    let body: Value = response.json().await.unwrap();
+    let reason = body["reason"].as_str().unwrap();
+    assert_ne!(reason, "unreachable", "an operator reads the cause: {body}");
+}

@@ -78,6 +78,14 @@ async fn a_run_trains_clusters_and_its_activated_selection_is_served() {
         let response = app.get(url.as_str().unwrap(), Role::Operator).await;
         assert_eq!(response.status(), 200, "{name}");
         assert_eq!(response.headers()["content-type"], "image/svg+xml");
+        // opened on its own, a plot may run no script and load nothing
+        let csp = response.headers()["content-security-policy"]
+            .to_str()
+            .unwrap();
+        assert!(
+            csp.contains("default-src 'none'") && csp.contains("sandbox"),
+            "{name}: {csp}"
+        );
         let shapes = svg_shapes(&response.text().await.unwrap());
         // the t-SNE marks every CP; the curve draws at least its two series
         let least = if name == "clusters" { 209 } else { 2 };
