@@ -19,11 +19,19 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Health'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /metrics:
     get:
       tags:
       - health
-      summary: Prometheus text exposition.
+      summary: |-
+        Prometheus text exposition. Open to loopback clients by default; others need a key
+        of any role (setting `metrics.access`).
       operationId: metrics
       responses:
         '200':
@@ -32,11 +40,25 @@ paths:
             text/plain:
               schema:
                 type: string
+        '401':
+          description: A key is needed from this address
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /ready:
     get:
       tags:
       - health
-      summary: The store answers; a load balancer should send traffic here only then.
+      summary: |-
+        The store answers; a load balancer should send traffic here only then. Why it does
+        not is said in full to an operator's key; anonymous callers read `unreachable`.
       operationId: ready
       responses:
         '200':
@@ -102,6 +124,18 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad cursor or limit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -185,6 +219,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -248,6 +294,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - robot
@@ -295,6 +353,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -327,6 +397,24 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
           description: No such CP
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -365,6 +453,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -389,6 +483,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Invalid change
           content:
@@ -397,6 +503,18 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '428':
           description: If-Match missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -430,6 +548,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -448,8 +572,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -483,6 +631,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -501,8 +655,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -555,6 +733,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -577,6 +773,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/OpenedEpisode'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -589,8 +791,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad participant, round or condition
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -626,6 +852,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -650,8 +882,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Invalid CP
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -687,6 +943,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/MatchResponse'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -705,8 +967,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Malformed facts; `field` names the culprit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -740,6 +1026,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Episode'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -764,8 +1056,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad outcome
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -799,6 +1115,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RewardStats'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -817,8 +1139,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad CP, state or reward
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -867,8 +1213,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Not a list of CPs
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -927,6 +1297,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -957,6 +1339,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -978,6 +1372,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/CreatedKey'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -990,8 +1390,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad name or role
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1037,6 +1461,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -1059,6 +1501,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/MatchResponse'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1071,8 +1519,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Malformed facts; `field` names the culprit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1105,6 +1577,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1126,6 +1610,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Preload'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1138,8 +1628,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Unknown or disabled CP; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1172,6 +1686,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1198,6 +1724,18 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '403':
           description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1243,6 +1781,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1268,6 +1824,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RunView'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1286,8 +1848,26 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad override
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
           content:
             application/json:
               schema:
@@ -1341,6 +1921,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1388,6 +1986,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1431,6 +2047,24 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '409':
           description: The run has already finished
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1484,6 +2118,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1513,6 +2165,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RunView'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1537,8 +2195,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -2349,19 +3031,11 @@ components:
       additionalProperties: false
     PatternInputShape:
       oneOf:
-      - type: object
-        required:
-        - Model
-        properties:
-          Model:
-            $ref: '#/components/schemas/PatternInput'
-      - type: object
-        required:
-        - Study
-        properties:
-          Study:
-            $ref: '#/components/schemas/StudyPattern'
-      description: A CP in the service's model or in the study/MATRX box format.
+      - $ref: '#/components/schemas/PatternInput'
+      - $ref: '#/components/schemas/StudyPattern'
+      description: |-
+        A CP in the service's model or in the study/MATRX box format (told apart by the
+        study format's own keys, `cp_name`, `HumanAction`, `RobotAction`), sent as it is.
     PatternPage:
       type: object
       description: '`Page<Pattern>` as OpenAPI sees it.'

@@ -13,8 +13,10 @@ use crate::auth::Principal;
 use crate::domain::{MAX_INTEGER, Pattern, PatternInput, PatternPatch, Status, StudyPattern, Text};
 use crate::store::{Cursor, Page, PageRequest, PatternFilter, StoreError, page};
 
-/// A CP in the service's model or in the study/MATRX box format.
+/// A CP in the service's model or in the study/MATRX box format (told apart by the
+/// study format's own keys, `cp_name`, `HumanAction`, `RobotAction`), sent as it is.
 #[derive(ToSchema)]
+#[serde(untagged)]
 #[allow(dead_code)]
 pub enum PatternInputShape {
     Model(PatternInput),

@@ -50,8 +50,9 @@ impl Modify for BearerKeys {
     }
 }
 
-/// Every route behind a key can answer 401 and 403; documented once here rather than on
-/// each handler, so no handler can forget them.
+/// The answers any route can give, documented once here rather than on each handler so
+/// no handler can forget them: 401, 403 and 429 behind a key; 400, 413, 415 and 422 with a
+/// JSON body; 422 with parameters; 503 everywhere.
 struct AuthErrors;
 
 impl Modify for AuthErrors {
@@ -77,16 +78,40 @@ impl Modify for AuthErrors {
                 &mut item.patch,
             ];
             for operation in operations.into_iter().flatten() {
+                let has_params = operation.parameters.as_ref().is_some_and(|p| !p.is_empty());
+                let json_body = matches!(
+                    &operation.request_body,
+                    Some(utoipa::openapi::RefOr::T(body)) if body.content.contains_key("application/json")
+                );
+                let responses = &mut operation.responses.responses;
+                let mut add = |status: &str, description: &str| {
+                    responses
+                        .entry(status.into())
+                        .or_insert_with(|| error(description).into());
+                };
+                // Any request can outlast the time limit.
+                add(
+                    "503",
+                    "The store is unreachable or the request timed out; see Retry-After",
+                );
+                if has_params {
+                    add("422", "A bad path or query parameter; `field` names it");
+                }
+                if json_body {
+                    add("400", "The body is not JSON");
+                    add("413", "The body is over 1 MiB");
+                    add("415", "The body is not application/json");
+                    add("422", "Invalid body; `field` names the culprit");
+                }
                 if operation.security.is_none() {
                     continue;
                 }
-                let responses = &mut operation.responses.responses;
-                responses
-                    .entry("401".into())
-                    .or_insert_with(|| error("No valid API key").into());
-                responses
-                    .entry("403".into())
-                    .or_insert_with(|| error("The key's role may not do this").into());
+                add("401", "No valid API key");
+                add("403", "The key's role may not do this");
+                add(
+                    "429",
+                    "Over the key's request budget, or too many wrong keys from this address; see Retry-After",
+                );
             }
         }
     }

@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# Contract fuzzing: schemathesis generates requests from openapi.yaml and sends them to a live
+# cpmem (embedded store, the study's CPs imported) on a free loopback port. The run fails on
+# any 5xx, any answer that does not match its documented schema, and any status the spec
+# does not list for the operation.
+#
+#   scripts/schemathesis.sh [examples_per_operation=25]
+#
+# 34 operations: the default makes about 3,000 cases, in about a minute here.
+# Needs python3 (with venv) and curl; schemathesis is installed with pip into a venv
+# under the target dir on first use.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+examples="${1:-25}"
+target="${CARGO_TARGET_DIR:-target}"
+study="${CPMEM_STUDY_DATA:-../shared/data/co-learning}/raw-data.json"
+[ -f "$study" ] || { echo "schemathesis.sh: no study file at $study" >&2; exit 1; }
+
+venv="$target/schemathesis-venv"
+if [ ! -x "$venv/bin/schemathesis" ]; then
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install --quiet 'schemathesis==4.32.5'
+fi
+
+cargo build --quiet --bin cpmem
+bin="$target/debug/cpmem"
+work="$(mktemp -d)"
+port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
+admin="cpmem_$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')"
+# Training runs need the encoder (without it POST /v1/training-runs is rightly a 503).
+"$bin" model fetch >/dev/null
+# The fuzzer is one client far over any per-key budget: limits off. One training run at a
+# time (others are refused with 409), so the runs it starts do not pile up.
+CPMEM_BIND="127.0.0.1:$port" CPMEM_DATA_DIR="$work/data" CPMEM_ADMIN_KEY="$admin" CPMEM_LOG=warn \
+    CPMEM_LIMITS_ROBOT_RATE=0 CPMEM_LIMITS_KEY_RATE=0 CPMEM_LIMITS_AUTH_FAILURES_PER_MIN=0 \
+    CPMEM_TRAINING_WHEN_BUSY=reject \
+    "$bin" serve > "$work/server.log" 2>&1 &
+server=$!
+trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$work"' EXIT
+base="http://127.0.0.1:$port"
+for _ in $(seq 200); do curl -fs "$base/health" >/dev/null && break; sleep 0.1; done
+
+api() { curl -fsS -H "authorization: Bearer $admin" -H 'content-type: application/json' "$@"; }
+api --data-binary @"$study" "$base/v1/import" >/dev/null
+# The fuzzer's own admin key, and another key for DELETE /v1/keys/{id} to revoke, so that
+# the run never revokes the key it uses.
+fuzz_key="$(api -d '{"name":"schemathesis","role":"admin"}' "$base/v1/keys" \
+    | python3 -c 'import json,sys; print(json.load(sys.stdin)["secret"])')"
+export CPMEM_FUZZ_VICTIM_KEY="$(api -d '{"name":"fuzz-victim","role":"robot"}' "$base/v1/keys" \
+    | python3 -c 'import json,sys; print(json.load(sys.stdin)["key"]["id"])')"
+cat > "$work/schemathesis.toml" <<'TOML'
+[[operations]]
+include-name = "DELETE /v1/keys/{id}"
+parameters = { "path.id" = "${CPMEM_FUZZ_VICTIM_KEY}" }
+TOML
+
+status=0
+"$venv/bin/schemathesis" --config-file "$work/schemathesis.toml" run openapi.yaml \
+    --url "$base" \
+    --header "Authorization: Bearer $fuzz_key" \
+    --checks not_a_server_error,status_code_conformance,response_schema_conformance \
+    --phases examples,coverage,fuzzing \
+    --max-examples "$examples" --seed 1 --workers 2 \
+    --request-timeout 30 --no-color || status=$?
+if [ "$status" -ne 0 ]; then
+    echo "schemathesis.sh: contract mismatches (above); the server's log:" >&2
+    tail -n 50 "$work/server.log" >&2
+fi
+exit "$status"
