@@ -19,19 +19,11 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Health'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
   /metrics:
     get:
       tags:
       - health
-      summary: |-
-        Prometheus text exposition. Open to loopback clients by default; others need a key
-        of any role (setting `metrics.access`).
+      summary: Prometheus text exposition.
       operationId: metrics
       responses:
         '200':
@@ -40,25 +32,11 @@ paths:
             text/plain:
               schema:
                 type: string
-        '401':
-          description: A key is needed from this address
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
   /ready:
     get:
       tags:
       - health
-      summary: |-
-        The store answers; a load balancer should send traffic here only then. Why it does
-        not is said in full to an operator's key; anonymous callers read `unreachable`.
+      summary: The store answers; a load balancer should send traffic here only then.
       operationId: ready
       responses:
         '200':
@@ -124,18 +102,6 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad cursor or limit
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -219,18 +185,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -294,18 +248,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - robot
@@ -313,7 +255,9 @@ paths:
     get:
       tags:
       - cps
-      summary: Read one CP; `ETag` carries its version.
+      summary: |-
+        Read one CP; `ETag` carries its version. Robots read the CPs they can match (the
+        active ones): a match answer names CPs, and the robot fetches the bodies it lacks.
       operationId: get_cp
       parameters:
       - name: id
@@ -342,7 +286,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
-          description: No such CP
+          description: 'No such CP (for a robot key: no such active CP)'
           content:
             application/json:
               schema:
@@ -353,21 +297,9 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
-        - operator
+        - robot
     delete:
       tags:
       - cps
@@ -397,24 +329,6 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
           description: No such CP
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '422':
-          description: A bad path or query parameter; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -453,12 +367,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -483,18 +391,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Invalid change
           content:
@@ -503,18 +399,6 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '428':
           description: If-Match missing
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -548,12 +432,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -572,32 +450,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -631,12 +485,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -655,32 +503,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -733,24 +557,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '422':
-          description: A bad path or query parameter; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -773,12 +579,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/OpenedEpisode'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -791,32 +591,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad participant, round or condition
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -829,8 +605,9 @@ paths:
       tags:
       - robot
       summary: |-
-        Store a CP the human defined during the episode (either input shape); it is
-        linked to the episode, its participant and round.
+        Store a CP the human defined during the episode (any input shape, the MATRX
+        editor's message too); it is linked to the episode, its participant and round,
+        and matches in this episode from the next tick on.
       operationId: add_episode_cp
       parameters:
       - name: id
@@ -852,12 +629,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -882,32 +653,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Invalid CP
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
+          description: Invalid CP; `field` names the part
           content:
             application/json:
               schema:
@@ -920,8 +667,8 @@ paths:
       tags:
       - robot
       summary: |-
-        Which CPs hold in this tick's situation, with the episode's preload first and,
-        given `state`, which CP to start.
+        Which CPs of the robot's memory hold in this tick's situation, best first; with
+        `executing_cp` whether to go on with it, with `state` which CP to start.
       operationId: episode_match
       parameters:
       - name: id
@@ -942,13 +689,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/MatchResponse'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
+                $ref: '#/components/schemas/TickAnswer'
         '401':
           description: No valid API key
           content:
@@ -967,32 +708,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Malformed facts; `field` names the culprit
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
+          description: Malformed facts, or an `executing_cp` not in the episode's memory; `field` names the culprit
           content:
             application/json:
               schema:
@@ -1026,12 +743,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Episode'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1056,32 +767,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad outcome
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1115,12 +802,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RewardStats'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1139,32 +820,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad CP, state or reward
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1213,32 +870,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Not a list of CPs
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1297,18 +930,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -1339,18 +960,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -1372,12 +981,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/CreatedKey'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1390,32 +993,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad name or role
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1461,24 +1040,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '422':
-          description: A bad path or query parameter; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -1486,7 +1047,9 @@ paths:
     post:
       tags:
       - robot
-      summary: Which CPs hold in a situation, outside any episode (pinned CPs first).
+      summary: |-
+        Which CPs hold in a situation, outside any episode: every active CP, the pinned
+        ones first.
       operationId: stateless_match
       requestBody:
         content:
@@ -1500,13 +1063,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/MatchResponse'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
+                $ref: '#/components/schemas/TickAnswer'
         '401':
           description: No valid API key
           content:
@@ -1519,32 +1076,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Malformed facts; `field` names the culprit
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1577,18 +1110,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1610,12 +1131,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Preload'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1628,32 +1143,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Unknown or disabled CP; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1686,18 +1177,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1724,18 +1203,6 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '403':
           description: The key's role may not do this
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1781,24 +1248,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '422':
-          description: A bad path or query parameter; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1824,12 +1273,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RunView'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1848,26 +1291,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad override
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
           content:
             application/json:
               schema:
@@ -1921,24 +1346,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '422':
-          description: A bad path or query parameter; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1986,24 +1393,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '422':
-          description: A bad path or query parameter; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -2047,24 +1436,6 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '409':
           description: The run has already finished
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '422':
-          description: A bad path or query parameter; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -2118,24 +1489,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '422':
-          description: A bad path or query parameter; `field` names it
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -2165,12 +1518,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RunView'
-        '400':
-          description: The body is not JSON
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -2195,32 +1542,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
-        '413':
-          description: The body is over 1 MiB
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '415':
-          description: The body is not application/json
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '429':
-          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/ErrorBody'
-        '503':
-          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -2419,7 +1742,7 @@ components:
           - 'null'
           example: Large rock
       additionalProperties: false
-    ConditionTruthDoc:
+    ConditionTruth:
       type: object
       required:
       - condition
@@ -2430,6 +1753,7 @@ components:
           type:
           - integer
           - 'null'
+          description: 'Index of the first fact that satisfied the condition; `null`: none did.'
           minimum: 0
     Contributor:
       type: string
@@ -2449,6 +1773,40 @@ components:
         secret:
           type: string
           description: The secret, shown this once; only its hash is stored.
+    EditorMessage:
+      type: object
+      description: |-
+        `{"name", "situation", "actionA", "actionB", "postsitu", "html_content"}`: one HTML
+        string per box; `actionA` holds the human's steps, `actionB` the robot's, `postsitu`
+        the end situation. `html_content` is the GUI's own copy of the boxes, not read.
+      required:
+      - name
+      - situation
+      properties:
+        actionA:
+          type: array
+          items:
+            type: string
+        actionB:
+          type: array
+          items:
+            type: string
+        html_content:
+          type:
+          - string
+          - 'null'
+        name:
+          type: string
+          example: Rock to the right
+        postsitu:
+          type: array
+          items:
+            type: string
+        situation:
+          type: array
+          items:
+            type: string
+      additionalProperties: false
     Episode:
       type: object
       required:
@@ -2513,23 +1871,32 @@ components:
           type:
           - string
           - 'null'
-          format: uuid
-          description: The CP the agent is executing, if any.
+          description: |-
+            The CP the agent is executing, by id, cp_num or name: the answer says `continue`
+            or `stop` (with `stop_reason`).
+          example: Rock to the right
         explain:
           type: boolean
         facts:
           type: array
           items:
             $ref: '#/components/schemas/FactInput'
+        include:
+          type: array
+          items:
+            $ref: '#/components/schemas/Include'
         limit:
           type:
           - integer
           - 'null'
           minimum: 0
+        scope:
+          $ref: '#/components/schemas/Scope'
+          description: '`memory` (default): the preload and the team''s own CPs; `all`: every active CP.'
         state:
           oneOf:
           - $ref: '#/components/schemas/AgentState'
-            description: The agent's state; with it the answer carries a `decision`.
+            description: The agent's state; with it (and no `executing_cp`) the answer says what to start.
           - type: 'null'
       additionalProperties: false
     EpisodeOutcome:
@@ -2639,6 +2006,18 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Skipped'
+    Include:
+      type: string
+      description: What a match may add to each CP it lists.
+      enum:
+      - cp
+    Key:
+      type: string
+      description: Which key of a fact a term came in.
+      enum:
+      - object
+      - location
+      - actor
     LocationInput:
       oneOf:
       - type: string
@@ -2648,10 +2027,12 @@ components:
       description: 'A location as the agent sends it: one name, or every area the thing is in.'
     MatchItem:
       type: object
+      description: 'One CP that holds, compact: the robot has the bodies of its memory already.'
       required:
-      - cp
+      - id
+      - name
       - score
-      - preloaded
+      - source
       - end_conditions_hold
       properties:
         conditions:
@@ -2659,21 +2040,37 @@ components:
           - array
           - 'null'
           items:
-            $ref: '#/components/schemas/ConditionTruthDoc'
-          description: 'With `explain`: per condition, the index of the fact that satisfied it or null.'
+            $ref: '#/components/schemas/ConditionTruth'
+          description: 'With `explain`: per condition, the fact that satisfied it.'
         cp:
-          $ref: '#/components/schemas/Pattern'
+          oneOf:
+          - $ref: '#/components/schemas/Pattern'
+            description: 'With `include: ["cp"]`: the CP in full.'
+          - type: 'null'
+        cp_num:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          minimum: 0
         end_conditions_hold:
           type: boolean
-        preloaded:
-          type: boolean
+        id:
+          type: string
+          format: uuid
+        name:
+          type: string
         score:
           type: number
           format: double
-          description: Ordering key, higher first.
+          description: |-
+            Ordering key, higher first: the preload, then the team's own CPs, then success,
+            then fewer remaining rocks, then more conditions.
+        source:
+          $ref: '#/components/schemas/Source'
     MatchRequest:
       type: object
-      description: One tick's observations.
+      description: One tick's observations, outside any episode.
       required:
       - facts
       properties:
@@ -2684,6 +2081,11 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/FactInput'
+        include:
+          type: array
+          items:
+            $ref: '#/components/schemas/Include'
+          description: '`["cp"]`: each match carries its CP in full.'
         limit:
           type:
           - integer
@@ -2691,49 +2093,7 @@ components:
           description: Most matches to return (default 100); `total` counts them all.
           minimum: 0
       additionalProperties: false
-    MatchResponse:
-      type: object
-      description: '`MatchAnswer` as OpenAPI sees it.'
-      required:
-      - matches
-      - total
-      - index_seq
-      properties:
-        decision:
-          type:
-          - string
-          - 'null'
-          description: '`continue`, `stop`, `start <id>` or `none` (episode match with `state` or `executing_cp`).'
-        decision_scores:
-          type:
-          - array
-          - 'null'
-          items:
-            $ref: '#/components/schemas/UcbScore'
-          description: n, mean and UCB of the first `limit` candidates, in match order.
-        index_seq:
-          type: integer
-          format: int64
-          minimum: 0
-        matches:
-          type: array
-          items:
-            $ref: '#/components/schemas/MatchItem'
-          description: |-
-            CPs that hold, best first: preloaded/pinned, then success, then fewer
-            remaining rocks, then more conditions.
-        near_misses:
-          type:
-          - array
-          - 'null'
-          items:
-            $ref: '#/components/schemas/NearMissDoc'
-          description: 'With `explain`: CPs of which some condition held but not all.'
-        total:
-          type: integer
-          description: How many CPs hold (before `limit`).
-          minimum: 0
-    NearMissDoc:
+    NearMiss:
       type: object
       required:
       - cp_id
@@ -2743,7 +2103,7 @@ components:
         conditions:
           type: array
           items:
-            $ref: '#/components/schemas/ConditionTruthDoc'
+            $ref: '#/components/schemas/ConditionTruth'
         cp_id:
           type: string
           format: uuid
@@ -3031,11 +2391,25 @@ components:
       additionalProperties: false
     PatternInputShape:
       oneOf:
-      - $ref: '#/components/schemas/PatternInput'
-      - $ref: '#/components/schemas/StudyPattern'
-      description: |-
-        A CP in the service's model or in the study/MATRX box format (told apart by the
-        study format's own keys, `cp_name`, `HumanAction`, `RobotAction`), sent as it is.
+      - type: object
+        required:
+        - Model
+        properties:
+          Model:
+            $ref: '#/components/schemas/PatternInput'
+      - type: object
+        required:
+        - Study
+        properties:
+          Study:
+            $ref: '#/components/schemas/StudyPattern'
+      - type: object
+        required:
+        - Editor
+        properties:
+          Editor:
+            $ref: '#/components/schemas/EditorMessage'
+      description: A CP in the service's model, the study's box format, or the MATRX editor's message.
     PatternPage:
       type: object
       description: '`Page<Pattern>` as OpenAPI sees it.'
@@ -3155,7 +2529,8 @@ components:
       properties:
         cp:
           type: string
-          format: uuid
+          description: The CP, by id, cp_num or its name in the episode's memory.
+          example: Rock to the right
         reward:
           type: number
           format: double
@@ -3329,6 +2704,12 @@ components:
             propertyNames:
               type: string
       description: 'A run as the API shows it: the stored run, its freshest progress, links to its plots.'
+    Scope:
+      type: string
+      description: Which CPs a tick is matched against.
+      enum:
+      - memory
+      - all
     SelectionInfo:
       type: object
       required:
@@ -3407,6 +2788,13 @@ components:
           minimum: 0
         reason:
           type: string
+    Source:
+      type: string
+      description: Where a matching CP comes from, seen from the robot asking.
+      enum:
+      - preload
+      - own
+      - other
     Status:
       type: string
       enum:
@@ -3434,6 +2822,14 @@ components:
           - $ref: '#/components/schemas/Action'
           - type: 'null'
       additionalProperties: false
+    StopReason:
+      type: string
+      description: Why a running CP must stop (the study's rule).
+      enum:
+      - end_conditions_hold
+      - start_conditions_no_longer_hold
+      - disabled
+      - deleted
     StudyItem:
       type: object
       required:
@@ -3481,6 +2877,15 @@ components:
           - 'null'
           format: int32
           minimum: 0
+        end_situation:
+          type: array
+          items:
+            type: array
+            items:
+              $ref: '#/components/schemas/StudyItem'
+          description: |-
+            The end situation (the editor's `postsitu`): boxes as in `situation`; when they
+            all hold the robot stops the CP. The study's export has none.
         participant:
           type:
           - string
@@ -3566,6 +2971,61 @@ components:
           - number
           - 'null'
           format: double
+    TickAnswer:
+      type: object
+      description: The answer to a tick.
+      required:
+      - matches
+      - total
+      - index_seq
+      - scope
+      - unknown
+      properties:
+        decision:
+          type:
+          - string
+          - 'null'
+          description: 'With `executing_cp`: `continue` or `stop`; with `state`: `start <id>` or `none`.'
+        decision_scores:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/UcbScore'
+          description: 'With `state`: n, mean and UCB of the first `limit` candidates, in match order.'
+        index_seq:
+          type: integer
+          format: int64
+          description: The store change the index reflects.
+          minimum: 0
+        matches:
+          type: array
+          items:
+            $ref: '#/components/schemas/MatchItem'
+          description: CPs that hold, best first, at most `limit`.
+        near_misses:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/NearMiss'
+          description: 'With `explain`: CPs of which some condition held but not all.'
+        scope:
+          $ref: '#/components/schemas/Scope'
+        stop_reason:
+          oneOf:
+          - $ref: '#/components/schemas/StopReason'
+            description: 'With `decision: stop`: why.'
+          - type: 'null'
+        total:
+          type: integer
+          description: How many CPs hold (before `limit`).
+          minimum: 0
+        unknown:
+          type: array
+          items:
+            $ref: '#/components/schemas/UnknownTerm'
+          description: 'Fact terms that no active CP uses: they can never match.'
     TrainingRun:
       type: object
       required:
@@ -3677,6 +3137,17 @@ components:
           description: |-
             `mean + √2·√(ln N / n)` with N the rewards of all candidates in this state;
             `null` for an untried CP, which goes first.
+    UnknownTerm:
+      type: object
+      description: A fact term no active CP uses, as compared (case folded, `<>` removed).
+      required:
+      - key
+      - value
+      properties:
+        key:
+          $ref: '#/components/schemas/Key'
+        value:
+          type: string
   securitySchemes:
     api_key:
       type: http

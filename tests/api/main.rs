@@ -10,6 +10,7 @@ mod health;
 mod helpers;
 mod janusgraph;
 mod limits;
+mod memory;
 mod openapi;
 mod robot;
 mod training;
