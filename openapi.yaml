@@ -19,11 +19,19 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Health'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /metrics:
     get:
       tags:
       - health
-      summary: Prometheus text exposition.
+      summary: |-
+        Prometheus text exposition. Open to loopback clients by default; others need a key
+        of any role (setting `metrics.access`).
       operationId: metrics
       responses:
         '200':
@@ -32,11 +40,25 @@ paths:
             text/plain:
               schema:
                 type: string
+        '401':
+          description: A key is needed from this address
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /ready:
     get:
       tags:
       - health
-      summary: The store answers; a load balancer should send traffic here only then.
+      summary: |-
+        The store answers; a load balancer should send traffic here only then. Why it does
+        not is said in full to an operator's key; anonymous callers read `unreachable`.
       operationId: ready
       responses:
         '200':
@@ -102,6 +124,18 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad cursor or limit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -185,6 +219,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -248,6 +294,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - robot
@@ -297,6 +355,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - robot
@@ -329,6 +399,24 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
           description: No such CP
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -367,6 +455,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -391,6 +485,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Invalid change
           content:
@@ -399,6 +505,18 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '428':
           description: If-Match missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -432,6 +550,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -450,8 +574,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -485,6 +633,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -503,8 +657,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -557,6 +735,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -579,6 +775,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/OpenedEpisode'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -591,8 +793,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad participant, round or condition
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -629,6 +855,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Pattern'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -653,8 +885,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Invalid CP; `field` names the part
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -690,6 +946,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/TickAnswer'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -708,8 +970,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Malformed facts, or an `executing_cp` not in the episode's memory; `field` names the culprit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -743,6 +1029,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Episode'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -767,8 +1059,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad outcome
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -802,6 +1118,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RewardStats'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -820,8 +1142,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad CP, state or reward
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -870,8 +1216,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Not a list of CPs
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -930,6 +1300,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -960,6 +1342,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -981,6 +1375,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/CreatedKey'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -993,8 +1393,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad name or role
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1040,6 +1464,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - admin
@@ -1064,6 +1506,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/TickAnswer'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1076,8 +1524,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Malformed facts; `field` names the culprit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1110,6 +1582,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1131,6 +1615,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Preload'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1143,8 +1633,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Unknown or disabled CP; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1177,6 +1691,18 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1203,6 +1729,18 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '403':
           description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1248,6 +1786,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1273,6 +1829,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RunView'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1291,8 +1853,26 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Bad override
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
           content:
             application/json:
               schema:
@@ -1346,6 +1926,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1393,6 +1991,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1436,6 +2052,24 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '409':
           description: The run has already finished
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -1489,6 +2123,24 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: A bad path or query parameter; `field` names it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
       security:
       - api_key:
         - operator
@@ -1518,6 +2170,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/RunView'
+        '400':
+          description: The body is not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '401':
           description: No valid API key
           content:
@@ -1542,8 +2200,32 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: The body is over 1 MiB
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: The body is not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '422':
           description: Reason missing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '429':
+          description: Over the key's request budget, or too many wrong keys from this address; see Retry-After
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The store is unreachable or the request timed out; see Retry-After
           content:
             application/json:
               schema:
@@ -2391,25 +3073,12 @@ components:
       additionalProperties: false
     PatternInputShape:
       oneOf:
-      - type: object
-        required:
-        - Model
-        properties:
-          Model:
-            $ref: '#/components/schemas/PatternInput'
-      - type: object
-        required:
-        - Study
-        properties:
-          Study:
-            $ref: '#/components/schemas/StudyPattern'
-      - type: object
-        required:
-        - Editor
-        properties:
-          Editor:
-            $ref: '#/components/schemas/EditorMessage'
-      description: A CP in the service's model, the study's box format, or the MATRX editor's message.
+      - $ref: '#/components/schemas/PatternInput'
+      - $ref: '#/components/schemas/StudyPattern'
+      - $ref: '#/components/schemas/EditorMessage'
+      description: |-
+        A CP in the service's model, the study's box format, or the MATRX editor's message,
+        sent as it is (told apart by each format's own keys).
     PatternPage:
       type: object
       description: '`Page<Pattern>` as OpenAPI sees it.'
