@@ -158,6 +158,22 @@ pub async fn ensure_bootstrap_admin(
     }
 }
 
+/// The secret of an `Authorization: Bearer` header, if it has cpmem's form.
+fn bearer_secret(header: Option<&str>) -> Result<&str, AuthError> {
+    let secret = header
+        .and_then(|h| {
+            h.strip_prefix("Bearer ")
+                .or_else(|| h.strip_prefix("bearer "))
+        })
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .ok_or(AuthError::Missing)?;
+    if !secret.starts_with(KEY_PREFIX) || secret.len() > 128 {
+        return Err(AuthError::Invalid);
+    }
+    Ok(secret)
+}
+
 /// How long a re-check may wait for the store, when a cached verification could answer
 /// instead: a store that hangs rather than refuses must not stall the tick path.
 const RECHECK_DEADLINE: Duration = Duration::from_millis(500);
@@ -211,17 +227,7 @@ impl Authenticator {
 
     /// `header` is the value of `Authorization`, if any.
     pub async fn authenticate(&self, header: Option<&str>) -> Result<Principal, AuthError> {
-        let secret = header
-            .and_then(|h| {
-                h.strip_prefix("Bearer ")
-                    .or_else(|| h.strip_prefix("bearer "))
-            })
-            .map(str::trim)
-            .filter(|s| !s.is_empty())
-            .ok_or(AuthError::Missing)?;
-        if !secret.starts_with(KEY_PREFIX) || secret.len() > 128 {
-            return Err(AuthError::Invalid);
-        }
+        let secret = bearer_secret(header)?;
         let digest: [u8; 32] = Sha256::digest(secret.as_bytes()).into();
         let fallback = match self.cached(&digest) {
             Cached::Fresh(principal) => return Ok(principal),
@@ -262,6 +268,17 @@ impl Authenticator {
                 fallback.ok_or(AuthError::Store(StoreError::Unavailable(why)))
             }
             Err(other) => Err(AuthError::Store(other)),
+        }
+    }
+
+    /// The caller, if its key was verified moments ago (within the re-check interval);
+    /// never asks the store. This is what a client address that sent too many wrong keys
+    /// is still served with.
+    pub fn recently_verified(&self, header: Option<&str>) -> Option<Principal> {
+        let secret = bearer_secret(header).ok()?;
+        match self.cached(&Sha256::digest(secret.as_bytes()).into()) {
+            Cached::Fresh(principal) => Some(principal),
+            Cached::Stale(_) | Cached::Unknown => None,
         }
     }
 

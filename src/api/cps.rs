@@ -12,12 +12,15 @@ use super::extract::{IfMatch, JsonBody, PathId, PatternBody, QueryParams};
 use super::state::AppState;
 use crate::auth::Principal;
 use crate::domain::{
-    EditorMessage, Pattern, PatternInput, PatternPatch, Role, Status, StudyPattern, Text,
+    EditorMessage, MAX_INTEGER, Pattern, PatternInput, PatternPatch, Role, Status, StudyPattern,
+    Text,
 };
 use crate::store::{Cursor, Page, PageRequest, PatternFilter, StoreError, page};
 
-/// A CP in the service's model, the study's box format, or the MATRX editor's message.
+/// A CP in the service's model, the study's box format, or the MATRX editor's message,
+/// sent as it is (told apart by each format's own keys).
 #[derive(ToSchema)]
+#[serde(untagged)]
 #[allow(dead_code)]
 pub enum PatternInputShape {
     Model(PatternInput),
@@ -124,6 +127,14 @@ pub async fn list_cps(
     QueryParams(query): QueryParams<ListQuery>,
 ) -> ApiResult<Json<Page<Pattern>>> {
     let page = page_request(query.cursor.as_deref(), query.limit)?;
+    for (field, value) in [("round", query.round), ("cp_num", query.cp_num)] {
+        if value.is_some_and(|v| v > MAX_INTEGER) {
+            return Err(ApiError::invalid(
+                field,
+                format!("must be at most {MAX_INTEGER}"),
+            ));
+        }
+    }
     let filter = PatternFilter {
         status: query.status,
         participant: query.participant,

@@ -15,7 +15,9 @@ use super::extract::{JsonBody, PathId, PatternBody};
 use super::state::AppState;
 use crate::auth::Principal;
 use crate::config::RobotWrites;
-use crate::domain::{Outcome, Pattern, Role, Status, Text, ValidationError, normalize};
+use crate::domain::{
+    MAX_INTEGER, Outcome, Pattern, Role, Status, Text, ValidationError, normalize,
+};
 use crate::store::StoreError;
 use crate::store::episodes::{Episode, NewEpisode, PreloadSource};
 
@@ -33,6 +35,7 @@ pub struct OpenEpisode {
     #[schema(value_type = String, example = "4081")]
     pub participant: ParticipantInput,
     /// Round number, from 1.
+    #[schema(minimum = 1, maximum = 2147483647)]
     pub round: u32,
     /// Study condition, e.g. `memory` or `control` (`control` gets no memory).
     #[serde(default)]
@@ -88,6 +91,12 @@ pub async fn open_episode(
 ) -> ApiResult<(StatusCode, Json<OpenedEpisode>)> {
     if open.round == 0 {
         return Err(ApiError::invalid("round", "rounds count from 1"));
+    }
+    if open.round > MAX_INTEGER {
+        return Err(ApiError::invalid(
+            "round",
+            format!("must be at most {MAX_INTEGER}"),
+        ));
     }
     let participant = match open.participant {
         ParticipantInput::Text(t) => Text::parse(&t, "participant")?.as_str().to_owned(),

@@ -16,7 +16,7 @@ pub use cp_ref::CpRef;
 pub use editor::EditorMessage;
 pub use input::{PatternInput, PatternPatch, field_error, from_json_value, parse_pattern_json};
 pub use pattern::{
-    Action, Condition, MAX_CONDITIONS, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
+    Action, Condition, MAX_CONDITIONS, MAX_INTEGER, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
     PatternContent, Status, Step,
 };
 pub use role::{Actor, Role};
