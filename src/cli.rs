@@ -1,6 +1,8 @@
-//! The `cpmem` command line: serve, import, migrate, keys, embed, model, train, openapi.
+//! The `cpmem` command line: serve, import, export, restore, migrate, keys, embed, model,
+//! train, openapi.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
@@ -9,8 +11,9 @@ use crate::config::{Settings, StoreKind};
 use crate::domain::{Actor, Role};
 use crate::ml::encoder;
 use crate::startup::{Application, open_store};
+use crate::store::backup::Progress;
 use crate::store::janusgraph::{Gremlin, migrate as jg_migrate};
-use crate::{api, auth, importer, telemetry};
+use crate::{api, auth, backup, importer, telemetry};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -51,6 +54,17 @@ pub enum Command {
     Import { file: PathBuf },
     /// Import the earlier study's round outcomes (data_aggregate_complete.csv); safe to repeat.
     ImportOutcomes { file: PathBuf },
+    /// Write everything the store holds to FILE (JSON Lines), e.g. to back it up or to move
+    /// it to another store; works while the service runs.
+    Export { file: PathBuf },
+    /// Load an export into an empty store of either kind; the file is checked whole first.
+    Restore {
+        file: PathBuf,
+        /// Restore into a store that holds data: everything it holds is deleted first.
+        /// Restart any service running on it afterwards.
+        #[arg(long)]
+        force: bool,
+    },
     /// Apply the store's pending schema migrations (start does it too); safe to repeat.
     Migrate,
     /// Manage API keys.
@@ -162,6 +176,16 @@ pub async fn run(cli: Cli) -> anyhow::Result<()> {
             telemetry::init(&settings.log, settings.log_format);
             import(&settings, file).await
         }
+        Command::Export { file } => {
+            let settings = cli.settings(&[])?;
+            telemetry::init("warn", settings.log_format);
+            export(&settings, file).await
+        }
+        Command::Restore { file, force } => {
+            let settings = cli.settings(&[])?;
+            telemetry::init("warn", settings.log_format);
+            restore(&settings, file, *force).await
+        }
         Command::Migrate => {
             let settings = cli.settings(&[])?;
             telemetry::init(&settings.log, settings.log_format);
@@ -253,6 +277,82 @@ async fn import(settings: &Settings, file: &std::path::Path) -> anyhow::Result<(
             skipped.index, skipped.field, skipped.reason
         );
     }
+    Ok(())
+}
+
+fn progress_bar(len: Option<u64>, template: &str) -> (indicatif::ProgressBar, Progress) {
+    let bar = match len {
+        Some(len) => indicatif::ProgressBar::new(len),
+        None => indicatif::ProgressBar::new_spinner(),
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(template).expect("the progress template is valid"),
+    );
+    let handle = bar.clone();
+    (bar, Arc::new(move |n| handle.set_position(n)))
+}
+
+async fn export(settings: &Settings, file: &Path) -> anyhow::Result<()> {
+    let store = open_store(settings).await?;
+    let (bar, progress) = progress_bar(None, "exporting {spinner} {pos} records read {elapsed}");
+    let mut snapshot = store
+        .snapshot(progress)
+        .await
+        .with_context(|| format!("reading the {} store", store.backend()))?;
+    bar.finish_and_clear();
+    let summary = backup::describe(&snapshot);
+    let path = file.to_owned();
+    tokio::task::spawn_blocking(move || backup::write_file(&mut snapshot, &path)).await??;
+    println!(
+        "exported {summary} from the {} store to {}",
+        store.backend(),
+        file.display()
+    );
+    Ok(())
+}
+
+async fn restore(settings: &Settings, file: &Path, force: bool) -> anyhow::Result<()> {
+    // The whole file is read and checked before any store is touched.
+    let lines = backup::count_lines(file).with_context(|| format!("reading {}", file.display()))?;
+    let (bar, progress) =
+        progress_bar(Some(lines), "checking {bar:40} {pos}/{len} lines {elapsed}");
+    let path = file.to_owned();
+    let snapshot =
+        tokio::task::spawn_blocking(move || backup::read_file(&path, |n| progress(n))).await??;
+    bar.finish_and_clear();
+
+    let store = open_store(settings).await?;
+    let held = store.contents().await?;
+    if !held.is_empty() && !force {
+        anyhow::bail!(
+            "the {} store holds {held}; nothing was restored. Restore loads into an empty store; \
+             `cpmem restore --force {}` deletes everything the store holds first",
+            store.backend(),
+            file.display()
+        );
+    }
+    let summary = backup::describe(&snapshot);
+    let (bar, progress) = progress_bar(
+        Some(snapshot.records()),
+        "restoring {bar:40} {pos}/{len} records {elapsed}",
+    );
+    let result = store.restore(Arc::new(snapshot), force, progress).await;
+    bar.finish_and_clear();
+    if let Err(e) = result {
+        let state = match store.backend() {
+            "embedded" => "nothing was written (one transaction)".to_owned(),
+            _ => format!(
+                "the namespace is marked as an unfinished restore; `cpmem restore --force {}` starts over",
+                file.display()
+            ),
+        };
+        anyhow::bail!("restoring {} failed: {e}; {state}", file.display());
+    }
+    println!(
+        "restored {summary} from {} into the {} store",
+        file.display(),
+        store.backend()
+    );
     Ok(())
 }
 

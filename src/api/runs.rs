@@ -19,7 +19,7 @@ use crate::jobs::{self, ActivationError, SubmitError};
 use crate::store::{Page, StoreError};
 
 /// The plots a succeeded run has.
-pub const PLOTS: [&str; 2] = ["loss.svg", "clusters.svg"];
+pub const PLOTS: [&str; 2] = crate::domain::RUN_PLOTS;
 
 /// A run as the API shows it: the stored run, its freshest progress, links to its plots.
 #[derive(Debug, Serialize, ToSchema)]

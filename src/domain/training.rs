@@ -34,6 +34,9 @@ impl RunStatus {
     }
 }
 
+/// The plots a succeeded run keeps: loss and accuracy per epoch, and the clusters.
+pub const RUN_PLOTS: [&str; 2] = ["loss.svg", "clusters.svg"];
+
 /// Who asked for the run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]

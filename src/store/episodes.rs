@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 use async_trait::async_trait;
 use chrono::{DateTime, Utc};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use uuid::Uuid;
 
@@ -14,7 +14,7 @@ use super::{AuditEntry, StoreResult};
 use crate::domain::Actor;
 
 /// Where an episode's preload came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PreloadSource {
     /// The active selection of a training run.
@@ -50,7 +50,7 @@ impl PreloadSource {
 }
 
 /// How an episode's round ended; imported rounds may miss values (`NA`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, ToSchema)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct EpisodeOutcome {
     pub time_elapsed: Option<u32>,
     pub remaining_rocks: Option<u32>,
@@ -58,7 +58,7 @@ pub struct EpisodeOutcome {
     pub success: Option<bool>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Episode {
     pub id: Uuid,
     pub participant: String,

@@ -5,6 +5,7 @@
 //! Every write takes the [`Actor`] that makes it and records an audit entry in the
 //! same transaction, so the log never misses or invents a change.
 
+pub mod backup;
 pub mod embedded;
 pub mod episodes;
 pub mod janusgraph;
@@ -13,7 +14,7 @@ pub mod runs;
 
 use async_trait::async_trait;
 use chrono::{DateTime, SubsecRound, Utc};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use uuid::Uuid;
 
@@ -97,7 +98,7 @@ pub struct ChangeSet {
     pub changes: Vec<Change>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct AuditEntry {
     pub id: Uuid,
     pub at: DateTime<Utc>,
@@ -148,7 +149,7 @@ pub struct AuditFilter {
 }
 
 /// An API key as stored: only the SHA-256 of the secret is kept.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 pub struct ApiKey {
     pub id: Uuid,
     pub name: String,
@@ -238,7 +239,7 @@ pub trait KeyStore: Send + Sync {
 /// Everything the service keeps, in one backend.
 #[async_trait]
 pub trait Store:
-    PatternStore + AuditStore + KeyStore + episodes::EpisodeStore + runs::RunStore
+    PatternStore + AuditStore + KeyStore + episodes::EpisodeStore + runs::RunStore + backup::BackupStore
 {
     /// Which backend this is (`embedded`, `janusgraph`), for `/ready` and logs.
     fn backend(&self) -> &'static str;

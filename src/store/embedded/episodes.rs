@@ -12,7 +12,7 @@ use crate::store::episodes::{
 };
 use crate::store::{AuditEntry, StoreError, StoreResult};
 
-const EPISODE_COLUMNS: &str =
+pub(super) const EPISODE_COLUMNS: &str =
     "id, participant, round, condition, source, preload, preload_source, selection_id,
      created_us, has_outcome, outcome_us, time_elapsed, remaining_rocks, victim_harm, success";
 
@@ -20,7 +20,7 @@ fn to_u32(v: Option<i64>) -> Option<u32> {
     v.and_then(|v| u32::try_from(v).ok())
 }
 
-fn episode_from_row(row: &Row<'_>) -> rusqlite::Result<StoreResult<Episode>> {
+pub(super) fn episode_from_row(row: &Row<'_>) -> rusqlite::Result<StoreResult<Episode>> {
     let id: String = row.get(0)?;
     let participant: String = row.get(1)?;
     let round: i64 = row.get(2)?;

@@ -2,6 +2,7 @@
 //! directory. CPs are kept as JSON documents beside the columns listings filter on;
 //! the learning code reads them through the same trait as the graph store.
 
+mod backup;
 mod episodes;
 mod migrate;
 mod runs;

@@ -22,7 +22,7 @@ fn uuid_list(raw: &str, what: &str) -> StoreResult<Vec<Uuid>> {
 }
 
 #[derive(Debug, Deserialize)]
-struct EpisodeRow {
+pub(super) struct EpisodeRow {
     episode_id: String,
     participant: String,
     round: u32,
@@ -41,7 +41,7 @@ struct EpisodeRow {
 }
 
 impl EpisodeRow {
-    fn into_episode(self) -> StoreResult<Episode> {
+    pub(super) fn into_episode(self) -> StoreResult<Episode> {
         let id = self.episode_id;
         let corrupt = |what: &str| StoreError::Internal(format!("stored episode {id}: bad {what}"));
         let outcome = EpisodeOutcome {

@@ -12,6 +12,7 @@
 //! isolated data sets (test runs, tenants). Other stores on JanusGraph (episodes, runs) add
 //! their scripts under `scripts/`, a migration step, and call [`Gremlin::call`].
 
+mod backup;
 mod episodes;
 pub mod gremlin;
 pub mod migrate;

@@ -47,6 +47,12 @@ prelude_scripts! {
     PLOT = "plot.groovy";
     ACTIVATIONS = "activations.groovy";
     MIGRATION_RECORD = "migration_record.groovy";
+    BACKUP_READ = "backup_read.groovy";
+    BACKUP_STATE = "backup_state.groovy";
+    RESTORE_BEGIN = "restore_begin.groovy";
+    RESTORE_WIPE = "restore_wipe.groovy";
+    RESTORE_WRITE = "restore_write.groovy";
+    RESTORE_FINISH = "restore_finish.groovy";
 }
 
 /// Runs before any schema exists, so without the prelude's helpers and without bindings.
