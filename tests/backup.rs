@@ -115,8 +115,9 @@ fn robot() -> Actor {
     }
 }
 
-/// Something of every kind the store keeps, written through the store's own code paths.
-async fn populate(store: &dyn Store) {
+/// Something of every kind the store keeps, written through the store's own code paths;
+/// answers the secret of a live operator key.
+async fn populate(store: &dyn Store) -> String {
     let parsed = cpmem::importer::parse_study(&std::fs::read(STUDY_FILE).expect("study file"))
         .expect("study parses");
     cpmem::importer::store_parsed(store, parsed, &Actor::cli(), |_| {})
@@ -145,7 +146,7 @@ async fn populate(store: &dyn Store) {
     let (bot, _) = cpmem::auth::create_key(store, "bot-1", Role::Robot, &Actor::cli())
         .await
         .unwrap();
-    cpmem::auth::create_key(store, "ops", Role::Operator, &Actor::cli())
+    let (_, operator) = cpmem::auth::create_key(store, "ops", Role::Operator, &Actor::cli())
         .await
         .unwrap();
     store.revoke_key(bot.id, &Actor::cli()).await.unwrap();
@@ -266,6 +267,7 @@ async fn populate(store: &dyn Store) {
         )
         .await
         .unwrap();
+    operator
 }
 
 /// What the store answers through its read methods, beyond what the export holds.
@@ -459,4 +461,85 @@ async fn a_store_that_holds_data_is_refused_and_left_alone() {
         "{err}"
     );
     assert_eq!(observed(target.store.as_ref()).await, before);
+}
+
+/// The service on `data_dir` (embedded), on a free port; answers its base URL.
+async fn serve(data_dir: &Path) -> String {
+    let env: Vec<(&str, String)> = vec![
+        ("bind", "127.0.0.1:0".into()),
+        ("data_dir", data_dir.display().to_string()),
+        ("store", "embedded".into()),
+        ("log", "off".into()),
+    ];
+    let settings = cpmem::config::Settings::from_layers(None, &env, &[]).expect("settings");
+    let app = cpmem::startup::Application::build(settings)
+        .await
+        .expect("app builds");
+    let base = format!("http://127.0.0.1:{}", app.port());
+    tokio::spawn(app.run_until_stopped());
+    base
+}
+
+/// A restore into the store of a running service reaches its match index through the
+/// change feed, and an export taken while robots write is a complete file.
+#[tokio::test]
+async fn both_commands_work_beside_a_running_service() {
+    let source = embedded();
+    let operator = populate(source.store.as_ref()).await;
+    let files = tempfile::tempdir().unwrap();
+    let file = path(&files, "full.jsonl");
+    source.export(&file);
+
+    let target = embedded();
+    let base = serve(target._dir.path()).await;
+    let client = reqwest::Client::new();
+    let tick = json!({"facts": [{"object": "Large rock", "location": "Top of rock pile"}]});
+    let matched = || async {
+        let response = client
+            .post(format!("{base}/v1/match"))
+            .bearer_auth(&operator)
+            .json(&tick)
+            .send()
+            .await
+            .unwrap();
+        if response.status() != 200 {
+            return None;
+        }
+        response.json::<Value>().await.unwrap()["total"].as_u64()
+    };
+    assert_eq!(matched().await, None, "the key is not in the empty store yet");
+
+    target.restore(&file);
+    let mut total = None;
+    for _ in 0..40 {
+        total = matched().await.filter(|n| *n > 0);
+        if total.is_some() {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    assert!(total.is_some(), "the running service never matched a restored CP");
+
+    // Export while a robot opens episodes: the file is complete and restores.
+    let writer = {
+        let (client, base, operator) = (client.clone(), base.clone(), operator.clone());
+        tokio::spawn(async move {
+            for round in 1..=40 {
+                let body = json!({"participant": 4081, "round": round, "condition": "memory"});
+                let response = client
+                    .post(format!("{base}/v1/episodes"))
+                    .bearer_auth(&operator)
+                    .json(&body)
+                    .send()
+                    .await
+                    .unwrap();
+                assert!(response.status().is_success(), "{}", response.status());
+            }
+        })
+    };
+    let during = target.export(&path(&files, "during.jsonl"));
+    writer.await.unwrap();
+    let copy = embedded();
+    copy.restore(&path(&files, "during.jsonl"));
+    assert!(copy.export(&path(&files, "copy.jsonl")) == during);
 }

@@ -33,10 +33,14 @@ use crate::store::{StoreError, StoreResult};
 const PAGE: usize = 500;
 /// Runs whose plots are read per call (plots are the largest records).
 const PLOT_RUNS: usize = 8;
-/// A write batch ends at this many records or this many bytes of JSON, well inside the
-/// server's request limit and the call time-out.
-const BATCH_RECORDS: usize = 200;
-const BATCH_BYTES: usize = 2 << 20;
+/// A write batch ends at this many vertices or this many bytes of JSON, well inside the
+/// server's request limit and the call time-out (a CP with its graph counts as
+/// [`CP_VERTICES`]; 25 CPs a batch, as `cpmem import` writes them).
+const BATCH_VERTICES: usize = 100;
+const CP_VERTICES: usize = 4;
+const BATCH_BYTES: usize = 1 << 20;
+/// Records deleted per call by a restore that replaces.
+const WIPE_BATCH: usize = 50;
 /// Reads of a snapshot that a concurrent write spoiled before giving up.
 const SNAPSHOT_ATTEMPTS: usize = 5;
 
@@ -287,6 +291,7 @@ struct Batch {
     lists: serde_json::Map<String, Value>,
     pins: Option<String>,
     records: usize,
+    vertices: usize,
     bytes: usize,
 }
 
@@ -306,6 +311,7 @@ impl Batch {
     fn push(&mut self, list: &str, value: Value) {
         self.bytes += value.to_string().len();
         self.records += 1;
+        self.vertices += if list == "cps" { CP_VERTICES } else { 1 };
         if let Some(Value::Array(items)) = self.lists.get_mut(list) {
             items.push(value);
         } else {
@@ -314,7 +320,7 @@ impl Batch {
     }
 
     fn full(&self) -> bool {
-        self.records >= BATCH_RECORDS || self.bytes >= BATCH_BYTES
+        self.vertices >= BATCH_VERTICES || self.bytes >= BATCH_BYTES
     }
 
     fn take(&mut self) -> (Value, usize) {
@@ -502,7 +508,7 @@ impl BackupStore for JanusGraphStore {
                 let answer = self
                     .restore_call(
                         scripts::RESTORE_WIPE,
-                        json!({ "limit": BATCH_RECORDS, "plot_names": RUN_PLOTS }),
+                        json!({ "limit": WIPE_BATCH, "plot_names": RUN_PLOTS }),
                     )
                     .await?;
                 let wiped: Wiped = serde_json::from_value(answer).map_err(bad("answer"))?;
@@ -517,6 +523,7 @@ impl BackupStore for JanusGraphStore {
         for (i, (list, value)) in entries.into_iter().enumerate() {
             if list == "pins" {
                 batch.records += 1;
+                batch.vertices += 1;
                 batch.pins = value.as_str().map(str::to_owned);
             } else {
                 batch.push(list, value);
