@@ -507,7 +507,11 @@ async fn both_commands_work_beside_a_running_service() {
         }
         response.json::<Value>().await.unwrap()["total"].as_u64()
     };
-    assert_eq!(matched().await, None, "the key is not in the empty store yet");
+    assert_eq!(
+        matched().await,
+        None,
+        "the key is not in the empty store yet"
+    );
 
     target.restore(&file);
     let mut total = None;
@@ -518,7 +522,10 @@ async fn both_commands_work_beside_a_running_service() {
         }
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     }
-    assert!(total.is_some(), "the running service never matched a restored CP");
+    assert!(
+        total.is_some(),
+        "the running service never matched a restored CP"
+    );
 
     // Export while a robot opens episodes: the file is complete and restores.
     let writer = {

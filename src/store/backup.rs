@@ -100,24 +100,18 @@ impl Snapshot {
 
     /// Oldest first where things have a time (id as the tie-break), else by key.
     pub fn sort(&mut self) {
-        self.patterns
-            .sort_by(|a, b| (a.cp.created_at, a.cp.id).cmp(&(b.cp.created_at, b.cp.id)));
-        self.tombstones
-            .sort_by(|a, b| (a.change_seq, a.id).cmp(&(b.change_seq, b.id)));
-        self.audit.sort_by(|a, b| (a.at, a.id).cmp(&(b.at, b.id)));
-        self.keys
-            .sort_by(|a, b| (a.key.created_at, a.key.id).cmp(&(b.key.created_at, b.key.id)));
-        self.episodes.sort_by(|a, b| {
-            (a.episode.created_at, a.episode.id).cmp(&(b.episode.created_at, b.episode.id))
-        });
+        self.patterns.sort_by_key(|p| (p.cp.created_at, p.cp.id));
+        self.tombstones.sort_by_key(|t| (t.change_seq, t.id));
+        self.audit.sort_by_key(|e| (e.at, e.id));
+        self.keys.sort_by_key(|k| (k.key.created_at, k.key.id));
+        self.episodes
+            .sort_by_key(|e| (e.episode.created_at, e.episode.id));
         self.rewards
             .sort_by(|a, b| (&a.state, a.cp).cmp(&(&b.state, b.cp)));
-        self.runs
-            .sort_by(|a, b| (a.created_at, a.id).cmp(&(b.created_at, b.id)));
+        self.runs.sort_by_key(|r| (r.created_at, r.id));
         self.plots
             .sort_by(|a, b| (a.run, &a.name).cmp(&(b.run, &b.name)));
-        self.activations
-            .sort_by(|a, b| (a.activated_at, a.id).cmp(&(b.activated_at, b.id)));
+        self.activations.sort_by_key(|a| (a.activated_at, a.id));
     }
 }
 
