@@ -160,6 +160,7 @@ async fn populate(store: &dyn Store) -> String {
                 preload: vec![cps[3].id],
                 preload_source: PreloadSource::Pin,
                 selection_id: None,
+                opened_by: bot.id,
             },
             &robot(),
         )
@@ -195,6 +196,7 @@ async fn populate(store: &dyn Store) -> String {
                 preload: vec![],
                 preload_source: PreloadSource::None,
                 selection_id: None,
+                opened_by: uuid::Uuid::new_v4(),
             },
             &robot(),
         )

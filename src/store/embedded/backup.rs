@@ -138,7 +138,7 @@ fn read_snapshot(conn: &Connection, progress: &Progress) -> StoreResult<Snapshot
         conn,
         &format!("SELECT {EPISODE_COLUMNS}, import_key FROM episodes"),
         |row| {
-            let import_key: Option<String> = row.get(15)?;
+            let import_key: Option<String> = row.get(16)?;
             Ok(episode_from_row(row)?.map(|episode| StoredEpisode {
                 episode,
                 import_key,
@@ -271,8 +271,8 @@ fn write_snapshot(tx: &Transaction<'_>, s: &Snapshot, progress: &Progress) -> St
         tx.execute(
             "INSERT INTO episodes (id, participant, round, condition, source, import_key, preload,
                                    preload_source, selection_id, created_us, has_outcome, outcome_us,
-                                   time_elapsed, remaining_rocks, victim_harm, success)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)",
+                                   time_elapsed, remaining_rocks, victim_harm, success, opened_by)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17)",
             params![
                 e.id.to_string(),
                 e.participant,
@@ -290,6 +290,7 @@ fn write_snapshot(tx: &Transaction<'_>, s: &Snapshot, progress: &Progress) -> St
                 o.remaining_rocks,
                 o.victim_harm,
                 o.success,
+                e.opened_by.map(|k| k.to_string()),
             ],
         )
         .map_err(internal)?;

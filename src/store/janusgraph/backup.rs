@@ -407,6 +407,7 @@ fn entries(s: &Snapshot) -> StoreResult<Vec<(&'static str, Value)>> {
                 "remaining_rocks": o.remaining_rocks,
                 "victim_harm": o.victim_harm,
                 "success": o.success,
+                "opened_by": e.opened_by.map(|k| k.to_string()),
             }),
         ));
     }
