@@ -2,6 +2,10 @@
 //! read and written with every id, version, timestamp and change sequence number kept, so a
 //! restored store answers exactly as the original did (the match index's change feed and a
 //! training run's `change_seq` included). The file format lives in `crate::backup`.
+//!
+//! A field a store gains must be carried here and written by both backends' `restore`;
+//! `tests/backup.rs` compares what the read methods answer before and after a round trip,
+//! so give the new field a value in its `populate`.
 
 use std::sync::Arc;
 
