@@ -19,7 +19,7 @@ use crate::jobs::{self, ActivationError, SubmitError};
 use crate::store::{Page, StoreError};
 
 /// The plots a succeeded run has.
-pub const PLOTS: [&str; 2] = ["loss.svg", "clusters.svg"];
+pub const PLOTS: [&str; 2] = crate::domain::RUN_PLOTS;
 /// What a plot may load and do when a browser opens it: its own inline styles, no more.
 pub const PLOT_CSP: &str = "default-src 'none'; style-src 'unsafe-inline'; sandbox";
 
