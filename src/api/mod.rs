@@ -2,7 +2,7 @@
 //! a body limit and a timeout.
 
 pub mod admin;
-mod auth;
+pub(crate) mod auth;
 pub mod cps;
 pub mod error;
 pub mod extract;
@@ -90,6 +90,7 @@ pub fn router(state: AppState) -> Router {
         .merge(operator)
         .merge(admin)
         .merge(open)
+        .merge(crate::console::router(state.clone()))
         .fallback(|| async { ApiError::NotFound("route") })
         .method_not_allowed_fallback(|| async {
             (StatusCode::METHOD_NOT_ALLOWED, ApiError::invalid("method", "this method is not allowed on this path"))

@@ -23,6 +23,7 @@ use super::{admin, cps, health, robot, runs, study};
         study::study_rounds, study::import_outcomes,
         runs::create_run, runs::list_runs, runs::get_run, runs::get_plot, runs::cancel_run,
         runs::activate_run, runs::reject_run, runs::get_selection, runs::similar_cps,
+        crate::console::count_cps,
     ),
     modifiers(&BearerKeys, &AuthErrors),
     tags(
