@@ -251,6 +251,72 @@ paths:
       security:
       - api_key:
         - robot
+  /v1/cps/count:
+    get:
+      tags:
+      - cps
+      summary: How many CPs the `GET /v1/cps` filters match.
+      operationId: count_cps
+      parameters:
+      - name: status
+        in: query
+        description: '`active` or `disabled`.'
+        required: false
+        schema:
+          $ref: '#/components/schemas/Status'
+      - name: participant
+        in: query
+        required: false
+        schema:
+          type: string
+      - name: round
+        in: query
+        required: false
+        schema:
+          type: integer
+          format: int32
+          minimum: 0
+      - name: cp_num
+        in: query
+        required: false
+        schema:
+          type: integer
+          format: int32
+          minimum: 0
+      - name: q
+        in: query
+        description: Substring of the name, situation or actions (case and `<>` ignored).
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: The number of CPs matching
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/CpCount'
+        '401':
+          description: No valid API key
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The key's role may not do this
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Bad filter
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - api_key:
+        - operator
   /v1/cps/{id}:
     get:
       tags:
@@ -1756,6 +1822,15 @@ components:
       - human
       - robot
       - equal
+    CpCount:
+      type: object
+      required:
+      - count
+      properties:
+        count:
+          type: integer
+          format: int64
+          minimum: 0
     CreatedKey:
       type: object
       required:

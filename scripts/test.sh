@@ -29,3 +29,6 @@ CPMEM_JANUSGRAPH_OUTAGE_TEST=1 cargo test --test api -- --exact \
 
 step "Python client against a live cpmem"
 scripts/python-client-test.sh
+
+step "operator console in headless Chromium against a live cpmem"
+scripts/console-test.sh

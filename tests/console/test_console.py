@@ -5,11 +5,14 @@ the page it looked at under target/console-screenshots/. Timings are printed, no
 
 from __future__ import annotations
 
+import json
 import time
 
 from selenium.webdriver.common.by import By
 
-from conftest import XSS_NAME, Console
+from conftest import STUDY_FILE, XSS_NAME, Console, Http
+
+STUDY_DIR = STUDY_FILE.parent
 
 
 def script_errors(console: Console):
@@ -131,7 +134,12 @@ def test_cp_90_shows_its_graph(console, server):
 
 def test_disabling_cp_90_stops_it_matching(console, server):
     cp = cp_by_num(server, 90)
-    assert cp["id"] in match_ids(server, cp)
+    deadline = time.monotonic() + 5  # the tick index follows the store within a second
+    while cp["id"] not in match_ids(server, cp):
+        assert time.monotonic() < deadline, "CP 90 does not match its own situation"
+        time.sleep(0.1)
+    console.open("/console/")
+    console.sign_in(server["operator_key"], f"/console/cps/{cp['id']}")
     console.field("Reason").send_keys("wrong rock pile in the situation")
     elapsed = console.d.execute_async_script("""
         const done = arguments[arguments.length - 1];
@@ -285,3 +293,127 @@ def test_pin_and_unpin(console, server):
     console.button("Unpin").click()
     console.wait(lambda: console.text_of("#pin-state") == "Not pinned.", "unpinned")
     assert server["operator"].ok("GET", "/v1/preload")["cps"] == []
+
+
+def test_the_match_playground_explains_matches(console, server):
+    cp = cp_by_num(server, 90)
+    console.open("/console/")
+    console.sign_in(server["operator_key"], "/console/match")
+    console.wait(lambda: console._one("//summary[normalize-space()='Paste facts as JSON']"), "the JSON box").click()
+    box = console.field("Facts JSON")
+    box.send_keys(json.dumps({"facts": facts_for(cp), "limit": 5}))
+    console.button("Use this JSON").click()
+    console.button("Match").click()
+    expected = server["robot"].ok("POST", "/v1/match", {"facts": facts_for(cp), "limit": 5, "explain": True})
+    console.wait(lambda: f"{expected['total']} CPs hold" in console.text_of("#match-total"), "the answer")
+    cards = console.d.find_elements(By.CSS_SELECTOR, "#match-results .match")
+    first = cards[0]
+    assert expected["matches"][0]["cp"]["name"] in first.text
+    assert "yes" in first.find_element(By.TAG_NAME, "tbody").text  # its truth table
+    assert len(cards) == len(expected["matches"]) + len(expected.get("near_misses") or [])
+    console.shot("09-match-playground")
+
+    # A fact that is not JSON is refused next to the box.
+    box.clear()
+    box.send_keys("{not json")
+    console.button("Use this JSON").click()
+    assert "Not JSON" in console.text_of("details .error")
+
+
+def test_a_50_epoch_run_succeeds_and_activating_it_changes_the_preload(console, server):
+    console.open("/console/")
+    console.sign_in(server["operator_key"], "/console/training")
+    epochs = console.field("Epochs")
+    epochs.clear()
+    epochs.send_keys("50")
+    console.button("Start run").click()
+    console.wait(lambda: console._css("#run-status"), "the run page")
+    seen = set()
+
+    def finished():
+        status = console.text_of("#run-status")
+        seen.add(status)
+        return status in ("succeeded", "failed", "cancelled") and status
+    status = console.wait(finished, "the run to finish", seconds=600)
+    assert status == "succeeded", seen
+    console.wait(lambda: len(console._css("#plots img[data-plot]")) == 2, "both plots")
+    for img in console._css("#plots img[data-plot]"):
+        console.wait(lambda: console.d.execute_script(
+            "return arguments[0].complete && arguments[0].naturalWidth > 0", img), "the plot to load")
+    clusters = console.rows("section[aria-labelledby=clusters-title] tbody tr")
+    assert len(clusters) == 5
+    picks = console.rows("section[aria-labelledby=picks-title] tbody tr")
+    assert len(picks) == 5
+    selected = console.text_of("#run-selected")
+    run_id = console.d.current_url.rsplit("/", 1)[1]
+    run = server["operator"].ok("GET", f"/v1/training-runs/{run_id}")
+    pick = run["result"]["selected"]["cp"]
+    assert pick["name"] in selected
+    console.shot("10-training-run")
+
+    console.button("Activate").click()
+    console.wait(lambda: "Activated" in console.text_of("[role=status]"), "the activation")
+    episode = server["robot"].ok("POST", "/v1/episodes", {"participant": 4081, "round": 2, "condition": "memory"})
+    assert [cp["id"] for cp in episode["preload"]] == [pick["id"]]
+    assert episode["selection"]["run_id"] == run_id
+
+    console.link("← Training").click()
+    console.wait(lambda: pick["name"] in console.text_of("#active-selection"), "the active selection")
+    console.shot("11-training")
+
+
+def test_study_rounds_table_and_chart(console, server):
+    csv = (STUDY_DIR / "data_aggregate_complete.csv").read_bytes()
+    status, answer, _ = server["admin"].call("POST", "/v1/import-outcomes", csv, {"Content-Type": "text/csv"})
+    assert status == 200, answer
+    console.open("/console/")
+    console.sign_in(server["operator_key"], "/console/study")
+    rounds = server["operator"].ok("GET", "/v1/study/rounds")["rounds"]
+    console.wait(lambda: len(console.rows("section[aria-labelledby=table-title] tbody tr")) == len(rounds), "the table")
+    conditions = {r["condition"] for r in rounds}
+    lines = console.d.find_elements(By.CSS_SELECTOR, "svg.chart polyline")
+    assert len(lines) == len(conditions)
+    console.shot("12-study")
+
+
+def test_the_audit_log_filters_by_cp_and_action(console, server):
+    cp = cp_by_num(server, 95)
+    status, _, _ = server["operator"].call("PATCH", f"/v1/cps/{cp['id']}", {"name": "audited rename"},
+                                           {"If-Match": str(cp["version"])})
+    assert status == 200
+    console.open("/console/")
+    console.sign_in(server["operator_key"], "/console/audit")
+    console.field("CP or target id").send_keys(cp["id"])
+    console.field("Action").send_keys("cp.update")
+    console.button("Apply filters").click()
+    console.wait(lambda: len(console.rows("#audit-results tbody tr")) == 1, "the one audit row")
+    assert "1 → 2" in console.rows("#audit-results tbody tr")[0].text
+    console.field("Action").clear()
+    console.button("Apply filters").click()
+    console.wait(lambda: len(console.rows("#audit-results tbody tr")) == 2, "its create and update")
+    console.open("/console/")
+    console.sign_in(server["operator_key"], "/console/audit?action=cp.update")
+    console.wait(lambda: console.rows("#audit-results tbody tr"), "the audit rows")
+    actions = {r.find_elements(By.TAG_NAME, "td")[2].text for r in console.rows("#audit-results tbody tr")}
+    assert actions == {"cp.update"}
+    console.shot("13-audit")
+
+
+def test_admin_creates_and_revokes_a_key_and_sees_readiness(console, server):
+    console.open("/console/")
+    console.sign_in(server["admin_key"], "/console/admin")
+    console.wait(lambda: console.text_of("#readiness").startswith("ready"), "readiness")
+    console.field("Key name").send_keys("console-made")
+    console.button("Create key").click()
+    secret = console.text_of("#new-secret")
+    assert secret.startswith("cpmem_")
+    status, _, _ = Http(server["base"], secret).call("POST", "/v1/match", {"facts": []})
+    assert status == 200
+    console.shot("14-admin")
+    revoke = console.wait(lambda: console._one("//button[@aria-label='Revoke key console-made']"), "its revoke button")
+    revoke.click()
+    console.wait(lambda: not console._one("//button[@aria-label='Revoke key console-made']"), "the revoke")
+    deadline = time.monotonic() + 10  # the key cache trusts a key for 5 s at most
+    while Http(server["base"], secret).call("POST", "/v1/match", {"facts": []})[0] != 401:
+        assert time.monotonic() < deadline, "the revoked key still works"
+        time.sleep(0.2)
