@@ -40,6 +40,7 @@ pub fn routes() -> Vec<Route> {
         route(Method::GET, "/metrics", None, 200),
         route(Method::POST, "/v1/cps", Some(Robot), 201),
         route(Method::GET, "/v1/cps", Some(Operator), 200),
+        route(Method::GET, "/v1/cps/count", Some(Operator), 200),
         route(Method::GET, "/v1/cps/{id}", Some(Operator), 200),
         route(Method::PATCH, "/v1/cps/{id}", Some(Operator), 200),
         route(Method::DELETE, "/v1/cps/{id}", Some(Admin), 204),

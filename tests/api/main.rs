@@ -3,6 +3,7 @@
 
 mod admin;
 mod auth_matrix;
+mod console;
 mod cps;
 mod durability;
 mod health;
