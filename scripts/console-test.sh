@@ -2,7 +2,8 @@
 # The operator console in a real browser: installs Debian's chromium and chromium-driver
 # when missing, builds cpmem, puts selenium and pytest into a virtual environment under
 # target/, and runs tests/console (which start `cpmem serve` with the 209 study CPs
-# themselves). Screenshots land in target/console-screenshots/.
+# themselves). Screenshots land in target/console-screenshots/. `--measure` prints the
+# console's timings instead (tests/console/measure.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,4 +25,9 @@ fi
 export CONSOLE_SCREENSHOTS="${CONSOLE_SCREENSHOTS:-$target/console-screenshots}"
 # Selenium must use the driver given, never download one.
 export SE_OFFLINE=true
-CPMEM_BIN="$(cd "$target" && pwd)/debug/cpmem" "$venv/bin/python" -m pytest -q -s tests/console "$@"
+export CPMEM_BIN="$(cd "$target" && pwd)/debug/cpmem"
+if [ "${1:-}" = "--measure" ]; then
+    # Timings of the list and of Disable at 209 and 10,000 CPs, printed (tests/console/measure.py).
+    exec "$venv/bin/python" tests/console/measure.py
+fi
+"$venv/bin/python" -m pytest -q -s tests/console "$@"

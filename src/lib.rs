@@ -6,6 +6,7 @@
 //! on every tick which of them hold.
 //!
 //! Dependencies point down only: `domain` ← `store` ← `api` ← `startup`, `cli`.
+//! `console` (the operator's pages, which only call the API) is merged into `api`'s router.
 //! `domain` does no I/O; `store` knows nothing of HTTP; `api` never sees SQL or Gremlin.
 
 pub mod api;

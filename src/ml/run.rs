@@ -386,7 +386,7 @@ fn write_run(
         report.config.wiring.as_str(),
         report.epochs
     );
-    let svg = plot::curve_svg(&first.loss, &first.accuracy, &title).map_err(RunError::Artifact)?;
+    let svg = plot::curve_svg(&first.loss, &first.accuracy, &title);
     std::fs::write(tmp.join("loss.svg"), svg)?;
     let points: Vec<Vec<f32>> = trained[0].embeddings.iter().map(|e| e.to_vec()).collect();
     let layout = tsne(&points, trained[0].seed);
@@ -396,7 +396,22 @@ fn write_run(
         labels.iter().max().map_or(0, |m| m + 1),
         report.selected.rule
     );
-    let svg = plot::tsne_svg(&layout, labels, Some(pick), &title).map_err(RunError::Artifact)?;
+    let k = labels.iter().max().map_or(0, |m| m + 1);
+    let legend: Vec<plot::ClusterLegend> = (0..k)
+        .map(|c| {
+            let summary = report.clusters.iter().find(|s| s.cluster == c);
+            plot::ClusterLegend {
+                size: summary.map_or(0, |s| s.size),
+                success_rate: summary.map_or(0.0, |s| s.success_rate),
+            }
+        })
+        .collect();
+    let chosen = &report.selected.cp;
+    let name = match chosen.content.cp_num {
+        Some(n) => format!("CP {n}: {}", chosen.content.name.as_str()),
+        None => chosen.content.name.as_str().to_owned(),
+    };
+    let svg = plot::tsne_svg(&layout, labels, &legend, Some((pick, &name)), &title);
     std::fs::write(tmp.join("tsne.svg"), svg)?;
     let device = cpu_device();
     for t in trained {
