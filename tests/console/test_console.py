@@ -31,7 +31,7 @@ def facts_for(cp):
 
 def match_ids(server, cp):
     answer = server["robot"].ok("POST", "/v1/match", {"facts": facts_for(cp), "limit": 500})
-    return {m["cp"]["id"] if isinstance(m["cp"], dict) else m["cp"] for m in answer["matches"]}
+    return {m["id"] for m in answer["matches"]}
 
 
 def test_a_robot_key_is_refused_with_the_reason(console, server):
@@ -308,7 +308,7 @@ def test_the_match_playground_explains_matches(console, server):
     console.wait(lambda: f"{expected['total']} CPs hold" in console.text_of("#match-total"), "the answer")
     cards = console.d.find_elements(By.CSS_SELECTOR, "#match-results .match")
     first = cards[0]
-    assert expected["matches"][0]["cp"]["name"] in first.text
+    assert expected["matches"][0]["name"] in first.text
     assert "yes" in first.find_element(By.TAG_NAME, "tbody").text  # its truth table
     assert len(cards) == len(expected["matches"]) + len(expected.get("near_misses") or [])
     console.shot("09-match-playground")

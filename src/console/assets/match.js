@@ -70,7 +70,7 @@ export async function show(view) {
       h("button", { type: "submit" }, "Match")));
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
-    const body = { facts: readRows(), limit: Number(limit.value) || 20, explain: true };
+    const body = { facts: readRows(), limit: Number(limit.value) || 20, explain: true, include: ["cp"] };
     put(results, h("p", { class: "note" }, "Matching…"));
     try {
       const answer = await api("POST", "/v1/match", { body });
@@ -108,12 +108,16 @@ function drawResults(el, answer, facts) {
   put(el,
     h("h2", { id: "match-total" }, `${answer.total} CP${answer.total === 1 ? "" : "s"} hold`,
       matches.length < answer.total ? ` (${matches.length} shown)` : ""),
+    (answer.unknown || []).length
+      ? h("p", { class: "note", id: "match-unknown" }, "No active CP uses these terms, so they can never match: ",
+        answer.unknown.map((u) => `${u.key} "${u.value}"`).join(", "))
+      : null,
     matches.map((m, i) => h("div", { class: "match" },
-      h("h3", {}, `${i + 1}. `, link(`/console/cps/${m.cp.id}`, m.cp.name),
-        m.cp.cp_num != null ? ` (CP ${m.cp.cp_num})` : ""),
-      h("p", { class: "note" }, `score ${m.score}`, m.preloaded ? " · pinned" : "",
+      h("h3", {}, `${i + 1}. `, link(`/console/cps/${m.id}`, m.name),
+        m.cp_num != null ? ` (CP ${m.cp_num})` : ""),
+      h("p", { class: "note" }, `score ${m.score}`, m.source ? ` · ${m.source}` : "",
         ` · end conditions ${m.end_conditions_hold ? "hold" : "do not hold"}`,
-        m.cp.outcome ? ` · ${m.cp.outcome.success ? "success" : "no success"}` : ""),
+        m.cp && m.cp.outcome ? ` · ${m.cp.outcome.success ? "success" : "no success"}` : ""),
       m.conditions ? truth(m.conditions, facts) : null)),
     h("h2", {}, `Near misses (${misses.length})`),
     misses.length
