@@ -34,7 +34,7 @@ DISABLE = """
 
 def measure(console: Console, server, label: str, rows: int):
     first, disable = [], []
-    cps = server["operator"].ok("GET", "/v1/cps?limit=5")["items"]
+    cps = server["operator"].ok("GET", "/v1/cps?status=active&limit=5")["items"]
     for cp in cps:
         console.open("/console/")
         console.field("API key").send_keys(server["operator_key"])
@@ -64,8 +64,8 @@ def main():
             cp = dict(study[i % len(study)])
             cp["cp_num"] = 100_000 + i
             extra.append(cp)
-        for at in range(0, len(extra), 2000):
-            server["admin"].ok("POST", "/v1/import", json.dumps(extra[at:at + 2000]).encode())
+        for at in range(0, len(extra), 400):  # under the 1 MiB body limit
+            server["admin"].ok("POST", "/v1/import", json.dumps(extra[at:at + 400]).encode())
         total = server["operator"].ok("GET", "/v1/cps/count")["count"]
         measure(console, server, f"{total} CPs (first page of 500)", 500)
     finally:
