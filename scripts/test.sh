@@ -44,3 +44,6 @@ scripts/python-client-test.sh
 
 step "the robot in a MATRX 2.3.3 world against a live cpmem"
 scripts/matrx-test.sh
+
+step "operator console in headless Chromium against a live cpmem"
+scripts/console-test.sh

@@ -2,7 +2,7 @@
 //! a body limit and a timeout.
 
 pub mod admin;
-mod auth;
+pub(crate) mod auth;
 pub mod cps;
 pub mod episodes;
 pub mod error;
@@ -97,6 +97,7 @@ pub fn router(state: AppState) -> Router {
         .merge(operator)
         .merge(admin)
         .merge(open)
+        .merge(crate::console::router(state.clone()))
         .fallback(|| async { ApiError::NotFound("route") })
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
         .with_state(state)
