@@ -421,11 +421,6 @@ impl Snapshot {
         unknown
     }
 
-    /// Whether the CP's start conditions all hold for these facts.
-    pub fn conditions_hold(&self, entry: &Entry, facts: &[NormFact]) -> bool {
-        Self::all_hold(&entry.conditions, &self.sym_facts(facts))
-    }
-
     pub fn len(&self) -> usize {
         self.entries.len()
     }
@@ -470,9 +465,14 @@ impl Snapshot {
             .collect()
     }
 
-    /// Whether the CP's end conditions all hold for these facts (false without any).
-    pub fn end_conditions_hold(&self, entry: &Entry, facts: &[NormFact]) -> bool {
-        Self::all_hold(&entry.end_conditions, &self.sym_facts(facts))
+    /// Whether the CP's (start conditions, end conditions) all hold for these facts; a
+    /// CP without end conditions never has them hold. The facts are looked up once for both.
+    pub fn conditions_hold(&self, entry: &Entry, facts: &[NormFact]) -> (bool, bool) {
+        let facts = self.sym_facts(facts);
+        (
+            Self::all_hold(&entry.conditions, &facts),
+            Self::all_hold(&entry.end_conditions, &facts),
+        )
     }
 
     /// Every active CP in `scope` that holds for `facts`, best first: the preload (the

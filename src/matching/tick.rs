@@ -140,12 +140,10 @@ pub fn keep_running(
             _ => StopReason::Deleted,
         });
     };
-    if snapshot.end_conditions_hold(entry, facts) {
-        Err(StopReason::EndConditionsHold)
-    } else if !snapshot.conditions_hold(entry, facts) {
-        Err(StopReason::StartConditionsNoLongerHold)
-    } else {
-        Ok(())
+    match snapshot.conditions_hold(entry, facts) {
+        (_, true) => Err(StopReason::EndConditionsHold),
+        (false, false) => Err(StopReason::StartConditionsNoLongerHold),
+        (true, false) => Ok(()),
     }
 }
 
