@@ -265,6 +265,10 @@ fn classify(e: GremlinError) -> Failure {
                 "TemporaryLockingException",
                 "PermanentLockingException",
                 "Could not commit transaction due to exception during persistence",
+                // A vertex the script had loaded went away under it: another
+                // transaction removed it, or the graph is closing (its caches are
+                // cleared). The script rolled back; a re-run sees the store as it is.
+                "was removed",
             ];
             if message.contains("violates a uniqueness constraint") {
                 Failure::Store(StoreError::Conflict(
@@ -363,6 +367,15 @@ mod tests {
         assert!(matches!(
             classify(GremlinError::Request((597, "Graph has been closed".into()))),
             Failure::Store(StoreError::Unavailable(_))
+        ));
+        // Seen in CI, the instant the graph closed under a running write: re-run, and the
+        // re-run meets the closed graph (an outage) or a store that answers.
+        assert!(matches!(
+            classify(GremlinError::Request((
+                597,
+                "Vertex with id 40976584 was removed.".into()
+            ))),
+            Failure::Contention(_)
         ));
         // Nothing was sent: the server was not there.
         let refused = std::io::Error::from(std::io::ErrorKind::ConnectionRefused);
