@@ -2333,18 +2333,26 @@ components:
           - string
           - 'null'
           example: Pick up <object> in <location>
+          maxLength: 200
+          minLength: 1
         actor:
           type:
           - string
           - 'null'
+          maxLength: 200
+          minLength: 1
         location:
           type:
           - string
           - 'null'
+          maxLength: 200
+          minLength: 1
         object:
           type:
           - string
           - 'null'
+          maxLength: 200
+          minLength: 1
       additionalProperties: false
     Activation:
       type: object
@@ -2497,16 +2505,22 @@ components:
           - string
           - 'null'
           example: Human
+          maxLength: 200
+          minLength: 1
         location:
           type:
           - string
           - 'null'
           example: Top of rock pile
+          maxLength: 200
+          minLength: 1
         object:
           type:
           - string
           - 'null'
           example: Large rock
+          maxLength: 200
+          minLength: 1
       additionalProperties: false
     ConditionTruth:
       type: object
@@ -2573,6 +2587,8 @@ components:
         name:
           type: string
           example: Rock to the right
+          maxLength: 200
+          minLength: 1
         postsitu:
           type: array
           items:
@@ -2924,6 +2940,8 @@ components:
       properties:
         name:
           type: string
+          maxLength: 200
+          minLength: 1
         role:
           $ref: '#/components/schemas/Role'
       additionalProperties: false
@@ -2939,9 +2957,11 @@ components:
           - 'null'
           description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
           example: memory
+          maxLength: 200
+          minLength: 1
         participant:
-          type: string
-          example: '4081'
+          $ref: '#/components/schemas/ParticipantInput'
+          description: The participant, as text or as the number MATRX sends.
         round:
           type: integer
           format: int32
@@ -3032,6 +3052,13 @@ components:
           type: integer
           description: Rows read from the CSV.
           minimum: 0
+    ParticipantInput:
+      oneOf:
+      - type: string
+      - type: integer
+        format: int64
+        minimum: 0
+      description: A participant number arrives as a JSON number from MATRX and as text elsewhere.
     Pattern:
       allOf:
       - $ref: '#/components/schemas/PatternContent'
@@ -3087,6 +3114,7 @@ components:
           - 'null'
           format: int32
           description: The source's CP number (the study's `cp_num`), unique when present.
+          maximum: 2147483647
           minimum: 0
         end_conditions:
           type: array
@@ -3100,6 +3128,8 @@ components:
         name:
           type: string
           example: Pick up large rock
+          maxLength: 200
+          minLength: 1
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
@@ -3109,12 +3139,15 @@ components:
           - string
           - 'null'
           example: '4081'
+          maxLength: 200
+          minLength: 1
         round:
           type:
           - integer
           - 'null'
           format: int32
-          minimum: 0
+          maximum: 2147483647
+          minimum: 1
         situation:
           type: array
           items:
@@ -3141,6 +3174,7 @@ components:
           - integer
           - 'null'
           format: int32
+          maximum: 2147483647
           minimum: 0
         end_conditions:
           type: array
@@ -3153,6 +3187,8 @@ components:
           format: date-time
         name:
           type: string
+          maxLength: 200
+          minLength: 1
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
@@ -3161,12 +3197,15 @@ components:
           type:
           - string
           - 'null'
+          maxLength: 200
+          minLength: 1
         round:
           type:
           - integer
           - 'null'
           format: int32
-          minimum: 0
+          maximum: 2147483647
+          minimum: 1
         situation:
           type: array
           items:
@@ -3219,6 +3258,8 @@ components:
           type:
           - string
           - 'null'
+          maxLength: 200
+          minLength: 1
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
@@ -3227,12 +3268,15 @@ components:
           type:
           - string
           - 'null'
+          maxLength: 200
+          minLength: 1
         round:
           type:
           - integer
           - 'null'
           format: int32
-          minimum: 0
+          maximum: 2147483647
+          minimum: 1
         situation:
           type:
           - array
@@ -3273,6 +3317,8 @@ components:
       properties:
         reason:
           type: string
+          maxLength: 200
+          minLength: 1
       additionalProperties: false
     Review:
       type: object
@@ -3583,6 +3629,8 @@ components:
         reason:
           type: string
           description: Why; kept on the CP and in the audit log.
+          maxLength: 200
+          minLength: 1
       additionalProperties: false
     Step:
       type: object
@@ -3613,6 +3661,8 @@ components:
       properties:
         content:
           type: string
+          maxLength: 200
+          minLength: 1
         type:
           $ref: '#/components/schemas/StudyItemKind'
       additionalProperties: false
@@ -3646,11 +3696,14 @@ components:
               $ref: '#/components/schemas/StudyItem'
         cp_name:
           type: string
+          maxLength: 200
+          minLength: 1
         cp_num:
           type:
           - integer
           - 'null'
           format: int32
+          maximum: 2147483647
           minimum: 0
         end_situation:
           type: array
@@ -3665,6 +3718,8 @@ components:
           type:
           - string
           - 'null'
+          maxLength: 200
+          minLength: 1
         remaining_rocks:
           type:
           - integer
@@ -3682,7 +3737,8 @@ components:
           - integer
           - 'null'
           format: int32
-          minimum: 0
+          maximum: 2147483647
+          minimum: 1
         situation:
           type: array
           items:

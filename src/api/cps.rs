@@ -62,7 +62,7 @@ pub fn page_request(cursor: Option<&str>, limit: Option<usize>) -> ApiResult<Pag
 #[serde(deny_unknown_fields)]
 pub struct StatusChange {
     /// Why; kept on the CP and in the audit log.
-    #[schema(value_type = String)]
+    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub reason: Text,
 }
 

@@ -32,14 +32,15 @@ pub enum ParticipantInput {
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct OpenEpisode {
-    #[schema(value_type = String, example = "4081")]
+    /// The participant, as text or as the number MATRX sends.
+    #[schema(example = "4081")]
     pub participant: ParticipantInput,
     /// Round number, from 1.
     #[schema(minimum = 1, maximum = 2147483647)]
     pub round: u32,
     /// Study condition, e.g. `memory` or `control` (`control` gets no memory).
     #[serde(default)]
-    #[schema(value_type = Option<String>, example = "memory")]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "memory")]
     pub condition: Option<Text>,
 }
 

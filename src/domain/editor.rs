@@ -14,7 +14,7 @@ use super::{PatternContent, StudyItem, StudyItemKind, StudyPattern, Text, Valida
 #[serde(deny_unknown_fields)]
 #[allow(non_snake_case)]
 pub struct EditorMessage {
-    #[schema(value_type = String, example = "Rock to the right")]
+    #[schema(value_type = String, min_length = 1, max_length = 200, example = "Rock to the right")]
     pub name: Text,
     pub situation: Vec<String>,
     #[serde(default)]

@@ -18,13 +18,13 @@ pub const MAX_CONDITIONS: usize = 16;
 #[serde(deny_unknown_fields)]
 pub struct Condition {
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, example = "Large rock")]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Large rock")]
     pub object: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, example = "Top of rock pile")]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Top of rock pile")]
     pub location: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, example = "Human")]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Human")]
     pub actor: Option<Text>,
 }
 
@@ -108,16 +108,16 @@ fn conditions_one_subject_each<'de, D: serde::Deserializer<'de>>(
 #[serde(deny_unknown_fields)]
 pub struct Action {
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, example = "Pick up <object> in <location>")]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Pick up <object> in <location>")]
     pub action: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>)]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub object: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>)]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub location: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>)]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub actor: Option<Text>,
 }
 
@@ -221,11 +221,13 @@ impl Status {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 pub struct PatternContent {
     /// The source's CP number (the study's `cp_num`), unique when present.
+    #[schema(maximum = 2147483647)]
     pub cp_num: Option<u32>,
-    #[schema(value_type = String, example = "Pick up large rock")]
+    #[schema(value_type = String, min_length = 1, max_length = 200, example = "Pick up large rock")]
     pub name: Text,
-    #[schema(value_type = Option<String>, example = "4081")]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "4081")]
     pub participant: Option<Text>,
+    #[schema(minimum = 1, maximum = 2147483647)]
     pub round: Option<u32>,
     pub event_time: Option<DateTime<Utc>>,
     #[serde(deserialize_with = "conditions_one_subject_each")]

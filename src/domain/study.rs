@@ -22,7 +22,7 @@ pub enum StudyItemKind {
 pub struct StudyItem {
     #[serde(rename = "type")]
     pub kind: StudyItemKind,
-    #[schema(value_type = String)]
+    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub content: Text,
 }
 
@@ -33,15 +33,17 @@ pub struct StudyItem {
 #[allow(non_snake_case)]
 pub struct StudyPattern {
     #[serde(default)]
+    #[schema(maximum = 2147483647)]
     pub cp_num: Option<u32>,
     #[serde(default, deserialize_with = "text_or_number")]
-    #[schema(value_type = Option<String>)]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub participant: Option<Text>,
-    #[schema(value_type = String)]
+    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub cp_name: Text,
     #[serde(default)]
     pub ticks_lasted: Option<u32>,
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 2147483647)]
     pub round_num: Option<u32>,
     /// Local wall-clock time without zone, as the study wrote it.
     #[serde(default)]
@@ -117,6 +119,18 @@ impl StudyPattern {
             outcome,
         }
         .validated()
+        .map_err(|mut e| {
+            // Name the field as the study's file spells it, not as the model does.
+            let study_name = match e.field.as_str() {
+                "round" => Some("round_num"),
+                "name" => Some("cp_name"),
+                _ => None,
+            };
+            if let Some(name) = study_name {
+                e.field = name.to_owned();
+            }
+            e
+        })
     }
 
     fn event_time(&self) -> Result<Option<DateTime<Utc>>, ValidationError> {
@@ -254,6 +268,26 @@ mod tests {
             location: t(location),
             actor: t(actor),
         }
+    }
+
+    #[test]
+    fn a_bad_round_or_name_is_reported_by_the_study_files_field_name() {
+        let study = |round: u64| -> StudyPattern {
+            serde_json::from_value(serde_json::json!({
+                "cp_name": "Pick up rock", "round_num": round,
+                "situation": [[{"type": "object", "content": "Large rock"}]],
+                "HumanAction": [[{"type": "action", "content": "Pick up <object>"}, {"type": "object", "content": "Large rock"}]],
+                "RobotAction": [],
+            }))
+            .unwrap()
+        };
+        assert_eq!(study(0).into_content().unwrap_err().field, "round_num");
+        let past_range = u64::from(crate::domain::MAX_INTEGER) + 1;
+        assert_eq!(
+            study(past_range).into_content().unwrap_err().field,
+            "round_num"
+        );
+        assert!(study(3).into_content().is_ok());
     }
 
     #[test]

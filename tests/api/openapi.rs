@@ -61,3 +61,66 @@ fn every_operation_documents_its_errors() {
         }
     }
 }
+
+/// Every string and integer limit the spec states, with the path that states it.
+fn limits(value: &serde_json::Value, path: &str, found: &mut Vec<(String, String, i64)>) {
+    match value {
+        serde_json::Value::Object(map) => {
+            for (key, child) in map {
+                if ["minLength", "maxLength", "minimum", "maximum"].contains(&key.as_str()) {
+                    if let Some(n) = child.as_i64() {
+                        found.push((path.to_owned(), key.clone(), n));
+                    }
+                }
+                limits(child, &format!("{path}/{key}"), found);
+            }
+        }
+        serde_json::Value::Array(items) => {
+            for (i, child) in items.iter().enumerate() {
+                limits(child, &format!("{path}/{i}"), found);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// The limits are written as literals in the schema attributes (utoipa takes no
+/// constants there), so this holds them to the ones the validation enforces.
+#[test]
+fn the_documented_text_and_integer_limits_are_the_enforced_ones() {
+    let doc: serde_json::Value = serde_json::to_value(cpmem::api::openapi::document()).unwrap();
+    let mut found = Vec::new();
+    limits(&doc["components"]["schemas"], "", &mut found);
+    let text_limits = found.iter().filter(|(_, k, _)| k.ends_with("Length"));
+    for (path, key, n) in text_limits.clone() {
+        let expected = if key == "minLength" {
+            1
+        } else {
+            cpmem::domain::MAX_TEXT_CHARS as i64
+        };
+        assert_eq!(*n, expected, "{key} at {path}");
+    }
+    for (path, key, n) in found.iter().filter(|(p, k, _)| {
+        k == "maximum"
+            && (p.ends_with("/round") || p.contains("round_num") || p.ends_with("cp_num"))
+    }) {
+        assert_eq!(*n, i64::from(cpmem::domain::MAX_INTEGER), "{key} at {path}");
+    }
+    for field in [
+        "PatternInput",
+        "PatternContent",
+        "StudyPattern",
+        "OpenEpisode",
+    ] {
+        assert!(
+            found
+                .iter()
+                .any(|(p, k, _)| p.starts_with(&format!("/{field}/")) && k == "maximum"),
+            "{field} states its integer range"
+        );
+    }
+    assert!(
+        text_limits.count() >= 20,
+        "the text fields state their length limits"
+    );
+}

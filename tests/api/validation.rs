@@ -283,7 +283,7 @@ async fn round_and_cp_num_past_the_contracts_integer_range_are_refused() {
             error_of(app.post_json("/v1/cps", Role::Robot, &study).await).await;
         assert_eq!(
             (status, named.as_deref()),
-            (422, Some("round")),
+            (422, Some("round_num")),
             "study shape"
         );
         let episode = json!({"participant": 4081, "round": value});
