@@ -4,16 +4,18 @@
 # after every round. Before the recorder's upkeep ran by itself, RSS grew by ~21 bytes a
 # request (issue 11); the target is flat within 10% after warm-up.
 #
-#   scripts/soak-metrics.sh [requests=3000000] [max_seconds=240] [connections=12]
+#   scripts/soak-metrics.sh [requests=3000000] [max_seconds=240] [connections=12] [warmup_seconds=60]
 #
 # Bounded in both: it stops at `requests` requests or after `max_seconds` of load, whichever
-# comes first (plus a 10 s warm-up). Needs wrk (Debian: apt-get install wrk), curl, python3.
+# comes first (plus the warm-up). The warm-up lasts until the allocator's arenas and the
+# recorder's buckets have reached their working size: after 10 s RSS is still climbing. Needs wrk (Debian: apt-get install wrk), curl, python3.
 # CPMEM_BIN=path runs that binary instead of building the release one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 requests="${1:-3000000}"
 max_seconds="${2:-240}"
 connections="${3:-12}"
+warmup="${4:-60}"
 round=20
 target="${CARGO_TARGET_DIR:-target}"
 
@@ -56,9 +58,9 @@ LUA
 load() { wrk -t1 -c"$connections" -d"${1}s" -s "$work/tick.lua" "$base/v1/match" | tail -n 1; }
 
 echo "start: RSS $(rss_mib) MiB"
-read -r warm _ <<<"$(load 10)"
+read -r warm _ <<<"$(load "$warmup")"
 baseline="$(rss_mib)"
-echo "after warm-up ($warm requests): RSS $baseline MiB"
+echo "after a ${warmup} s warm-up ($warm requests): RSS $baseline MiB"
 total=0
 started=$SECONDS
 while (( total < requests && SECONDS - started < max_seconds )); do

@@ -148,9 +148,11 @@ fn tick_until(
 }
 
 /// Writes CPs back to back until `stop`; each answer as (status, code, Retry-After).
+/// `created` counts the 201s as they come.
 fn write_until(
     app: &TestApp,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    created: std::sync::Arc<std::sync::atomic::AtomicUsize>,
 ) -> tokio::task::JoinHandle<Vec<(u16, String, Option<String>)>> {
     let request = app
         .request(Method::POST, "/v1/cps", Some(Role::Robot))
@@ -174,7 +176,9 @@ fn write_until(
                 .unwrap_or_default()
                 .to_owned();
             answers.push((status, code, retry_after));
-            if status != 201 {
+            if status == 201 {
+                created.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            } else {
                 tokio::time::sleep(Duration::from_millis(20)).await;
             }
         }
@@ -205,8 +209,17 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
     let stop_ticks = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let ticks = tick_until(&app, stop_ticks.clone());
     let stop_writes = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let writes = write_until(&app, stop_writes.clone());
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    let created = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let writes = write_until(&app, stop_writes.clone(), created.clone());
+    // Stop the server while writes are flowing: wait for the first ones (a loaded machine
+    // can take longer than any fixed pause), then give them a moment more.
+    for _ in 0..600 {
+        if created.load(std::sync::atomic::Ordering::Relaxed) >= 3 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
     run_script("stop").await;
     stop_writes.store(true, std::sync::atomic::Ordering::Relaxed);
     let writes = writes.await.unwrap();
