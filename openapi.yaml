@@ -99,10 +99,12 @@ paths:
           type: string
       - name: limit
         in: query
+        description: Page size, 1..=500 (default 50).
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of audit entries
@@ -193,7 +195,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of CPs
@@ -787,7 +790,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 50
+          minimum: 1
       responses:
         '200':
           description: Nearest CPs, nearest first
@@ -1850,7 +1854,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of runs
@@ -2329,30 +2334,21 @@ components:
         location, and the learning pipeline keeps it as a node, as the paper did.
       properties:
         action:
-          type:
-          - string
-          - 'null'
-          example: Pick up <object> in <location>
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         actor:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         location:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         object:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
       additionalProperties: false
     Activation:
       type: object
@@ -2408,7 +2404,8 @@ components:
           type: integer
           format: int32
           description: Progress quartile of the task, 1..=4.
-          minimum: 0
+          maximum: 4
+          minimum: 1
       additionalProperties: false
     ApiKey:
       type: object
@@ -2501,26 +2498,17 @@ components:
         In the situation all conditions must hold for the CP to apply.
       properties:
         actor:
-          type:
-          - string
-          - 'null'
-          example: Human
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         location:
-          type:
-          - string
-          - 'null'
-          example: Top of rock pile
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         object:
-          type:
-          - string
-          - 'null'
-          example: Large rock
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
       additionalProperties: false
     ConditionTruth:
       type: object
@@ -2585,10 +2573,7 @@ components:
           - string
           - 'null'
         name:
-          type: string
-          example: Rock to the right
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         postsitu:
           type: array
           items:
@@ -2688,7 +2673,8 @@ components:
           type:
           - integer
           - 'null'
-          minimum: 0
+          maximum: 100000
+          minimum: 1
         scope:
           $ref: '#/components/schemas/Scope'
           description: '`memory` (default): the preload and the team''s own CPs; `all`: every active CP.'
@@ -2892,8 +2878,9 @@ components:
           type:
           - integer
           - 'null'
-          description: Most matches to return (default 100); `total` counts them all.
-          minimum: 0
+          description: Most matches to return, 1..=100000 (default 100); `total` counts them all.
+          maximum: 100000
+          minimum: 1
       additionalProperties: false
     NearMiss:
       type: object
@@ -2939,9 +2926,7 @@ components:
       - role
       properties:
         name:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         role:
           $ref: '#/components/schemas/Role'
       additionalProperties: false
@@ -2952,13 +2937,10 @@ components:
       - round
       properties:
         condition:
-          type:
-          - string
-          - 'null'
-          description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
-          example: memory
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+            description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
+          - type: 'null'
         participant:
           $ref: '#/components/schemas/ParticipantInput'
           description: The participant, as text or as the number MATRX sends.
@@ -3126,21 +3108,15 @@ components:
           - 'null'
           format: date-time
         name:
-          type: string
-          example: Pick up large rock
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
-          example: '4081'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
@@ -3186,19 +3162,15 @@ components:
           - 'null'
           format: date-time
         name:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
@@ -3255,21 +3227,17 @@ components:
           - 'null'
           format: date-time
         name:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
@@ -3316,9 +3284,7 @@ components:
       - reason
       properties:
         reason:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
       additionalProperties: false
     Review:
       type: object
@@ -3627,10 +3593,8 @@ components:
       - reason
       properties:
         reason:
-          type: string
+          $ref: '#/components/schemas/Text'
           description: Why; kept on the CP and in the audit log.
-          maxLength: 200
-          minLength: 1
       additionalProperties: false
     Step:
       type: object
@@ -3660,9 +3624,7 @@ components:
       - content
       properties:
         content:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         type:
           $ref: '#/components/schemas/StudyItemKind'
       additionalProperties: false
@@ -3695,9 +3657,7 @@ components:
             items:
               $ref: '#/components/schemas/StudyItem'
         cp_name:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         cp_num:
           type:
           - integer
@@ -3715,11 +3675,9 @@ components:
             The end situation (the editor's `postsitu`): boxes as in `situation`; when they
             all hold the robot stops the CP. The study's export has none.
         participant:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         remaining_rocks:
           type:
           - integer
@@ -3802,6 +3760,12 @@ components:
           - number
           - 'null'
           format: double
+    Text:
+      type: string
+      description: 'Free text: 1 to 200 characters, not all of them spaces, and no control characters; leading and trailing spaces are dropped.'
+      maxLength: 200
+      minLength: 1
+      pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
     TickAnswer:
       type: object
       description: The answer to a tick.

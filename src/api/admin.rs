@@ -24,6 +24,8 @@ pub struct AuditQuery {
     /// Only this action, e.g. `cp.disable`.
     pub action: Option<String>,
     pub cursor: Option<String>,
+    /// Page size, 1..=500 (default 50).
+    #[param(minimum = 1, maximum = 500)]
     pub limit: Option<usize>,
 }
 
@@ -57,7 +59,6 @@ pub async fn list_audit(
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewKey {
-    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub name: Text,
     pub role: Role,
 }

@@ -42,6 +42,7 @@ pub struct ListQuery {
     /// `next_cursor` of the previous page.
     pub cursor: Option<String>,
     /// Page size, 1..=500 (default 50).
+    #[param(minimum = 1, maximum = 500)]
     pub limit: Option<usize>,
 }
 
@@ -62,7 +63,6 @@ pub fn page_request(cursor: Option<&str>, limit: Option<usize>) -> ApiResult<Pag
 #[serde(deny_unknown_fields)]
 pub struct StatusChange {
     /// Why; kept on the CP and in the audit log.
-    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub reason: Text,
 }
 

@@ -40,7 +40,7 @@ pub struct OpenEpisode {
     pub round: u32,
     /// Study condition, e.g. `memory` or `control` (`control` gets no memory).
     #[serde(default)]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "memory")]
+    #[schema(example = "memory")]
     pub condition: Option<Text>,
 }
 

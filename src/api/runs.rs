@@ -125,6 +125,7 @@ pub async fn create_run(
 pub struct RunListQuery {
     pub cursor: Option<String>,
     /// Page size, 1..=500 (default 50).
+    #[param(minimum = 1, maximum = 500)]
     pub limit: Option<usize>,
 }
 
@@ -232,7 +233,6 @@ pub async fn activate_run(
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Rejection {
-    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub reason: Text,
 }
 
@@ -286,6 +286,7 @@ pub async fn get_selection(State(state): State<AppState>) -> ApiResult<Json<Sele
 #[into_params(parameter_in = Query)]
 pub struct SimilarQuery {
     /// How many neighbours, 1..=50 (default 5).
+    #[param(minimum = 1, maximum = 50)]
     pub k: Option<usize>,
 }
 

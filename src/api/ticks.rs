@@ -32,8 +32,9 @@ pub enum Include {
 #[serde(deny_unknown_fields)]
 pub struct MatchRequest {
     pub facts: Vec<FactInput>,
-    /// Most matches to return (default 100); `total` counts them all.
+    /// Most matches to return, 1..=100000 (default 100); `total` counts them all.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 100000)]
     pub limit: Option<usize>,
     /// Add a per-condition truth table to each match, and `near_misses`.
     #[serde(default)]
@@ -49,6 +50,7 @@ pub struct MatchRequest {
 pub struct EpisodeMatchRequest {
     pub facts: Vec<FactInput>,
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 100000)]
     pub limit: Option<usize>,
     #[serde(default)]
     pub explain: bool,

@@ -14,7 +14,7 @@ use super::{PatternContent, StudyItem, StudyItemKind, StudyPattern, Text, Valida
 #[serde(deny_unknown_fields)]
 #[allow(non_snake_case)]
 pub struct EditorMessage {
-    #[schema(value_type = String, min_length = 1, max_length = 200, example = "Rock to the right")]
+    #[schema(example = "Rock to the right")]
     pub name: Text,
     pub situation: Vec<String>,
     #[serde(default)]
@@ -97,7 +97,7 @@ pub fn box_items(html: &str, field: &str) -> Result<Vec<StudyItem>, ValidationEr
             }
         };
         let text = item_text(&html[start..end]);
-        let content = Text::parse(&text, item_field.clone())
+        let content = Text::parse(text.trim(), item_field.clone())
             .map_err(|e| ValidationError::new(item_field, format!("item text {}", e.reason)))?;
         items.push(StudyItem { kind, content });
     }

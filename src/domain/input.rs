@@ -18,10 +18,8 @@ pub struct PatternInput {
     #[serde(default)]
     #[schema(maximum = 2147483647)]
     pub cp_num: Option<u32>,
-    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub name: Text,
     #[serde(default, deserialize_with = "text_or_number")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub participant: Option<Text>,
     #[serde(default)]
     #[schema(minimum = 1, maximum = 2147483647)]
@@ -62,10 +60,8 @@ impl TryFrom<PatternInput> for PatternContent {
 #[serde(deny_unknown_fields)]
 pub struct PatternPatch {
     #[serde(default, deserialize_with = "not_null")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub name: Option<Text>,
     #[serde(default, deserialize_with = "present_text_or_number")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub participant: Option<Option<Text>>,
     #[serde(default, deserialize_with = "present")]
     #[schema(value_type = Option<u32>, minimum = 1, maximum = 2147483647)]

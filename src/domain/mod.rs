@@ -21,7 +21,7 @@ pub use pattern::{
 };
 pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
-pub use text::{MAX_TEXT_CHARS, Text, normalize};
+pub use text::{MAX_TEXT_CHARS, TEXT_PATTERN, Text, normalize};
 pub use training::{
     Activation, CpEmbedding, RUN_PLOTS, Review, RunOverrides, RunProgress, RunStatus, TrainingRun,
     Trigger,

@@ -18,13 +18,13 @@ pub const MAX_CONDITIONS: usize = 16;
 #[serde(deny_unknown_fields)]
 pub struct Condition {
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Large rock")]
+    #[schema(example = "Large rock")]
     pub object: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Top of rock pile")]
+    #[schema(example = "Top of rock pile")]
     pub location: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Human")]
+    #[schema(example = "Human")]
     pub actor: Option<Text>,
 }
 
@@ -108,16 +108,13 @@ fn conditions_one_subject_each<'de, D: serde::Deserializer<'de>>(
 #[serde(deny_unknown_fields)]
 pub struct Action {
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Pick up <object> in <location>")]
+    #[schema(example = "Pick up <object> in <location>")]
     pub action: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub object: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub location: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub actor: Option<Text>,
 }
 
@@ -223,9 +220,9 @@ pub struct PatternContent {
     /// The source's CP number (the study's `cp_num`), unique when present.
     #[schema(maximum = 2147483647)]
     pub cp_num: Option<u32>,
-    #[schema(value_type = String, min_length = 1, max_length = 200, example = "Pick up large rock")]
+    #[schema(example = "Pick up large rock")]
     pub name: Text,
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "4081")]
+    #[schema(example = "4081")]
     pub participant: Option<Text>,
     #[schema(minimum = 1, maximum = 2147483647)]
     pub round: Option<u32>,

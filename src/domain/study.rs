@@ -22,7 +22,6 @@ pub enum StudyItemKind {
 pub struct StudyItem {
     #[serde(rename = "type")]
     pub kind: StudyItemKind,
-    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub content: Text,
 }
 
@@ -36,9 +35,7 @@ pub struct StudyPattern {
     #[schema(maximum = 2147483647)]
     pub cp_num: Option<u32>,
     #[serde(default, deserialize_with = "text_or_number")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub participant: Option<Text>,
-    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub cp_name: Text,
     #[serde(default)]
     pub ticks_lasted: Option<u32>,

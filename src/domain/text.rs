@@ -7,7 +7,7 @@ use super::ValidationError;
 /// Longest accepted string, in characters, after trimming.
 pub const MAX_TEXT_CHARS: usize = 200;
 
-/// A trimmed string of 1..=200 characters, kept as the user wrote it.
+/// A string of at most 200 characters with something besides spaces in it, trimmed.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
 #[serde(transparent)]
 pub struct Text(String);
@@ -44,17 +44,18 @@ pub fn text_or_number<'de, D: Deserializer<'de>>(
 impl Text {
     pub fn parse(raw: &str, field: impl Into<String>) -> Result<Self, ValidationError> {
         let trimmed = raw.trim();
-        let chars = trimmed.chars().count();
-        if chars == 0 {
+        if trimmed.is_empty() {
             return Err(ValidationError::new(field, "must not be empty"));
         }
+        // Counted as sent, spaces included, as the spec's maxLength counts.
+        let chars = raw.chars().count();
         if chars > MAX_TEXT_CHARS {
             return Err(ValidationError::new(
                 field,
                 format!("must be at most {MAX_TEXT_CHARS} characters (got {chars})"),
             ));
         }
-        if trimmed.chars().any(char::is_control) {
+        if raw.chars().any(char::is_control) {
             return Err(ValidationError::new(
                 field,
                 "must not contain control characters",
@@ -72,6 +73,31 @@ impl Text {
         normalize(&self.0)
     }
 }
+
+/// What [`Text::parse`] accepts, as an ECMA-262 pattern for the OpenAPI document: no
+/// control character (`char::is_control`, Unicode Cc) and at least one character that
+/// trimming keeps (Rust's `White_Space`, less the controls already excluded).
+pub const TEXT_PATTERN: &str = "^[^\\u0000-\\u001F\\u007F-\\u009F]*\
+    [^\\u0000-\\u0020\\u007F-\\u00A0\\u1680\\u2000-\\u200A\\u2028\\u2029\\u202F\\u205F\\u3000]\
+    [^\\u0000-\\u001F\\u007F-\\u009F]*$";
+
+/// One schema for every text field, so the spec states the rules [`Text::parse`] applies.
+impl utoipa::PartialSchema for Text {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        utoipa::openapi::ObjectBuilder::new()
+            .schema_type(utoipa::openapi::schema::Type::String)
+            .min_length(Some(1))
+            .max_length(Some(MAX_TEXT_CHARS))
+            .pattern(Some(TEXT_PATTERN))
+            .description(Some(
+                "Free text: 1 to 200 characters, not all of them spaces, and no control characters; \
+                 leading and trailing spaces are dropped.",
+            ))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for Text {}
 
 impl AsRef<str> for Text {
     fn as_ref(&self) -> &str {
@@ -115,6 +141,7 @@ mod tests {
         );
         assert!(Text::parse(&"x".repeat(200), "f").is_ok());
         assert!(Text::parse(&"x".repeat(201), "f").is_err());
+        assert!(Text::parse(&format!(" {}", "x".repeat(200)), "f").is_err());
         assert!(Text::parse("a\u{0}b", "f").is_err());
         // Characters, not bytes, are counted.
         assert!(Text::parse(&"é".repeat(200), "f").is_ok());
@@ -131,6 +158,43 @@ mod tests {
         ];
         for (raw, want) in cases {
             assert_eq!(normalize(raw), want, "{raw:?}");
+        }
+    }
+
+    /// The spec's pattern (checked by clients and the contract fuzzer) and the parser
+    /// agree on what is text.
+    #[test]
+    fn the_documented_pattern_accepts_what_parse_accepts() {
+        let pattern = regex::Regex::new(TEXT_PATTERN).expect("TEXT_PATTERN compiles");
+        let samples = [
+            "Large rock",
+            " a ",
+            "a",
+            " ",
+            "",
+            "\t",
+            "a\u{0}b",
+            "a\u{7f}",
+            "a\u{85}",
+            "\u{a0}",
+            "\u{3000}",
+            "x\u{3000}",
+            "\u{2028}",
+            "\u{feff}",
+            "é",
+            "🙂",
+            "\u{200b}",
+            "a\nb",
+            "<Left> side of field",
+            "\u{1680}\u{2000}\u{205f}",
+            "\u{9f}a",
+        ];
+        for sample in samples {
+            assert_eq!(
+                pattern.is_match(sample),
+                Text::parse(sample, "f").is_ok(),
+                "{sample:?}"
+            );
         }
     }
 }

@@ -28,6 +28,7 @@ pub enum Contributor {
 #[serde(deny_unknown_fields)]
 pub struct AgentState {
     /// Progress quartile of the task, 1..=4.
+    #[schema(minimum = 1, maximum = 4)]
     pub progress_quartile: u8,
     pub contributed_more: Contributor,
     pub human_standing_still: bool,

@@ -84,29 +84,35 @@ fn limits(value: &serde_json::Value, path: &str, found: &mut Vec<(String, String
     }
 }
 
-/// The limits are written as literals in the schema attributes (utoipa takes no
-/// constants there), so this holds them to the ones the validation enforces.
+/// Integer limits are written as literals in the schema attributes (utoipa takes no
+/// constants there), so this holds them to the ones the validation enforces; text fields
+/// all refer to the one `Text` schema, built from the parser's own constants.
 #[test]
 fn the_documented_text_and_integer_limits_are_the_enforced_ones() {
     let doc: serde_json::Value = serde_json::to_value(cpmem::api::openapi::document()).unwrap();
+    let schemas = &doc["components"]["schemas"];
+    let text = &schemas["Text"];
+    assert_eq!(text["maxLength"], cpmem::domain::MAX_TEXT_CHARS);
+    assert_eq!(text["minLength"], 1);
+    assert_eq!(text["pattern"], cpmem::domain::TEXT_PATTERN);
+    let text_fields = serde_json::to_string(schemas)
+        .unwrap()
+        .matches("#/components/schemas/Text\"")
+        .count();
+    assert!(text_fields >= 20, "only {text_fields} fields refer to Text");
+
     let mut found = Vec::new();
-    limits(&doc["components"]["schemas"], "", &mut found);
-    let text_limits = found.iter().filter(|(_, k, _)| k.ends_with("Length"));
-    for (path, key, n) in text_limits.clone() {
-        let expected = if key == "minLength" {
-            1
-        } else {
-            cpmem::domain::MAX_TEXT_CHARS as i64
-        };
-        assert_eq!(*n, expected, "{key} at {path}");
-    }
-    for (path, key, n) in found.iter().filter(|(p, k, _)| {
-        k == "maximum"
-            && (p.ends_with("/round") || p.contains("round_num") || p.ends_with("cp_num"))
-    }) {
+    limits(schemas, "", &mut found);
+    let integer_range = |(path, key, _): &&(String, String, i64)| {
+        key == "maximum"
+            && (path.ends_with("/round")
+                || path.ends_with("/round_num")
+                || path.ends_with("/cp_num"))
+    };
+    for (path, key, n) in found.iter().filter(integer_range) {
         assert_eq!(*n, i64::from(cpmem::domain::MAX_INTEGER), "{key} at {path}");
     }
-    for field in [
+    for schema in [
         "PatternInput",
         "PatternContent",
         "StudyPattern",
@@ -115,12 +121,9 @@ fn the_documented_text_and_integer_limits_are_the_enforced_ones() {
         assert!(
             found
                 .iter()
-                .any(|(p, k, _)| p.starts_with(&format!("/{field}/")) && k == "maximum"),
-            "{field} states its integer range"
+                .filter(integer_range)
+                .any(|(p, _, _)| p.starts_with(&format!("/{schema}/"))),
+            "{schema} states its integer range"
         );
     }
-    assert!(
-        text_limits.count() >= 20,
-        "the text fields state their length limits"
-    );
 }
