@@ -17,8 +17,8 @@ use subtle::ConstantTimeEq;
 use uuid::Uuid;
 
 use crate::config::AuthSettings;
-use crate::domain::{Actor, Role};
-use crate::store::{ApiKey, KeyStore, Store, StoreError};
+use crate::domain::{Actor, ApiKey, Role};
+use crate::store::{KeyStore, Store, StoreError};
 
 const KEY_PREFIX: &str = "cpmem_";
 /// Characters after the prefix: 32 bytes in URL-safe base64 without padding.

@@ -19,8 +19,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
-use crate::domain::{Activation, RUN_PLOTS, TrainingRun};
-use crate::store::AuditEntry;
+use crate::domain::{Activation, AuditEntry, RUN_PLOTS, TrainingRun};
 use crate::store::backup::{
     Snapshot, StoredEpisode, StoredKey, StoredPattern, StoredPlot, StoredReward, Tombstone,
 };
@@ -467,6 +466,7 @@ mod tests {
             crate::domain::Trigger::Cli,
             "tester",
             crate::domain::RunOverrides::default(),
+            crate::store::now(),
         );
         Snapshot {
             change_counter: 3,

@@ -7,7 +7,8 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use crate::store::episodes::{Episode, EpisodeOutcome, ImportedRound};
+use crate::domain::{Episode, EpisodeOutcome};
+use crate::store::episodes::ImportedRound;
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum CsvError {

@@ -15,9 +15,10 @@ use std::sync::Arc;
 use cpmem::domain::{
     Actor, CpEmbedding, Outcome, Role, RunOverrides, RunStatus, Status, TrainingRun, Trigger,
 };
+use cpmem::domain::{AuditAction, AuditEntry, EpisodeOutcome, NewEpisode, PreloadSource};
 use cpmem::store::embedded::EmbeddedStore;
-use cpmem::store::episodes::{EpisodeOutcome, ImportedRound, NewEpisode, PreloadSource};
-use cpmem::store::{AuditEntry, AuditFilter, PageRequest, PatternFilter, Store};
+use cpmem::store::episodes::ImportedRound;
+use cpmem::store::{AuditFilter, PageRequest, PatternFilter, Store};
 use serde_json::{Value, json};
 
 use support::backends::{janusgraph_store, janusgraph_url};
@@ -235,6 +236,7 @@ async fn populate(store: &dyn Store) -> String {
                 epochs: Some(10 + k),
                 ..RunOverrides::default()
             },
+            cpmem::store::now(),
         );
         store.create_run(&run, &op()).await.unwrap();
         run.status = RunStatus::Running;
@@ -250,7 +252,7 @@ async fn populate(store: &dyn Store) -> String {
             cluster: k,
             vector: vec![0.1, -2.5e-7, 3.0],
         }];
-        run.finish(RunStatus::Succeeded, None);
+        run.finish(RunStatus::Succeeded, None, cpmem::store::now());
         store.save_run(&run).await.unwrap();
         for name in cpmem::domain::RUN_PLOTS {
             let svg = format!(
@@ -260,12 +262,23 @@ async fn populate(store: &dyn Store) -> String {
         }
         cpmem::jobs::activate(store, run.id, &op()).await.unwrap();
     }
-    let unfinished = TrainingRun::queued(Trigger::Schedule, "schedule", RunOverrides::default());
+    let unfinished = TrainingRun::queued(
+        Trigger::Schedule,
+        "schedule",
+        RunOverrides::default(),
+        cpmem::store::now(),
+    );
     store.create_run(&unfinished, &Actor::cli()).await.unwrap();
     store.interrupt_unfinished().await.unwrap();
     store
         .append_audit(
-            AuditEntry::new(&Actor::cli(), "study.note", "backup-test").detail(json!({"n": 1.5})),
+            AuditEntry::new(
+                cpmem::store::now(),
+                &Actor::cli(),
+                AuditAction::RunReject,
+                "backup-test",
+            )
+            .detail(json!({"n": 1.5})),
         )
         .await
         .unwrap();

@@ -147,7 +147,7 @@ async fn migrations_run_once_and_a_broken_or_edited_step_stops_with_its_name() {
     let err = migrate::apply_steps(gremlin, &broken)
         .await
         .unwrap_err()
-        .to_string();
+        .with_causes();
     assert!(
         err.contains("9001_broken") && err.contains("broken on purpose"),
         "{err}"
@@ -175,7 +175,7 @@ graph.addVertex(T.label, 'cp', 'ns', d.ns, 'cp_nmu', 1)
 "#;
     let err = store.call::<Value>(typo, json!({})).await.unwrap_err();
     assert!(
-        matches!(&err, StoreError::Internal(m) if m.contains("cp_nmu")),
+        matches!(&err, StoreError::Internal { message, .. } if message.contains("cp_nmu")),
         "{err:?}"
     );
     let label = r#"

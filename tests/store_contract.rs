@@ -9,8 +9,9 @@ mod support {
 
 use cpmem::domain::Outcome;
 use cpmem::domain::{Actor, PatternContent, Role, Status, parse_pattern_json};
-use cpmem::store::episodes::{EpisodeOutcome, ImportedRound, NewEpisode, PreloadSource};
-use cpmem::store::{AuditEntry, AuditFilter, Cursor, PageRequest, PatternFilter, StoreError};
+use cpmem::domain::{AuditAction, AuditEntry, EpisodeOutcome, NewEpisode, PreloadSource};
+use cpmem::store::episodes::ImportedRound;
+use cpmem::store::{AuditFilter, Cursor, PageRequest, PatternFilter, StoreError};
 use serde_json::{Value, json};
 use uuid::Uuid;
 
@@ -441,8 +442,13 @@ async fn every_write_lands_in_the_audit_log(store: Backend) {
         .await
         .unwrap();
     store.delete_pattern(cp.id, &operator()).await.unwrap();
-    let extra = AuditEntry::new(&operator(), "selection.approve", "run-1")
-        .detail(json!({"note": "it's \"fine\""}));
+    let extra = AuditEntry::new(
+        cpmem::store::now(),
+        &operator(),
+        AuditAction::RunReject,
+        "run-1",
+    )
+    .detail(json!({"note": "it's \"fine\""}));
     store.append_audit(extra.clone()).await.unwrap();
 
     let target = AuditFilter {
@@ -478,7 +484,7 @@ async fn every_write_lands_in_the_audit_log(store: Backend) {
     assert_eq!(page.items[0].detail["name"], "audited 2");
 
     let by_action = AuditFilter {
-        action: Some("selection.approve".into()),
+        action: Some(AuditAction::RunReject),
         ..Default::default()
     };
     let page = store
@@ -728,7 +734,7 @@ async fn an_episode_outcome_fills_its_cps_once(store: Backend) {
     let audit = store
         .list_audit(
             &AuditFilter {
-                action: Some("cp.outcome".into()),
+                action: Some(AuditAction::CpOutcome),
                 ..Default::default()
             },
             PageRequest::first(10),
@@ -751,7 +757,7 @@ async fn pins_rewards_and_imported_rounds_persist(store: Backend) {
     let audit = store
         .list_audit(
             &AuditFilter {
-                action: Some("preload.pin".into()),
+                action: Some(AuditAction::PreloadPin),
                 ..Default::default()
             },
             PageRequest::first(10),

@@ -11,9 +11,9 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{JsonBody, PathId, QueryParams, body_bytes};
 use super::state::AppState;
 use crate::auth::{self, Principal};
-use crate::domain::{Role, Text};
+use crate::domain::{ApiKey, AuditAction, AuditEntry, Role, Text};
 use crate::importer::{self, ImportSummary};
-use crate::store::{ApiKey, AuditEntry, AuditFilter, Page, StoreError};
+use crate::store::{AuditFilter, Page, StoreError};
 
 #[derive(Debug, Deserialize, IntoParams)]
 #[serde(deny_unknown_fields)]
@@ -47,9 +47,20 @@ pub async fn list_audit(
     QueryParams(query): QueryParams<AuditQuery>,
 ) -> ApiResult<Json<Page<AuditEntry>>> {
     let page = page_request(query.cursor.as_deref(), query.limit)?;
+    let action = match query.action.as_deref().map(AuditAction::parse) {
+        None => None,
+        Some(Some(action)) => Some(action),
+        // No entry was ever recorded under an action that does not exist.
+        Some(None) => {
+            return Ok(Json(Page {
+                items: Vec::new(),
+                next_cursor: None,
+            }));
+        }
+    };
     let filter = AuditFilter {
         target: query.target,
-        action: query.action,
+        action,
     };
     Ok(Json(state.store.list_audit(&filter, page).await?))
 }

@@ -16,10 +16,10 @@ use super::state::AppState;
 use crate::auth::Principal;
 use crate::config::RobotWrites;
 use crate::domain::{
-    MAX_INTEGER, Outcome, Pattern, Role, Status, Text, ValidationError, normalize,
+    Episode, MAX_INTEGER, NewEpisode, Outcome, Pattern, PreloadSource, Role, Status, Text,
+    ValidationError, normalize,
 };
 use crate::store::StoreError;
-use crate::store::episodes::{Episode, NewEpisode, PreloadSource};
 
 /// A participant number arrives as a JSON number from MATRX and as text elsewhere.
 #[derive(Debug, Deserialize, ToSchema)]
@@ -199,7 +199,7 @@ pub fn status_of_new_cp(state: &AppState, principal: &Principal) -> Status {
 /// poller catches up.
 pub async fn catch_up(state: &AppState) {
     if let Err(e) = state.memory.catch_up(state.store.as_ref()).await {
-        tracing::warn!(error = %e, "the match index could not take in a write at once; the poller will");
+        tracing::warn!(error = %e.with_causes(), "the match index could not take in a write at once; the poller will");
     }
 }
 

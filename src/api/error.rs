@@ -179,7 +179,7 @@ impl From<StoreError> for ApiError {
                 "the store stopped answering after this write was sent, so it may or may not \
                  have been applied: read the resource back before you retry ({message})"
             )),
-            StoreError::Internal(message) => ApiError::Internal(message),
+            e @ StoreError::Internal { .. } => ApiError::Internal(e.with_causes()),
         }
     }
 }

@@ -3,22 +3,30 @@
 //! editor's message).
 //! No I/O happens here.
 
+mod audit;
 mod cp_ref;
 mod editor;
+mod episode;
 mod input;
+mod key;
 mod pattern;
+mod reward;
 mod role;
 mod study;
 mod text;
 mod training;
 
+pub use audit::{AuditAction, AuditEntry};
 pub use cp_ref::CpRef;
 pub use editor::EditorMessage;
+pub use episode::{Episode, EpisodeOutcome, NewEpisode, PreloadSource};
 pub use input::{PatternInput, PatternPatch, field_error, from_json_value, parse_pattern_json};
+pub use key::ApiKey;
 pub use pattern::{
     Action, Condition, MAX_CONDITIONS, MAX_INTEGER, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
     PatternContent, Status, Step,
 };
+pub use reward::{RewardStat, RewardTable};
 pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
 pub use text::{MAX_TEXT_CHARS, Text, normalize};

@@ -46,7 +46,7 @@ pub enum Trigger {
     Cli,
 }
 
-/// What a request may change about the recipe; the rest is DESIGN.md's.
+/// What a request may change about the recipe; the rest is the recipe's (ARCHITECTURE.md, "Learning").
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RunOverrides {
@@ -149,7 +149,12 @@ pub struct TrainingRun {
 }
 
 impl TrainingRun {
-    pub fn queued(trigger: Trigger, requested_by: &str, overrides: RunOverrides) -> Self {
+    pub fn queued(
+        trigger: Trigger,
+        requested_by: &str,
+        overrides: RunOverrides,
+        at: DateTime<Utc>,
+    ) -> Self {
         Self {
             id: Uuid::new_v4(),
             status: RunStatus::Queued,
@@ -160,7 +165,7 @@ impl TrainingRun {
                 phase: "queued".into(),
                 ..RunProgress::default()
             },
-            created_at: crate::store::now(),
+            created_at: at,
             started_at: None,
             finished_at: None,
             reason: None,
@@ -174,10 +179,10 @@ impl TrainingRun {
         }
     }
 
-    pub fn finish(&mut self, status: RunStatus, reason: Option<String>) {
+    pub fn finish(&mut self, status: RunStatus, reason: Option<String>, at: DateTime<Utc>) {
         self.status = status;
         self.reason = reason;
-        self.finished_at = Some(crate::store::now());
+        self.finished_at = Some(at);
     }
 }
 

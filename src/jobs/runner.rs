@@ -14,7 +14,7 @@ use crate::config::{ActivationPolicy, TrainingSettings, WhenBusy};
 use crate::domain::{
     Actor, Pattern, RunOverrides, RunProgress, RunStatus, Status, TrainingRun, Trigger,
 };
-use crate::store::{PageRequest, PatternFilter, Store, StoreError, page::MAX_PAGE};
+use crate::store::{self, PageRequest, PatternFilter, Store, StoreError, page::MAX_PAGE};
 
 /// How often a running run's progress is written to the store (readers on this replica
 /// see every epoch through [`Jobs::live_progress`]).
@@ -120,7 +120,7 @@ impl Jobs {
         {
             return Err(SubmitError::Busy(busy));
         }
-        let run = TrainingRun::queued(trigger, &actor.name, overrides);
+        let run = TrainingRun::queued(trigger, &actor.name, overrides, store::now());
         self.inner.store.create_run(&run, actor).await?;
         self.inner.lock().queued.push_back(run.id);
         self.inner.wake.notify_one();
@@ -170,6 +170,7 @@ impl Jobs {
             run.finish(
                 RunStatus::Cancelled,
                 Some(format!("cancelled by {}", actor.name)),
+                store::now(),
             );
             run.progress.phase = "cancelled".into();
             self.inner.store.save_run(&run).await?;
@@ -204,7 +205,7 @@ impl Inner {
                 (id, cancel, progress)
             };
             if let Err(e) = self.execute(id, &cancel, &progress) {
-                tracing::error!(run = %id, error = %e, "training run could not be recorded");
+                tracing::error!(run = %id, error = %e.with_causes(), "training run could not be recorded");
             }
             self.lock().running = None;
         }
@@ -246,7 +247,7 @@ impl Inner {
                 guard.0 = Instant::now();
                 guard.1.progress = p;
                 if let Err(e) = self.runtime.block_on(store.save_run(&guard.1)) {
-                    tracing::warn!(run = %id, error = %e, "progress not saved");
+                    tracing::warn!(run = %id, error = %e.with_causes(), "progress not saved");
                 }
             }
         };
@@ -280,7 +281,7 @@ impl Inner {
                 run.selected_cps = output.selected_cps;
                 run.embeddings = output.embeddings;
                 run.progress.phase = "done".into();
-                run.finish(RunStatus::Succeeded, None);
+                run.finish(RunStatus::Succeeded, None, store::now());
                 rt.block_on(store.save_run(&run))?;
                 tracing::info!(run = %id, seconds = started.elapsed().as_secs_f64(), "training run succeeded");
                 if self.settings.activation == ActivationPolicy::Auto {
@@ -292,13 +293,13 @@ impl Inner {
             }
             Ok(Err(TrainError::Cancelled)) => {
                 run.progress.phase = "cancelled".into();
-                run.finish(RunStatus::Cancelled, Some("cancelled".into()));
+                run.finish(RunStatus::Cancelled, Some("cancelled".into()), store::now());
                 rt.block_on(store.save_run(&run))?;
             }
             Ok(Err(TrainError::Failed(reason))) => {
                 tracing::warn!(run = %id, %reason, "training run failed");
                 run.progress.phase = "failed".into();
-                run.finish(RunStatus::Failed, Some(reason));
+                run.finish(RunStatus::Failed, Some(reason), store::now());
                 rt.block_on(store.save_run(&run))?;
             }
             Err(_) => {
@@ -307,6 +308,7 @@ impl Inner {
                 run.finish(
                     RunStatus::Failed,
                     Some("internal error in training; see the service log".into()),
+                    store::now(),
                 );
                 rt.block_on(store.save_run(&run))?;
             }
@@ -332,7 +334,7 @@ async fn load_active(store: &dyn Store) -> Result<(Vec<Pattern>, u64), StoreErro
             Some(cursor) => {
                 page.after = Some(
                     crate::store::Cursor::decode(&cursor)
-                        .map_err(|e| StoreError::Internal(e.to_string()))?,
+                        .map_err(|e| StoreError::caused("a listing's cursor", e))?,
                 )
             }
             None => break,

@@ -53,7 +53,7 @@ pub fn spawn_schedule(jobs: Jobs) -> Option<tokio::task::JoinHandle<()>> {
             match tick(&jobs, settings.min_new_cps).await {
                 Ok(Some(reason)) => tracing::info!(%reason, "scheduled training skipped"),
                 Ok(None) => {}
-                Err(e) => tracing::warn!(error = %e, "scheduled training not filed"),
+                Err(e) => tracing::warn!(error = %e.with_causes(), "scheduled training not filed"),
             }
         }
     }))

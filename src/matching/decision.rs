@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use uuid::Uuid;
 
-use crate::store::episodes::RewardStat;
+use crate::domain::RewardStat;
 
 /// Weight of the exploration term: UCB1's √2.
 pub const EXPLORATION: f64 = std::f64::consts::SQRT_2;

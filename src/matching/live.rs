@@ -9,8 +9,7 @@ use std::time::Duration;
 use uuid::Uuid;
 
 use super::index::{MatchIndex, Snapshot};
-use crate::domain::Pattern;
-use crate::store::episodes::{Episode, RewardStat, RewardTable};
+use crate::domain::{Episode, Pattern, RewardStat, RewardTable};
 use crate::store::{Store, StoreResult};
 
 /// Well under the one second a disabled CP may keep matching.
@@ -137,7 +136,7 @@ impl LiveMemory {
                     break;
                 };
                 if let Err(e) = memory.refresh(store.as_ref()).await {
-                    tracing::warn!(error = %e, "refreshing the match index failed; keeping the last one");
+                    tracing::warn!(error = %e.with_causes(), "refreshing the match index failed; keeping the last one");
                 }
             }
         })

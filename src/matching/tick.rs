@@ -9,8 +9,7 @@ use uuid::Uuid;
 use super::decision::{AgentState, UcbScore, choose, ucb_scores};
 use super::facts::{FactInput, normalize_facts};
 use super::index::{Key, Memory, Scope, Snapshot, Source, Standing, TruthTable};
-use crate::domain::{Condition, CpRef, ValidationError};
-use crate::store::episodes::RewardTable;
+use crate::domain::{Condition, CpRef, RewardTable, ValidationError};
 
 /// Matches returned unless `limit` says otherwise, and the largest `limit`.
 pub const DEFAULT_LIMIT: usize = 100;

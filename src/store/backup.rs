@@ -13,9 +13,8 @@ use async_trait::async_trait;
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
-use super::episodes::Episode;
-use super::{ApiKey, AuditEntry, StoreResult};
-use crate::domain::{Activation, Pattern, TrainingRun};
+use super::StoreResult;
+use crate::domain::{Activation, ApiKey, AuditEntry, Episode, Pattern, TrainingRun};
 
 /// A CP with the change-feed sequence number of its last write.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

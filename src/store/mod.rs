@@ -11,14 +11,15 @@ pub mod episodes;
 pub mod janusgraph;
 pub mod page;
 pub mod runs;
+mod shared;
 
 use async_trait::async_trait;
 use chrono::{DateTime, SubsecRound, Utc};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use utoipa::ToSchema;
 use uuid::Uuid;
 
-use crate::domain::{Actor, Pattern, PatternContent, Role, Status};
+use crate::domain::{Actor, ApiKey, AuditAction, AuditEntry, Pattern, PatternContent, Status};
 
 /// The current time at the precision every store keeps (microseconds), so that what a
 /// write returns equals what a later read gives.
@@ -60,16 +61,67 @@ pub enum StoreError {
     /// stopped): it may or may not have been applied.
     #[error("store stopped answering, the write may or may not have been applied: {0}")]
     OutcomeUnknown(String),
-    #[error("store failure: {0}")]
-    Internal(String),
+    /// Something the caller cannot fix: the backend failed, or a stored value does not
+    /// decode. `source` is the error behind it, when there is one.
+    #[error("store failure: {message}")]
+    Internal {
+        message: String,
+        #[source]
+        source: Option<Box<dyn std::error::Error + Send + Sync>>,
+    },
+}
+
+impl StoreError {
+    pub fn internal(message: impl Into<String>) -> Self {
+        Self::Internal {
+            message: message.into(),
+            source: None,
+        }
+    }
+
+    /// What failed (`message`) and why (`source`).
+    pub fn caused(
+        message: impl Into<String>,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
+        Self::Internal {
+            message: message.into(),
+            source: Some(Box::new(source)),
+        }
+    }
+
+    /// The message with every cause after it, for a log line.
+    pub fn with_causes(&self) -> String {
+        let mut text = self.to_string();
+        let mut cause = std::error::Error::source(self);
+        while let Some(e) = cause {
+            text.push_str(": ");
+            text.push_str(&e.to_string());
+            cause = e.source();
+        }
+        text
+    }
+}
+
+impl From<serde_json::Error> for StoreError {
+    fn from(e: serde_json::Error) -> Self {
+        Self::caused("JSON", e)
+    }
+}
+
+impl From<uuid::Error> for StoreError {
+    fn from(e: uuid::Error) -> Self {
+        Self::caused("stored id", e)
+    }
+}
+
+impl From<tokio::task::JoinError> for StoreError {
+    fn from(e: tokio::task::JoinError) -> Self {
+        Self::caused("store task failed", e)
+    }
 }
 
 pub type StoreResult<T> = Result<T, StoreError>;
-
-/// Why revoking the one live admin key is refused: nobody could manage keys afterwards.
-pub const LAST_ADMIN: &str = "this is the last live admin key: revoking it would leave nobody \
-     able to manage keys. Create another admin key first (POST /v1/keys with role admin, or \
-     `cpmem keys create --role admin`), then revoke this one";
 
 /// Which CPs a listing returns; all given filters must match.
 #[derive(Debug, Clone, Default)]
@@ -107,66 +159,10 @@ pub struct ChangeSet {
     pub changes: Vec<Change>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct AuditEntry {
-    pub id: Uuid,
-    pub at: DateTime<Utc>,
-    pub actor: String,
-    pub role: Role,
-    /// What was done, e.g. `cp.create`, `cp.disable`, `key.revoke`.
-    pub action: String,
-    /// What it was done to (a CP id, a key id, ...).
-    pub target: String,
-    pub before_version: Option<u64>,
-    pub after_version: Option<u64>,
-    /// Action-specific facts, e.g. a disable reason.
-    #[schema(value_type = Object)]
-    pub detail: serde_json::Value,
-}
-
-impl AuditEntry {
-    pub fn new(actor: &Actor, action: &str, target: impl Into<String>) -> Self {
-        Self {
-            id: Uuid::new_v4(),
-            at: now(),
-            actor: actor.name.clone(),
-            role: actor.role,
-            action: action.to_owned(),
-            target: target.into(),
-            before_version: None,
-            after_version: None,
-            detail: serde_json::Value::Null,
-        }
-    }
-
-    pub fn versions(mut self, before: Option<u64>, after: Option<u64>) -> Self {
-        self.before_version = before;
-        self.after_version = after;
-        self
-    }
-
-    pub fn detail(mut self, detail: serde_json::Value) -> Self {
-        self.detail = detail;
-        self
-    }
-}
-
 #[derive(Debug, Clone, Default)]
 pub struct AuditFilter {
     pub target: Option<String>,
-    pub action: Option<String>,
-}
-
-/// An API key as stored: only the SHA-256 of the secret is kept.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-pub struct ApiKey {
-    pub id: Uuid,
-    pub name: String,
-    pub role: Role,
-    /// The first characters of the key, to recognise it in listings.
-    pub prefix: String,
-    pub created_at: DateTime<Utc>,
-    pub revoked_at: Option<DateTime<Utc>>,
+    pub action: Option<AuditAction>,
 }
 
 #[async_trait]

@@ -6,17 +6,20 @@ use std::sync::Arc;
 
 use async_trait::async_trait;
 use rusqlite::{Connection, Transaction, params};
-use uuid::Uuid;
 
-use super::episodes::{EPISODE_COLUMNS, episode_from_row};
-use super::{
-    EmbeddedStore, KEY_COLUMNS, PATTERN_COLUMNS, audit_from_row, from_micros, insert_audit,
-    internal, key_from_row, micros, pattern_from_row_at, search_text,
-};
+use super::EmbeddedStore;
+use super::audit::{AUDIT_COLUMNS, audit_row, insert_audit};
+use super::episodes::{EPISODE_COLUMNS, episode_row};
+use super::keys::{KEY_COLUMNS, key_row};
+use super::patterns::{PATTERN_COLUMNS, pattern_row};
+use super::runs::insert_run;
 use crate::domain::{Activation, TrainingRun};
 use crate::store::backup::{
     BackupStore, Contents, Progress, Snapshot, StoredEpisode, StoredKey, StoredPattern, StoredPlot,
     StoredReward, Tombstone,
+};
+use crate::store::shared::codec::{
+    from_json as decode, from_micros, micros, search_text, stored_id as uuid, to_json as json,
 };
 use crate::store::{StoreError, StoreResult};
 
@@ -34,36 +37,21 @@ const TABLES: &[&str] = &[
     "reward_stats",
 ];
 
-fn json<T: serde::Serialize>(value: &T) -> StoreResult<String> {
-    serde_json::to_string(value).map_err(|e| StoreError::Internal(e.to_string()))
-}
-
-fn decode<T: serde::de::DeserializeOwned>(doc: &str) -> StoreResult<T> {
-    serde_json::from_str(doc)
-        .map_err(|e| StoreError::Internal(format!("stored document unreadable: {e}")))
-}
-
-fn uuid(raw: &str) -> StoreResult<Uuid> {
-    Uuid::parse_str(raw).map_err(|e| StoreError::Internal(format!("stored id {raw:?}: {e}")))
-}
-
-/// Every row of `sql`, each turned into a `T` by `row`.
-fn all<T>(
+/// Every row of `sql`, each read by `row` and turned into a `T` by `decode`.
+fn all<R, T>(
     conn: &Connection,
     sql: &str,
-    row: impl FnMut(&rusqlite::Row<'_>) -> rusqlite::Result<StoreResult<T>>,
+    row: impl FnMut(&rusqlite::Row<'_>) -> rusqlite::Result<R>,
+    decode: impl Fn(R) -> StoreResult<T>,
 ) -> StoreResult<Vec<T>> {
-    let mut stmt = conn.prepare(sql).map_err(internal)?;
-    stmt.query_map([], row)
-        .map_err(internal)?
-        .map(|r| r.map_err(internal).and_then(|t| t))
-        .collect()
+    let mut stmt = conn.prepare(sql)?;
+    stmt.query_map([], row)?.map(|r| decode(r?)).collect()
 }
 
 fn count(conn: &Connection, sql: &str) -> StoreResult<u64> {
     conn.query_row(sql, [], |r| r.get::<_, i64>(0))
         .map(|n| n as u64)
-        .map_err(internal)
+        .map_err(StoreError::from)
 }
 
 fn contents(conn: &Connection) -> StoreResult<Contents> {
@@ -102,47 +90,55 @@ fn read_snapshot(conn: &Connection, progress: &Progress) -> StoreResult<Snapshot
     s.patterns = all(
         conn,
         &format!("SELECT change_seq, {PATTERN_COLUMNS} FROM patterns"),
-        |row| {
-            let change_seq = row.get::<_, i64>(0)? as u64;
-            Ok(pattern_from_row_at(row, 1)?.map(|cp| StoredPattern { change_seq, cp }))
+        |row| Ok((row.get::<_, i64>(0)? as u64, pattern_row(row, 1)?)),
+        |(change_seq, row)| {
+            Ok(StoredPattern {
+                change_seq,
+                cp: row.decode()?,
+            })
         },
     )?;
     step(s.patterns.len());
     s.tombstones = all(
         conn,
         "SELECT id, change_seq FROM pattern_tombstones",
-        |row| {
-            let id: String = row.get(0)?;
-            let change_seq = row.get::<_, i64>(1)? as u64;
-            Ok(uuid(&id).map(|id| Tombstone { id, change_seq }))
+        |row| Ok((row.get::<_, String>(0)?, row.get::<_, i64>(1)? as u64)),
+        |(id, change_seq)| {
+            Ok(Tombstone {
+                id: uuid(&id)?,
+                change_seq,
+            })
         },
     )?;
     step(s.tombstones.len());
     s.audit = all(
         conn,
-        "SELECT id, at_us, actor, role, action, target, before_version, after_version, detail
-         FROM audit_log",
-        audit_from_row,
+        &format!("SELECT {AUDIT_COLUMNS} FROM audit_log"),
+        audit_row,
+        |row| row.decode(),
     )?;
     step(s.audit.len());
     s.keys = all(
         conn,
         &format!("SELECT {KEY_COLUMNS}, secret_hash FROM api_keys"),
-        |row| {
-            let secret_hash: String = row.get(6)?;
-            Ok(key_from_row(row)?.map(|key| StoredKey { key, secret_hash }))
+        |row| Ok((key_row(row)?, row.get::<_, String>(6)?)),
+        |(row, secret_hash)| {
+            Ok(StoredKey {
+                key: row.decode()?,
+                secret_hash,
+            })
         },
     )?;
     step(s.keys.len());
     s.episodes = all(
         conn,
         &format!("SELECT {EPISODE_COLUMNS}, import_key FROM episodes"),
-        |row| {
-            let import_key: Option<String> = row.get(16)?;
-            Ok(episode_from_row(row)?.map(|episode| StoredEpisode {
-                episode,
+        |row| Ok((episode_row(row)?, row.get::<_, Option<String>>(16)?)),
+        |(row, import_key)| {
+            Ok(StoredEpisode {
+                episode: row.decode()?,
                 import_key,
-            }))
+            })
         },
     )?;
     step(s.episodes.len());
@@ -150,46 +146,64 @@ fn read_snapshot(conn: &Connection, progress: &Progress) -> StoreResult<Snapshot
         conn,
         "SELECT state, cp_id, n, sum FROM reward_stats",
         |row| {
-            let (state, cp): (String, String) = (row.get(0)?, row.get(1)?);
-            let (n, sum): (i64, f64) = (row.get(2)?, row.get(3)?);
-            Ok(uuid(&cp).map(|cp| StoredReward {
+            Ok((
+                row.get::<_, String>(0)?,
+                row.get::<_, String>(1)?,
+                row.get::<_, i64>(2)?,
+                row.get::<_, f64>(3)?,
+            ))
+        },
+        |(state, cp, n, sum)| {
+            Ok(StoredReward {
                 state,
-                cp,
+                cp: uuid(&cp)?,
                 n: n as u64,
                 sum,
-            }))
+            })
         },
     )?;
     step(s.rewards.len());
     s.pins = all(
         conn,
         "SELECT cp_id FROM preload_pins ORDER BY position",
-        |row| Ok(uuid(&row.get::<_, String>(0)?)),
+        |row| row.get::<_, String>(0),
+        |cp| uuid(&cp),
     )?;
     step(usize::from(!s.pins.is_empty()));
-    s.runs = all(conn, "SELECT doc FROM training_runs", |row| {
-        Ok(decode::<TrainingRun>(&row.get::<_, String>(0)?))
-    })?;
+    s.runs = all(
+        conn,
+        "SELECT doc FROM training_runs",
+        |row| row.get::<_, String>(0),
+        |doc| decode::<TrainingRun>(&doc),
+    )?;
     step(s.runs.len());
     s.plots = all(
         conn,
         "SELECT run_id, name, svg FROM training_run_plots",
         |row| {
-            let (run, name, svg): (String, String, String) =
-                (row.get(0)?, row.get(1)?, row.get(2)?);
-            Ok(uuid(&run).map(|run| StoredPlot { run, name, svg }))
+            Ok((
+                row.get::<_, String>(0)?,
+                row.get::<_, String>(1)?,
+                row.get::<_, String>(2)?,
+            ))
+        },
+        |(run, name, svg)| {
+            Ok(StoredPlot {
+                run: uuid(&run)?,
+                name,
+                svg,
+            })
         },
     )?;
     step(s.plots.len());
     s.activations = all(
         conn,
         "SELECT doc, deactivated_us FROM selection_activations",
-        |row| {
-            let (doc, deactivated): (String, Option<i64>) = (row.get(0)?, row.get(1)?);
-            Ok(decode::<Activation>(&doc).map(|mut a| {
-                a.deactivated_at = deactivated.map(from_micros);
-                a
-            }))
+        |row| Ok((row.get::<_, String>(0)?, row.get::<_, Option<i64>>(1)?)),
+        |(doc, deactivated)| {
+            let mut a = decode::<Activation>(&doc)?;
+            a.deactivated_at = deactivated.map(from_micros);
+            Ok(a)
         },
     )?;
     step(s.activations.len());
@@ -205,8 +219,7 @@ fn write_snapshot(tx: &Transaction<'_>, s: &Snapshot, progress: &Progress) -> St
     tx.execute(
         "UPDATE change_counter SET seq = ?1 WHERE only_row = 1",
         [s.change_counter as i64],
-    )
-    .map_err(internal)?;
+    )?;
     for StoredPattern { change_seq, cp } in &s.patterns {
         let c = &cp.content;
         tx.execute(
@@ -230,15 +243,14 @@ fn write_snapshot(tx: &Transaction<'_>, s: &Snapshot, progress: &Progress) -> St
                 json(c)?,
             ],
         )
-        .map_err(internal)?;
+        ?;
         step();
     }
     for t in &s.tombstones {
         tx.execute(
             "INSERT INTO pattern_tombstones (id, change_seq) VALUES (?1, ?2)",
             params![t.id.to_string(), t.change_seq as i64],
-        )
-        .map_err(internal)?;
+        )?;
         step();
     }
     for entry in &s.audit {
@@ -258,8 +270,7 @@ fn write_snapshot(tx: &Transaction<'_>, s: &Snapshot, progress: &Progress) -> St
                 micros(key.created_at),
                 key.revoked_at.map(micros),
             ],
-        )
-        .map_err(internal)?;
+        )?;
         step();
     }
     for StoredEpisode {
@@ -293,47 +304,35 @@ fn write_snapshot(tx: &Transaction<'_>, s: &Snapshot, progress: &Progress) -> St
                 e.opened_by.map(|k| k.to_string()),
             ],
         )
-        .map_err(internal)?;
+        ?;
         step();
     }
     for r in &s.rewards {
         tx.execute(
             "INSERT INTO reward_stats (state, cp_id, n, sum) VALUES (?1, ?2, ?3, ?4)",
             params![r.state, r.cp.to_string(), r.n as i64, r.sum],
-        )
-        .map_err(internal)?;
+        )?;
         step();
     }
     for (position, cp) in s.pins.iter().enumerate() {
         tx.execute(
             "INSERT INTO preload_pins (position, cp_id) VALUES (?1, ?2)",
             params![position as i64, cp.to_string()],
-        )
-        .map_err(internal)?;
+        )?;
     }
     if !s.pins.is_empty() {
         step();
     }
     // Runs and activations go in oldest first: their `seq` gives the listings' order.
     for run in &s.runs {
-        tx.execute(
-            "INSERT INTO training_runs (id, status, created_us, doc) VALUES (?1, ?2, ?3, ?4)",
-            params![
-                run.id.to_string(),
-                run.status.as_str(),
-                micros(run.created_at),
-                json(run)?
-            ],
-        )
-        .map_err(internal)?;
+        insert_run(tx, run)?;
         step();
     }
     for plot in &s.plots {
         tx.execute(
             "INSERT INTO training_run_plots (run_id, name, svg) VALUES (?1, ?2, ?3)",
             params![plot.run.to_string(), plot.name, plot.svg],
-        )
-        .map_err(internal)?;
+        )?;
         step();
     }
     for activation in &s.activations {
@@ -352,8 +351,7 @@ fn write_snapshot(tx: &Transaction<'_>, s: &Snapshot, progress: &Progress) -> St
                 micros(activation.activated_at),
                 activation.deactivated_at.map(micros),
             ],
-        )
-        .map_err(internal)?;
+        )?;
         step();
     }
     Ok(())
@@ -364,9 +362,9 @@ impl BackupStore for EmbeddedStore {
     async fn snapshot(&self, progress: Progress) -> StoreResult<Snapshot> {
         self.read(move |conn| {
             // One read transaction: every table as of the same commit.
-            let tx = conn.unchecked_transaction().map_err(internal)?;
+            let tx = conn.unchecked_transaction()?;
             let snapshot = read_snapshot(&tx, &progress)?;
-            tx.finish().map_err(internal)?;
+            tx.finish()?;
             Ok(snapshot)
         })
         .await
@@ -385,8 +383,7 @@ impl BackupStore for EmbeddedStore {
         self.write(move |tx| {
             if replace {
                 for table in TABLES {
-                    tx.execute(&format!("DELETE FROM {table}"), [])
-                        .map_err(internal)?;
+                    tx.execute(&format!("DELETE FROM {table}"), [])?;
                 }
             } else {
                 let held = contents(tx)?;

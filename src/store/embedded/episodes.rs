@@ -4,83 +4,52 @@ use async_trait::async_trait;
 use rusqlite::{Connection, OptionalExtension, Row, params};
 use uuid::Uuid;
 
-use super::{EmbeddedStore, from_micros, insert_audit, internal, load_pattern, micros, next_seq};
-use crate::domain::{Actor, Outcome, Pattern};
-use crate::store::episodes::{
-    Episode, EpisodeOutcome, EpisodeStore, ImportedRound, NewEpisode, PreloadSource, RewardStat,
-    RewardTable, RoundImportReport,
-};
-use crate::store::{AuditEntry, StoreError, StoreResult};
+use super::EmbeddedStore;
+use super::audit::insert_audit;
+use super::patterns::{load_pattern, next_seq};
+use crate::domain::{Actor, Episode, NewEpisode, Outcome, Pattern, RewardStat, RewardTable};
+use crate::store::episodes::{EpisodeStore, ImportedRound, RoundImportReport};
+use crate::store::shared::codec::{micros, to_json};
+use crate::store::shared::rows::EpisodeRow;
+use crate::store::shared::{audit, rules};
+use crate::store::{StoreError, StoreResult};
 
 pub(super) const EPISODE_COLUMNS: &str =
     "id, participant, round, condition, source, preload, preload_source, selection_id,
      created_us, has_outcome, outcome_us, time_elapsed, remaining_rocks, victim_harm, success,
      opened_by";
 
-fn to_u32(v: Option<i64>) -> Option<u32> {
-    v.and_then(|v| u32::try_from(v).ok())
-}
-
-pub(super) fn episode_from_row(row: &Row<'_>) -> rusqlite::Result<StoreResult<Episode>> {
-    let id: String = row.get(0)?;
-    let participant: String = row.get(1)?;
-    let round: i64 = row.get(2)?;
-    let condition: Option<String> = row.get(3)?;
-    let source: String = row.get(4)?;
-    let preload: String = row.get(5)?;
-    let preload_source: String = row.get(6)?;
-    let selection_id: Option<String> = row.get(7)?;
-    let created: i64 = row.get(8)?;
-    let has_outcome: bool = row.get(9)?;
-    let outcome_us: Option<i64> = row.get(10)?;
-    let outcome = EpisodeOutcome {
-        time_elapsed: to_u32(row.get(11)?),
-        remaining_rocks: to_u32(row.get(12)?),
-        victim_harm: to_u32(row.get(13)?),
-        success: row.get::<_, Option<bool>>(14)?,
-    };
-    let opened_by: Option<String> = row.get(15)?;
-    let corrupt = |what: &str| StoreError::Internal(format!("stored episode {id}: bad {what}"));
-    Ok((|| {
-        Ok(Episode {
-            id: Uuid::parse_str(&id).map_err(|_| corrupt("id"))?,
-            participant: participant.clone(),
-            round: u32::try_from(round).map_err(|_| corrupt("round"))?,
-            condition: condition.clone(),
-            source: source.clone(),
-            preload: serde_json::from_str(&preload).map_err(|_| corrupt("preload"))?,
-            preload_source: PreloadSource::parse(&preload_source)
-                .ok_or_else(|| corrupt("preload_source"))?,
-            selection_id: selection_id
-                .as_deref()
-                .map(Uuid::parse_str)
-                .transpose()
-                .map_err(|_| corrupt("selection"))?,
-            created_at: from_micros(created),
-            outcome: has_outcome.then_some(outcome),
-            outcome_at: outcome_us.map(from_micros),
-            opened_by: opened_by
-                .as_deref()
-                .map(Uuid::parse_str)
-                .transpose()
-                .map_err(|_| corrupt("opened_by"))?,
-        })
-    })())
+/// Reads the [`EPISODE_COLUMNS`].
+pub(super) fn episode_row(row: &Row<'_>) -> rusqlite::Result<EpisodeRow> {
+    Ok(EpisodeRow {
+        id: row.get(0)?,
+        participant: row.get(1)?,
+        round: row.get(2)?,
+        condition: row.get(3)?,
+        source: row.get(4)?,
+        preload: row.get(5)?,
+        preload_source: row.get(6)?,
+        selection_id: row.get(7)?,
+        created_us: row.get(8)?,
+        has_outcome: row.get(9)?,
+        outcome_us: row.get(10)?,
+        time_elapsed: row.get(11)?,
+        remaining_rocks: row.get(12)?,
+        victim_harm: row.get(13)?,
+        success: row.get(14)?,
+        opened_by: row.get(15)?,
+    })
 }
 
 fn load_episode(conn: &Connection, id: Uuid) -> StoreResult<Option<Episode>> {
     conn.query_row(
         &format!("SELECT {EPISODE_COLUMNS} FROM episodes WHERE id = ?1"),
         [id.to_string()],
-        episode_from_row,
+        episode_row,
     )
-    .optional()
-    .map_err(internal)?
+    .optional()?
+    .map(EpisodeRow::decode)
     .transpose()
-}
-
-fn json<T: serde::Serialize>(value: &T) -> StoreResult<String> {
-    serde_json::to_string(value).map_err(|e| StoreError::Internal(e.to_string()))
 }
 
 /// Gives a CP created in the episode the round's outcome, as a new version.
@@ -91,6 +60,7 @@ fn fill_outcome(
     actor: &Actor,
 ) -> StoreResult<()> {
     let before = pattern.version;
+    let audit = audit::cp_outcome(actor, &pattern, before);
     let ticks_lasted = pattern
         .content
         .outcome
@@ -99,7 +69,7 @@ fn fill_outcome(
         ticks_lasted,
         ..outcome
     });
-    pattern.version += 1;
+    pattern.version = rules::next_version(before);
     pattern.updated_at = crate::store::now();
     let seq = next_seq(tx)?;
     tx.execute(
@@ -109,16 +79,11 @@ fn fill_outcome(
             pattern.version as i64,
             micros(pattern.updated_at),
             seq,
-            json(&pattern.content)?,
+            to_json(&pattern.content)?,
         ],
     )
-    .map_err(internal)?;
-    insert_audit(
-        tx,
-        &AuditEntry::new(actor, "cp.outcome", pattern.id.to_string())
-            .versions(Some(before), Some(pattern.version))
-            .detail(serde_json::json!({ "episode_id": pattern.episode_id })),
-    )
+    ?;
+    insert_audit(tx, &audit)
 }
 
 #[async_trait]
@@ -126,7 +91,7 @@ impl EpisodeStore for EmbeddedStore {
     async fn create_episode(&self, new: NewEpisode, actor: &Actor) -> StoreResult<Episode> {
         let actor = actor.clone();
         self.write(move |tx| {
-            let episode = new.open();
+            let episode = new.open(crate::store::now());
             tx.execute(
                 "INSERT INTO episodes (id, participant, round, condition, source, preload, preload_source, selection_id, created_us, opened_by)
                  VALUES (?1, ?2, ?3, ?4, 'robot', ?5, ?6, ?7, ?8, ?9)",
@@ -135,15 +100,15 @@ impl EpisodeStore for EmbeddedStore {
                     episode.participant,
                     episode.round,
                     episode.condition,
-                    json(&episode.preload)?,
+                    to_json(&episode.preload)?,
                     episode.preload_source.as_str(),
                     episode.selection_id.map(|s| s.to_string()),
                     micros(episode.created_at),
                     episode.opened_by.map(|k| k.to_string()),
                 ],
             )
-            .map_err(internal)?;
-            insert_audit(tx, &episode.opening_audit(&actor))?;
+            ?;
+            insert_audit(tx, &audit::episode_opened(&actor, &episode))?;
             Ok(episode)
         })
         .await
@@ -163,7 +128,7 @@ impl EpisodeStore for EmbeddedStore {
         self.write(move |tx| {
             let episode = load_episode(tx, id)?.ok_or(StoreError::NotFound)?;
             if episode.outcome.is_some() {
-                return Err(StoreError::Conflict(format!("episode {id} already has an outcome")));
+                return Err(rules::outcome_recorded(id));
             }
             tx.execute(
                 "UPDATE episodes SET has_outcome = 1, outcome_us = ?2, time_elapsed = ?3, remaining_rocks = ?4,
@@ -177,27 +142,22 @@ impl EpisodeStore for EmbeddedStore {
                     outcome.success,
                 ],
             )
-            .map_err(internal)?;
+            ?;
             let ids: Vec<String> = {
                 let mut stmt = tx
                     .prepare_cached("SELECT id FROM patterns WHERE episode_id = ?1 ORDER BY created_us, id")
-                    .map_err(internal)?;
+                    ?;
                 stmt.query_map([id.to_string()], |r| r.get(0))
-                    .map_err(internal)?
+                    ?
                     .collect::<Result<_, _>>()
-                    .map_err(internal)?
+                    ?
             };
             for cp in ids {
-                let cp = Uuid::parse_str(&cp).map_err(|e| StoreError::Internal(e.to_string()))?;
-                if let Some(pattern) = load_pattern(tx, cp)? {
+                if let Some(pattern) = load_pattern(tx, Uuid::parse_str(&cp)?)? {
                     fill_outcome(tx, pattern, outcome, &actor)?;
                 }
             }
-            insert_audit(
-                tx,
-                &AuditEntry::new(&actor, "episode.outcome", id.to_string())
-                    .detail(serde_json::to_value(outcome).unwrap_or_default()),
-            )?;
+            insert_audit(tx, &audit::episode_outcome(&actor, id, &outcome))?;
             load_episode(tx, id)?.ok_or(StoreError::NotFound)
         })
         .await
@@ -205,17 +165,15 @@ impl EpisodeStore for EmbeddedStore {
 
     async fn preload_pins(&self) -> StoreResult<Vec<Uuid>> {
         self.read(|conn| {
-            let mut stmt = conn
-                .prepare_cached("SELECT cp_id FROM preload_pins ORDER BY position")
-                .map_err(internal)?;
+            let mut stmt =
+                conn.prepare_cached("SELECT cp_id FROM preload_pins ORDER BY position")?;
             let ids: Vec<String> = stmt
-                .query_map([], |r| r.get(0))
-                .map_err(internal)?
-                .collect::<Result<_, _>>()
-                .map_err(internal)?;
-            ids.iter()
-                .map(|s| Uuid::parse_str(s).map_err(|e| StoreError::Internal(e.to_string())))
-                .collect()
+                .query_map([], |r| r.get(0))?
+                .collect::<Result<_, _>>()?;
+            Ok(ids
+                .iter()
+                .map(|s| Uuid::parse_str(s))
+                .collect::<Result<_, _>>()?)
         })
         .await
     }
@@ -224,29 +182,21 @@ impl EpisodeStore for EmbeddedStore {
         let cps = cps.to_vec();
         let actor = actor.clone();
         self.write(move |tx| {
-            let before: Vec<String> = {
-                let mut stmt = tx
-                    .prepare_cached("SELECT cp_id FROM preload_pins ORDER BY position")
-                    .map_err(internal)?;
-                stmt.query_map([], |r| r.get(0))
-                    .map_err(internal)?
-                    .collect::<Result<_, _>>()
-                    .map_err(internal)?
+            let before: Vec<Uuid> = {
+                let mut stmt =
+                    tx.prepare_cached("SELECT cp_id FROM preload_pins ORDER BY position")?;
+                stmt.query_map([], |r| r.get::<_, String>(0))?
+                    .map(|id| Ok(Uuid::parse_str(&id?)?))
+                    .collect::<StoreResult<_>>()?
             };
-            tx.execute("DELETE FROM preload_pins", [])
-                .map_err(internal)?;
+            tx.execute("DELETE FROM preload_pins", [])?;
             for (position, cp) in cps.iter().enumerate() {
                 tx.execute(
                     "INSERT INTO preload_pins (position, cp_id) VALUES (?1, ?2)",
                     params![position as i64, cp.to_string()],
-                )
-                .map_err(internal)?;
+                )?;
             }
-            insert_audit(
-                tx,
-                &AuditEntry::new(&actor, "preload.pin", "preload")
-                    .detail(serde_json::json!({ "before": before, "after": cps })),
-            )
+            insert_audit(tx, &audit::preload_pinned(&actor, Some((&before, &cps))))
         })
         .await
     }
@@ -266,30 +216,26 @@ impl EpisodeStore for EmbeddedStore {
                     })
                 },
             )
-            .map_err(internal)
+            .map_err(StoreError::from)
         })
         .await
     }
 
     async fn reward_table(&self) -> StoreResult<RewardTable> {
         self.read(|conn| {
-            let mut stmt = conn
-                .prepare_cached("SELECT state, cp_id, n, sum FROM reward_stats")
-                .map_err(internal)?;
-            let rows = stmt
-                .query_map([], |r| {
-                    Ok((
-                        r.get::<_, String>(0)?,
-                        r.get::<_, String>(1)?,
-                        r.get::<_, i64>(2)?,
-                        r.get::<_, f64>(3)?,
-                    ))
-                })
-                .map_err(internal)?;
+            let mut stmt = conn.prepare_cached("SELECT state, cp_id, n, sum FROM reward_stats")?;
+            let rows = stmt.query_map([], |r| {
+                Ok((
+                    r.get::<_, String>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, i64>(2)?,
+                    r.get::<_, f64>(3)?,
+                ))
+            })?;
             let mut table = RewardTable::new();
             for row in rows {
-                let (state, cp, n, sum) = row.map_err(internal)?;
-                let cp = Uuid::parse_str(&cp).map_err(|e| StoreError::Internal(e.to_string()))?;
+                let (state, cp, n, sum) = row?;
+                let cp = Uuid::parse_str(&cp)?;
                 table
                     .entry(state)
                     .or_default()
@@ -331,18 +277,14 @@ impl EpisodeStore for EmbeddedStore {
                             o.success,
                         ],
                     )
-                    .map_err(internal)?;
+                    ?;
                 if inserted == 1 {
                     report.created += 1;
                 } else {
                     report.already_present += 1;
                 }
             }
-            insert_audit(
-                tx,
-                &AuditEntry::new(&actor, "study.import_outcomes", "episodes")
-                    .detail(serde_json::to_value(&report).unwrap_or_default()),
-            )?;
+            insert_audit(tx, &audit::rounds_imported(&actor, Some(&report)))?;
             Ok(report)
         })
         .await
@@ -355,11 +297,8 @@ impl EpisodeStore for EmbeddedStore {
                     "SELECT {EPISODE_COLUMNS} FROM episodes WHERE has_outcome = 1 AND condition IS NOT NULL
                      ORDER BY condition, round, created_us, id"
                 ))
-                .map_err(internal)?;
-            stmt.query_map([], episode_from_row)
-                .map_err(internal)?
-                .map(|r| r.map_err(internal).and_then(|e| e))
-                .collect()
+                ?;
+            stmt.query_map([], episode_row)?.map(|r| r?.decode()).collect()
         })
         .await
     }

@@ -43,8 +43,7 @@ pub fn apply(conn: &mut Connection) -> StoreResult<usize> {
             checksum   TEXT NOT NULL,
             applied_at TEXT NOT NULL
         )",
-    )
-    .map_err(internal)?;
+    )?;
     let mut applied = 0;
     for (version, name, sql) in STEPS {
         let checksum = hex::encode(Sha256::digest(sql.as_bytes()));
@@ -54,32 +53,27 @@ pub fn apply(conn: &mut Connection) -> StoreResult<usize> {
                 [version],
                 |row| row.get(0),
             )
-            .optional()
-            .map_err(internal)?;
+            .optional()?;
         match recorded {
             Some(existing) if existing == checksum => continue,
             Some(_) => {
-                return Err(StoreError::Internal(format!(
+                return Err(StoreError::internal(format!(
                     "migration {name} was changed after it was applied (checksum differs); \
                      add a new migration instead of editing an applied one"
                 )));
             }
             None => {}
         }
-        let tx = conn.transaction().map_err(internal)?;
+        let tx = conn.transaction()?;
         tx.execute_batch(sql)
-            .map_err(|e| StoreError::Internal(format!("migration {name} failed: {e}")))?;
+            .map_err(|e| StoreError::caused(format!("migration {name} failed"), e))?;
         tx.execute(
             "INSERT INTO schema_migrations (version, name, checksum, applied_at) VALUES (?1, ?2, ?3, ?4)",
             params![version, name, checksum, chrono::Utc::now().to_rfc3339()],
         )
-        .map_err(internal)?;
-        tx.commit().map_err(internal)?;
+        ?;
+        tx.commit()?;
         applied += 1;
     }
     Ok(applied)
-}
-
-fn internal(e: rusqlite::Error) -> StoreError {
-    StoreError::Internal(e.to_string())
 }

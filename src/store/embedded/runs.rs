@@ -4,30 +4,35 @@ use async_trait::async_trait;
 use rusqlite::{OptionalExtension, params};
 use uuid::Uuid;
 
-use super::{EmbeddedStore, insert_audit, internal, micros};
+use super::EmbeddedStore;
+use super::audit::insert_audit;
 use crate::domain::{Activation, Actor, RunStatus, TrainingRun};
 use crate::store::runs::RunStore;
-use crate::store::{AuditEntry, Cursor, Page, PageRequest, StoreError, StoreResult};
-
-fn decode<T: serde::de::DeserializeOwned>(doc: &str) -> StoreResult<T> {
-    serde_json::from_str(doc)
-        .map_err(|e| StoreError::Internal(format!("stored document unreadable: {e}")))
-}
-
-fn encode<T: serde::Serialize>(value: &T) -> StoreResult<String> {
-    serde_json::to_string(value).map_err(|e| StoreError::Internal(e.to_string()))
-}
+use crate::store::shared::audit;
+use crate::store::shared::codec::{from_json as decode, micros, to_json as encode};
+use crate::store::{Cursor, Page, PageRequest, StoreError, StoreResult};
 
 fn update_run(tx: &rusqlite::Transaction<'_>, run: &TrainingRun) -> StoreResult<()> {
-    let changed = tx
-        .execute(
-            "UPDATE training_runs SET status = ?2, doc = ?3 WHERE id = ?1",
-            params![run.id.to_string(), run.status.as_str(), encode(run)?],
-        )
-        .map_err(internal)?;
+    let changed = tx.execute(
+        "UPDATE training_runs SET status = ?2, doc = ?3 WHERE id = ?1",
+        params![run.id.to_string(), run.status.as_str(), encode(run)?],
+    )?;
     if changed == 0 {
         return Err(StoreError::NotFound);
     }
+    Ok(())
+}
+
+pub(super) fn insert_run(tx: &rusqlite::Transaction<'_>, run: &TrainingRun) -> StoreResult<()> {
+    tx.execute(
+        "INSERT INTO training_runs (id, status, created_us, doc) VALUES (?1, ?2, ?3, ?4)",
+        params![
+            run.id.to_string(),
+            run.status.as_str(),
+            micros(run.created_at),
+            encode(run)?
+        ],
+    )?;
     Ok(())
 }
 
@@ -37,22 +42,8 @@ impl RunStore for EmbeddedStore {
         let run = run.clone();
         let actor = actor.clone();
         self.write(move |tx| {
-            tx.execute(
-                "INSERT INTO training_runs (id, status, created_us, doc) VALUES (?1, ?2, ?3, ?4)",
-                params![
-                    run.id.to_string(),
-                    run.status.as_str(),
-                    micros(run.created_at),
-                    encode(&run)?
-                ],
-            )
-            .map_err(internal)?;
-            insert_audit(
-                tx,
-                &AuditEntry::new(&actor, "run.request", run.id.to_string()).detail(
-                    serde_json::json!({ "trigger": run.trigger, "overrides": run.overrides }),
-                ),
-            )
+            insert_run(tx, &run)?;
+            insert_audit(tx, &audit::run_requested(&actor, &run))
         })
         .await
     }
@@ -70,8 +61,7 @@ impl RunStore for EmbeddedStore {
                     [id.to_string()],
                     |row| row.get(0),
                 )
-                .optional()
-                .map_err(internal)?;
+                .optional()?;
             decode(&doc.ok_or(StoreError::NotFound)?)
         })
         .await
@@ -80,18 +70,14 @@ impl RunStore for EmbeddedStore {
     async fn list_runs(&self, page: PageRequest) -> StoreResult<Page<TrainingRun>> {
         self.read(move |conn| {
             let after = page.after.as_ref().map_or(i64::MAX, |c| c.key);
-            let mut stmt = conn
-                .prepare_cached(
-                    "SELECT seq, doc FROM training_runs WHERE seq < ?1 ORDER BY seq DESC LIMIT ?2",
-                )
-                .map_err(internal)?;
+            let mut stmt = conn.prepare_cached(
+                "SELECT seq, doc FROM training_runs WHERE seq < ?1 ORDER BY seq DESC LIMIT ?2",
+            )?;
             let rows = stmt
                 .query_map(params![after, page.limit as i64 + 1], |row| {
                     Ok((row.get::<_, i64>(0)?, row.get::<_, String>(1)?))
-                })
-                .map_err(internal)?
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(internal)?;
+                })?
+                .collect::<Result<Vec<_>, _>>()?;
             let more = rows.len() > page.limit;
             let rows = &rows[..rows.len().min(page.limit)];
             let items = rows
@@ -123,7 +109,7 @@ impl RunStore for EmbeddedStore {
                     |row| row.get(0),
                 )
                 .optional()
-                .map_err(internal)?;
+                ?;
             doc.as_deref().map(decode).transpose()
         })
         .await
@@ -132,17 +118,16 @@ impl RunStore for EmbeddedStore {
     async fn interrupt_unfinished(&self) -> StoreResult<u64> {
         self.write(move |tx| {
             let docs: Vec<String> = {
-                let mut stmt = tx
-                    .prepare("SELECT doc FROM training_runs WHERE status IN ('queued', 'running')")
-                    .map_err(internal)?;
-                stmt.query_map([], |row| row.get(0))
-                    .map_err(internal)?
-                    .collect::<Result<_, _>>()
-                    .map_err(internal)?
+                let mut stmt = tx.prepare(
+                    "SELECT doc FROM training_runs WHERE status IN ('queued', 'running')",
+                )?;
+                stmt.query_map([], |row| row.get(0))?
+                    .collect::<Result<_, _>>()?
             };
+            let now = crate::store::now();
             for doc in &docs {
                 let mut run: TrainingRun = decode(doc)?;
-                run.finish(RunStatus::Failed, Some("interrupted".into()));
+                run.finish(RunStatus::Failed, Some("interrupted".into()), now);
                 update_run(tx, &run)?;
             }
             Ok(docs.len() as u64)
@@ -157,8 +142,7 @@ impl RunStore for EmbeddedStore {
                 "INSERT INTO training_run_plots (run_id, name, svg) VALUES (?1, ?2, ?3)
                  ON CONFLICT (run_id, name) DO UPDATE SET svg = excluded.svg",
                 params![run.to_string(), name, svg],
-            )
-            .map_err(internal)?;
+            )?;
             Ok(())
         })
         .await
@@ -172,8 +156,7 @@ impl RunStore for EmbeddedStore {
                 params![run.to_string(), name],
                 |row| row.get(0),
             )
-            .optional()
-            .map_err(internal)?
+            .optional()?
             .ok_or(StoreError::NotFound)
         })
         .await
@@ -190,22 +173,21 @@ impl RunStore for EmbeddedStore {
             let previous: Option<String> = tx
                 .query_row("SELECT id FROM selection_activations WHERE deactivated_us IS NULL", [], |row| row.get(0))
                 .optional()
-                .map_err(internal)?;
+                ?;
             tx.execute(
                 "UPDATE selection_activations SET deactivated_us = ?1 WHERE deactivated_us IS NULL",
                 [micros(activation.activated_at)],
             )
-            .map_err(internal)?;
+            ?;
             tx.execute(
                 "INSERT INTO selection_activations (id, run_id, doc, activated_us) VALUES (?1, ?2, ?3, ?4)",
                 params![activation.id.to_string(), activation.run_id.to_string(), encode(&activation)?, micros(activation.activated_at)],
             )
-            .map_err(internal)?;
+            ?;
             update_run(tx, &run)?;
             insert_audit(
                 tx,
-                &AuditEntry::new(&actor, "selection.activate", run.id.to_string())
-                    .detail(serde_json::json!({ "cps": activation.cps, "replaces": previous })),
+                &audit::selection_activated(&actor, &activation, Some(previous.as_deref())),
             )
         })
         .await
@@ -215,12 +197,7 @@ impl RunStore for EmbeddedStore {
         let (run, actor) = (run.clone(), actor.clone());
         self.write(move |tx| {
             update_run(tx, &run)?;
-            let reason = run.review.as_ref().and_then(|r| r.reason.clone());
-            insert_audit(
-                tx,
-                &AuditEntry::new(&actor, "run.reject", run.id.to_string())
-                    .detail(serde_json::json!({ "reason": reason })),
-            )
+            insert_audit(tx, &audit::run_rejected(&actor, &run))
         })
         .await
     }
@@ -233,8 +210,7 @@ impl RunStore for EmbeddedStore {
                     [],
                     |row| row.get(0),
                 )
-                .optional()
-                .map_err(internal)?;
+                .optional()?;
             doc.as_deref().map(decode).transpose()
         })
         .await
@@ -242,18 +218,14 @@ impl RunStore for EmbeddedStore {
 
     async fn activation_history(&self) -> StoreResult<Vec<Activation>> {
         self.read(move |conn| {
-            let mut stmt = conn
-                .prepare_cached(
-                    "SELECT doc, deactivated_us FROM selection_activations ORDER BY seq DESC",
-                )
-                .map_err(internal)?;
+            let mut stmt = conn.prepare_cached(
+                "SELECT doc, deactivated_us FROM selection_activations ORDER BY seq DESC",
+            )?;
             let rows = stmt
                 .query_map([], |row| {
                     Ok((row.get::<_, String>(0)?, row.get::<_, Option<i64>>(1)?))
-                })
-                .map_err(internal)?
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(internal)?;
+                })?
+                .collect::<Result<Vec<_>, _>>()?;
             rows.iter()
                 .map(|(doc, deactivated)| {
                     let mut activation: Activation = decode(doc)?;

@@ -15,18 +15,15 @@ use async_trait::async_trait;
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
 use serde_json::{Value, json};
-use uuid::Uuid;
 
-use super::episodes::EpisodeRow;
-use super::{
-    AuditRow, CpRow, JanusGraphStore, KeyRow, audit_props, content_props, from_micros, graph_form,
-    micros, scripts,
-};
+use super::{JanusGraphStore, audit_props, content_props, graph_form, scripts};
 use crate::domain::{Activation, RUN_PLOTS, TrainingRun};
 use crate::store::backup::{
     BackupStore, Contents, Progress, Snapshot, StoredEpisode, StoredKey, StoredPattern, StoredPlot,
     StoredReward, Tombstone,
 };
+use crate::store::shared::codec::{from_micros, micros, stored_id as uuid, to_json as text};
+use crate::store::shared::rows::{AuditRow, EpisodeRow, KeyRow, PatternRow};
 use crate::store::{StoreError, StoreResult};
 
 /// Vertices per page when reading.
@@ -62,19 +59,11 @@ struct Answer {
 }
 
 fn bad(what: &str) -> impl Fn(serde_json::Error) -> StoreError + '_ {
-    move |e| StoreError::Internal(format!("stored {what} unreadable: {e}"))
+    move |e| StoreError::caused(format!("stored {what} unreadable"), e)
 }
 
 fn decode<T: DeserializeOwned>(doc: &str, what: &str) -> StoreResult<T> {
     serde_json::from_str(doc).map_err(bad(what))
-}
-
-fn uuid(raw: &str) -> StoreResult<Uuid> {
-    Uuid::parse_str(raw).map_err(|e| StoreError::Internal(format!("stored id {raw:?}: {e}")))
-}
-
-fn text<T: serde::Serialize>(value: &T) -> StoreResult<String> {
-    serde_json::to_string(value).map_err(|e| StoreError::Internal(e.to_string()))
 }
 
 impl JanusGraphStore {
@@ -175,12 +164,12 @@ impl JanusGraphStore {
             progress(done);
         };
         let mut s = Snapshot::default();
-        let cps: Vec<CpRow> = self.read_all("cp", ("cp_id", None), &mut step).await?;
+        let cps: Vec<PatternRow> = self.read_all("cp", ("cp_id", None), &mut step).await?;
         for row in cps {
             let change_seq = row.change_seq.unwrap_or_default();
             s.patterns.push(StoredPattern {
                 change_seq,
-                cp: row.into_pattern()?,
+                cp: row.decode()?,
             });
         }
         let dead: Vec<Dead> = self
@@ -197,14 +186,14 @@ impl JanusGraphStore {
             .await?;
         s.audit = audit
             .into_iter()
-            .map(AuditRow::into_entry)
+            .map(AuditRow::decode)
             .collect::<StoreResult<_>>()?;
         let keys: Vec<Key> = self
             .read_all("api_key", ("key_id", None), &mut step)
             .await?;
         for k in keys {
             s.keys.push(StoredKey {
-                key: k.row.into_key()?,
+                key: k.row.decode()?,
                 secret_hash: k.secret_hash,
             });
         }
@@ -213,7 +202,7 @@ impl JanusGraphStore {
             .await?;
         for e in episodes {
             s.episodes.push(StoredEpisode {
-                episode: e.row.into_episode()?,
+                episode: e.row.decode()?,
                 import_key: e.import_key,
             });
         }
@@ -280,7 +269,7 @@ impl JanusGraphStore {
                 "the namespace holds a restore that did not finish".into(),
             )),
             Some("not_empty") => Err(StoreError::Conflict("the namespace is not empty".into())),
-            Some(other) => Err(StoreError::Internal(format!("restore refused: {other}"))),
+            Some(other) => Err(StoreError::internal(format!("restore refused: {other}"))),
         }
     }
 }

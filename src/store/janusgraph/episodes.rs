@@ -6,84 +6,21 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 use uuid::Uuid;
 
-use super::{CpRow, JanusGraphStore, audit_props, from_micros, micros, scripts};
-use crate::domain::{Actor, Outcome};
-use crate::store::episodes::{
-    Episode, EpisodeOutcome, EpisodeStore, ImportedRound, NewEpisode, PreloadSource, RewardStat,
-    RewardTable, RoundImportReport,
-};
-use crate::store::{AuditEntry, StoreError, StoreResult};
+use super::{JanusGraphStore, audit_props, scripts};
+use crate::domain::{Actor, Episode, NewEpisode, Outcome, RewardStat, RewardTable};
+use crate::store::episodes::{EpisodeStore, ImportedRound, RoundImportReport};
+use crate::store::shared::codec::{micros, to_json};
+use crate::store::shared::rows::{EpisodeRow, PatternRow};
+use crate::store::shared::{audit, rules};
+use crate::store::{StoreError, StoreResult};
 
 /// A CP of the episode changed between our read and the write: read and try again.
 const OUTCOME_ATTEMPTS: usize = 5;
 
-fn uuid_list(raw: &str, what: &str) -> StoreResult<Vec<Uuid>> {
-    serde_json::from_str(raw).map_err(|_| StoreError::Internal(format!("stored {what}: bad list")))
-}
-
-#[derive(Debug, Deserialize)]
-pub(super) struct EpisodeRow {
-    episode_id: String,
-    participant: String,
-    round: u32,
-    condition: Option<String>,
-    source: String,
-    preload: String,
-    preload_source: String,
-    selection_id: Option<String>,
-    created_us: i64,
-    has_outcome: Option<bool>,
-    outcome_us: Option<i64>,
-    time_elapsed: Option<u32>,
-    remaining_rocks: Option<u32>,
-    victim_harm: Option<u32>,
-    success: Option<bool>,
-    #[serde(default)]
-    opened_by: Option<String>,
-}
-
-impl EpisodeRow {
-    pub(super) fn into_episode(self) -> StoreResult<Episode> {
-        let id = self.episode_id;
-        let corrupt = |what: &str| StoreError::Internal(format!("stored episode {id}: bad {what}"));
-        let outcome = EpisodeOutcome {
-            time_elapsed: self.time_elapsed,
-            remaining_rocks: self.remaining_rocks,
-            victim_harm: self.victim_harm,
-            success: self.success,
-        };
-        Ok(Episode {
-            id: Uuid::parse_str(&id).map_err(|_| corrupt("id"))?,
-            participant: self.participant,
-            round: self.round,
-            condition: self.condition,
-            source: self.source,
-            preload: uuid_list(&self.preload, "episode preload")?,
-            preload_source: PreloadSource::parse(&self.preload_source)
-                .ok_or_else(|| corrupt("preload_source"))?,
-            selection_id: self
-                .selection_id
-                .as_deref()
-                .map(Uuid::parse_str)
-                .transpose()
-                .map_err(|_| corrupt("selection"))?,
-            created_at: from_micros(self.created_us),
-            outcome: self.has_outcome.unwrap_or(false).then_some(outcome),
-            outcome_at: self.outcome_us.map(from_micros),
-            opened_by: self
-                .opened_by
-                .as_deref()
-                .map(Uuid::parse_str)
-                .transpose()
-                .map_err(|_| corrupt("opened_by"))?,
-        })
-    }
-}
-
 impl JanusGraphStore {
     async fn episode_rows(&self, params: Value) -> StoreResult<Vec<Episode>> {
         let rows: Vec<EpisodeRow> = self.call(scripts::EPISODE_READ, params).await?;
-        rows.into_iter().map(EpisodeRow::into_episode).collect()
+        rows.into_iter().map(EpisodeRow::decode).collect()
     }
 
     /// One attempt at [`EpisodeStore::record_outcome`]; `Ok(None)` when a CP moved.
@@ -93,12 +30,12 @@ impl JanusGraphStore {
         outcome: Outcome,
         actor: &Actor,
     ) -> StoreResult<Option<()>> {
-        let rows: Vec<CpRow> = self
+        let rows: Vec<PatternRow> = self
             .call(scripts::EPISODE_CPS, json!({ "id": id.to_string() }))
             .await?;
         let mut cps = Vec::with_capacity(rows.len());
         for row in rows {
-            let mut pattern = row.into_pattern()?;
+            let mut pattern = row.decode()?;
             // A CP keeps its own ticks_lasted when it has one (as the embedded store does).
             let ticks_lasted = pattern
                 .content
@@ -109,19 +46,17 @@ impl JanusGraphStore {
                 ..outcome
             };
             pattern.content.outcome = Some(filled);
-            let audit = AuditEntry::new(actor, "cp.outcome", pattern.id.to_string())
-                .detail(json!({ "episode_id": pattern.episode_id }));
+            let audit = audit::cp_outcome(actor, &pattern, pattern.version);
             cps.push(json!({
                 "id": pattern.id.to_string(),
                 "version": pattern.version,
-                "content": serde_json::to_string(&pattern.content)
-                    .map_err(|e| StoreError::Internal(e.to_string()))?,
+                "next_version": rules::next_version(pattern.version),
+                "content": to_json(&pattern.content)?,
                 "outcome": filled,
                 "audit": audit_props(&audit),
             }));
         }
-        let audit = AuditEntry::new(actor, "episode.outcome", id.to_string())
-            .detail(serde_json::to_value(outcome).unwrap_or_default());
+        let audit = audit::episode_outcome(actor, id, &outcome);
         let params = json!({
             "id": id.to_string(),
             "episode": {
@@ -145,10 +80,8 @@ impl JanusGraphStore {
             None => Ok(Some(())),
             Some("moved") => Ok(None),
             Some("not_found") => Err(StoreError::NotFound),
-            Some("outcome") => Err(StoreError::Conflict(format!(
-                "episode {id} already has an outcome"
-            ))),
-            Some(other) => Err(StoreError::Internal(format!(
+            Some("outcome") => Err(rules::outcome_recorded(id)),
+            Some(other) => Err(StoreError::internal(format!(
                 "JanusGraph refused an outcome for {id}: {other}"
             ))),
         }
@@ -158,8 +91,8 @@ impl JanusGraphStore {
 #[async_trait]
 impl EpisodeStore for JanusGraphStore {
     async fn create_episode(&self, new: NewEpisode, actor: &Actor) -> StoreResult<Episode> {
-        let episode = new.open();
-        let audit = episode.opening_audit(actor);
+        let episode = new.open(crate::store::now());
+        let audit = audit::episode_opened(actor, &episode);
         let params = json!({
             "props": {
                 "episode_id": episode.id.to_string(),
@@ -167,7 +100,7 @@ impl EpisodeStore for JanusGraphStore {
                 "round": episode.round,
                 "condition": episode.condition,
                 "source": "robot",
-                "preload": serde_json::to_string(&episode.preload).map_err(|e| StoreError::Internal(e.to_string()))?,
+                "preload": to_json(&episode.preload)?,
                 "preload_source": episode.preload_source.as_str(),
                 "selection_id": episode.selection_id.map(|s| s.to_string()),
                 "created_us": micros(episode.created_at),
@@ -206,14 +139,14 @@ impl EpisodeStore for JanusGraphStore {
 
     async fn preload_pins(&self) -> StoreResult<Vec<Uuid>> {
         let raw: Value = self.call(scripts::PRELOAD_PINS, json!({})).await?;
-        serde_json::from_value(raw)
-            .map_err(|_| StoreError::Internal("stored preload pins: bad list".into()))
+        serde_json::from_value(raw).map_err(|e| StoreError::caused("stored preload pins", e))
     }
 
     async fn set_preload_pins(&self, cps: &[Uuid], actor: &Actor) -> StoreResult<()> {
-        let audit = AuditEntry::new(actor, "preload.pin", "preload");
+        // The script fills in the pins it replaces.
+        let audit = audit::preload_pinned(actor, None);
         let params = json!({
-            "set": serde_json::to_string(cps).map_err(|e| StoreError::Internal(e.to_string()))?,
+            "set": to_json(&cps)?,
             "audit": audit_props(&audit),
         });
         let _: Value = self.write(scripts::PRELOAD_PINS, params).await?;
@@ -250,7 +183,7 @@ impl EpisodeStore for JanusGraphStore {
         let mut table = RewardTable::new();
         for row in rows {
             let cp = Uuid::parse_str(&row.cp)
-                .map_err(|_| StoreError::Internal("stored reward: bad CP id".into()))?;
+                .map_err(|e| StoreError::caused("stored reward: bad CP id", e))?;
             table.entry(row.state).or_default().insert(
                 cp,
                 RewardStat {
@@ -291,7 +224,8 @@ impl EpisodeStore for JanusGraphStore {
                 })
             })
             .collect();
-        let audit = AuditEntry::new(actor, "study.import_outcomes", "episodes");
+        // The script fills in what it stored.
+        let audit = audit::rounds_imported(actor, None);
         #[derive(Deserialize)]
         struct Row {
             created: usize,

@@ -60,7 +60,7 @@ impl Failure {
 /// and always uses the path `/gremlin`, so a different path is refused here.
 /// (Hand-written: four fields, not worth a URL crate.)
 fn parse_url(url: &str) -> StoreResult<(String, u16, bool)> {
-    let bad = |why: &str| StoreError::Internal(format!("janusgraph.url {url:?}: {why}"));
+    let bad = |why: &str| StoreError::internal(format!("janusgraph.url {url:?}: {why}"));
     let (ssl, rest) = if let Some(rest) = url.strip_prefix("ws://") {
         (false, rest)
     } else if let Some(rest) = url.strip_prefix("wss://") {
@@ -231,9 +231,7 @@ impl Gremlin {
 
 fn parse_answer<T: DeserializeOwned>(text: &str) -> StoreResult<T> {
     serde_json::from_str(text).map_err(|e| {
-        StoreError::Internal(format!(
-            "unexpected answer from JanusGraph ({e}): {text:.200}"
-        ))
+        StoreError::caused(format!("unexpected answer from JanusGraph: {text:.200}"), e)
     })
 }
 
@@ -281,14 +279,14 @@ fn classify(e: GremlinError) -> Failure {
                     "JanusGraph timed out: {message}"
                 )))
             } else {
-                Failure::Store(StoreError::Internal(format!(
+                Failure::Store(StoreError::internal(format!(
                     "JanusGraph refused a script (code {code}): {message}"
                 )))
             }
         }
-        GremlinError::Serde(e) => Failure::Store(StoreError::Internal(format!(
-            "unreadable answer from JanusGraph: {e}"
-        ))),
+        GremlinError::Serde(e) => {
+            Failure::Store(StoreError::caused("unreadable answer from JanusGraph", e))
+        }
         // The client's reader reports a socket error to every request awaiting an answer
         // as "Error from ws ..." (or as a closed connection, which a send onto an already
         // closed socket reports too: then the request may not have gone out, but it cannot
@@ -349,7 +347,7 @@ mod tests {
         ));
         assert!(matches!(
             classify(req("No such property: foo")),
-            Failure::Store(StoreError::Internal(_))
+            Failure::Store(StoreError::Internal { .. })
         ));
         assert!(matches!(
             classify(GremlinError::Generic("Async pool timeout".into())),

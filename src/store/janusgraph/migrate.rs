@@ -57,8 +57,7 @@ async fn recorded(gremlin: &Gremlin) -> StoreResult<Vec<Recorded>> {
     let text = gremlin
         .run_plain(scripts::MIGRATIONS_APPLIED, MIGRATION_TIMEOUT)
         .await?;
-    serde_json::from_str(&text)
-        .map_err(|e| StoreError::Internal(format!("reading the migration records: {e}")))
+    serde_json::from_str(&text).map_err(|e| StoreError::caused("reading the migration records", e))
 }
 
 pub async fn status(gremlin: &Gremlin) -> StoreResult<Status> {
@@ -106,7 +105,7 @@ pub async fn apply_steps(gremlin: &Gremlin, steps: &[(u32, &str, &str)]) -> Stor
         let sum = checksum(script);
         if let Some(r) = recorded.iter().find(|r| r.version == *version) {
             if r.checksum != sum {
-                return Err(StoreError::Internal(format!(
+                return Err(StoreError::internal(format!(
                     "JanusGraph migration {name} was changed after it was applied (checksum \
                      differs from the one recorded as {}); add a new migration instead of \
                      editing an applied one",
@@ -120,9 +119,7 @@ pub async fn apply_steps(gremlin: &Gremlin, steps: &[(u32, &str, &str)]) -> Stor
             .await
             .map_err(|e| match e {
                 StoreError::Unavailable(m) => StoreError::Unavailable(m),
-                other => {
-                    StoreError::Internal(format!("JanusGraph migration {name} failed: {other}"))
-                }
+                other => StoreError::caused(format!("JanusGraph migration {name} failed"), other),
             })?;
         tracing::info!(migration = name, answer = %answer, "JanusGraph migration step done");
         let _: serde_json::Value = gremlin

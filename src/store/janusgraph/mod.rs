@@ -20,19 +20,23 @@ mod runs;
 mod scripts;
 
 use async_trait::async_trait;
-use chrono::{DateTime, Utc};
 use serde::Deserialize;
 use serde_json::{Value, json};
 use uuid::Uuid;
 
 pub use gremlin::Gremlin;
 
+use super::shared::codec::{micros, search_text, to_json};
+use super::shared::rows::{AuditRow, KeyRow, PatternRow};
+use super::shared::{audit, rules};
 use super::{
-    ApiKey, AuditEntry, AuditFilter, AuditStore, Change, ChangeSet, Cursor, ImportReport, KeyStore,
-    Page, PageRequest, PatternFilter, PatternStore, Store, StoreError, StoreResult,
+    AuditFilter, AuditStore, Change, ChangeSet, Cursor, ImportReport, KeyStore, Page, PageRequest,
+    PatternFilter, PatternStore, Store, StoreError, StoreResult,
 };
 use crate::config::JanusGraphSettings;
-use crate::domain::{Action, Actor, Pattern, PatternContent, Role, Status, normalize};
+use crate::domain::{
+    Action, Actor, ApiKey, AuditAction, AuditEntry, Pattern, PatternContent, Status, normalize,
+};
 
 #[derive(Clone)]
 pub struct JanusGraphStore {
@@ -50,7 +54,7 @@ fn check_namespace(ns: &str) -> StoreResult<()> {
     if ok {
         Ok(())
     } else {
-        Err(StoreError::Internal(format!(
+        Err(StoreError::internal(format!(
             "janusgraph.namespace {ns:?}: use 1 to 64 letters, digits, '-' or '_'"
         )))
     }
@@ -106,18 +110,6 @@ impl JanusGraphStore {
     }
 }
 
-pub(crate) fn micros(t: DateTime<Utc>) -> i64 {
-    t.timestamp_micros()
-}
-
-pub(crate) fn from_micros(us: i64) -> DateTime<Utc> {
-    DateTime::from_timestamp_micros(us).unwrap_or_default()
-}
-
-fn to_json_text<T: serde::Serialize>(value: &T) -> StoreResult<String> {
-    serde_json::to_string(value).map_err(|e| StoreError::Internal(e.to_string()))
-}
-
 /// The `cp` vertex's properties that follow from the content (a null clears one).
 fn content_props(c: &PatternContent) -> StoreResult<serde_json::Map<String, Value>> {
     let outcome = c.outcome.as_ref();
@@ -126,8 +118,8 @@ fn content_props(c: &PatternContent) -> StoreResult<serde_json::Map<String, Valu
         "participant": c.participant.as_ref().map(|p| p.as_str()),
         "round": c.round,
         "event_time_us": c.event_time.map(micros),
-        "search_text": super::embedded::search_text(c),
-        "content": to_json_text(c)?,
+        "search_text": search_text(c),
+        "content": to_json(c)?,
         "time_elapsed": outcome.map(|o| o.time_elapsed),
         "ticks_lasted": outcome.map(|o| o.ticks_lasted),
         "remaining_rocks": outcome.map(|o| o.remaining_rocks),
@@ -170,61 +162,16 @@ fn graph_form(c: &PatternContent) -> StoreResult<Value> {
             "object": flat.object.as_ref().map(|t| t.as_str()),
             "location": flat.location.as_ref().map(|t| t.as_str()),
             "actor": flat.actor.as_ref().map(|t| t.as_str()),
-            "conditions": to_json_text(&c.situation)?,
-            "end_conditions": to_json_text(&c.end_conditions)?,
+            "conditions": to_json(&c.situation)?,
+            "end_conditions": to_json(&c.end_conditions)?,
         },
         "steps": steps,
     }))
 }
 
+/// An audit entry as the scripts' `audit` closure stores it.
 pub(crate) fn audit_props(entry: &AuditEntry) -> Value {
-    json!({
-        "audit_id": entry.id.to_string(),
-        "at_us": micros(entry.at),
-        "actor": entry.actor,
-        "role": entry.role.as_str(),
-        "action": entry.action,
-        "target": entry.target,
-        "before_version": entry.before_version,
-        "after_version": entry.after_version,
-        "detail": entry.detail.to_string(),
-    })
-}
-
-/// What the scripts answer for a `cp` vertex.
-#[derive(Debug, Deserialize)]
-pub(crate) struct CpRow {
-    cp_id: String,
-    status: String,
-    status_reason: Option<String>,
-    version: u64,
-    created_us: i64,
-    updated_us: i64,
-    episode_id: Option<String>,
-    content: String,
-    change_seq: Option<u64>,
-}
-
-impl CpRow {
-    pub(crate) fn into_pattern(self) -> StoreResult<Pattern> {
-        let id = self.cp_id;
-        let corrupt = |what: &str| StoreError::Internal(format!("stored CP {id}: bad {what}"));
-        Ok(Pattern {
-            id: Uuid::parse_str(&id).map_err(|_| corrupt("id"))?,
-            status: Status::parse(&self.status).ok_or_else(|| corrupt("status"))?,
-            status_reason: self.status_reason,
-            version: self.version,
-            created_at: from_micros(self.created_us),
-            updated_at: from_micros(self.updated_us),
-            episode_id: self
-                .episode_id
-                .as_deref()
-                .map(Uuid::parse_str)
-                .transpose()
-                .map_err(|_| corrupt("episode id"))?,
-            content: serde_json::from_str(&self.content).map_err(|_| corrupt("content"))?,
-        })
-    }
+    serde_json::to_value(AuditRow::encode(entry)).unwrap_or_default()
 }
 
 /// The answer of a script that may refuse: `{"error": ...}` or the value.
@@ -233,8 +180,11 @@ impl CpRow {
 enum Outcome<T> {
     Refused {
         error: String,
+        /// What the script found when a rule's comparison failed.
         #[serde(default)]
         current: Option<u64>,
+        #[serde(default)]
+        cp_num: Option<u32>,
     },
     Done(T),
 }
@@ -245,73 +195,12 @@ struct CreateResult {
     conflict: Option<String>,
 }
 
-#[derive(Debug, Deserialize)]
-struct AuditRow {
-    audit_id: String,
-    at_us: i64,
-    actor: String,
-    role: String,
-    action: String,
-    target: String,
-    before_version: Option<u64>,
-    after_version: Option<u64>,
-    detail: String,
-}
-
-impl AuditRow {
-    fn into_entry(self) -> StoreResult<AuditEntry> {
-        let id = self.audit_id;
-        let corrupt = |what: &str| StoreError::Internal(format!("audit entry {id}: bad {what}"));
-        Ok(AuditEntry {
-            id: Uuid::parse_str(&id).map_err(|_| corrupt("id"))?,
-            at: from_micros(self.at_us),
-            actor: self.actor,
-            role: Role::parse(&self.role).ok_or_else(|| corrupt("role"))?,
-            action: self.action,
-            target: self.target,
-            before_version: self.before_version,
-            after_version: self.after_version,
-            detail: serde_json::from_str(&self.detail).map_err(|_| corrupt("detail"))?,
-        })
-    }
-}
-
-#[derive(Debug, Deserialize)]
-struct KeyRow {
-    key_id: String,
-    name: String,
-    role: String,
-    prefix: String,
-    created_us: i64,
-    revoked_us: Option<i64>,
-}
-
-impl KeyRow {
-    fn into_key(self) -> StoreResult<ApiKey> {
-        let id = self.key_id;
-        let corrupt = |what: &str| StoreError::Internal(format!("API key {id}: bad {what}"));
-        Ok(ApiKey {
-            id: Uuid::parse_str(&id).map_err(|_| corrupt("id"))?,
-            name: self.name,
-            role: Role::parse(&self.role).ok_or_else(|| corrupt("role"))?,
-            prefix: self.prefix,
-            created_at: from_micros(self.created_us),
-            revoked_at: self.revoked_us.map(from_micros),
-        })
-    }
-}
-
-fn refused(error: &str, id: Uuid, expected: u64, current: Option<u64>) -> StoreError {
+fn refused(error: &str, id: Uuid) -> StoreError {
     match error {
         "not_found" => StoreError::NotFound,
-        "version" => StoreError::VersionConflict {
-            expected,
-            current: current.unwrap_or_default(),
-        },
-        "cp_num" => StoreError::Conflict("cp_num cannot be changed".into()),
-        "conflict" => StoreError::Conflict("this key is already registered".into()),
-        "last_admin" => StoreError::Conflict(super::LAST_ADMIN.into()),
-        other => StoreError::Internal(format!("JanusGraph refused a write to {id}: {other}")),
+        "conflict" => rules::key_taken(),
+        "last_admin" => rules::last_admin(),
+        other => StoreError::internal(format!("JanusGraph refused a write to {id}: {other}")),
     }
 }
 
@@ -331,16 +220,14 @@ impl JanusGraphStore {
             ("cp_id", json!(pattern.id.to_string())),
             ("cp_num", json!(c.cp_num)),
             ("status", json!(pattern.status.as_str())),
-            ("version", json!(1)),
+            ("version", json!(pattern.version)),
             ("created_us", json!(micros(pattern.created_at))),
             ("updated_us", json!(micros(pattern.updated_at))),
             ("episode_id", json!(episode_id.map(|e| e.to_string()))),
         ] {
             props.insert(k.into(), v);
         }
-        let audit = AuditEntry::new(actor, "cp.create", pattern.id.to_string())
-            .versions(None, Some(1))
-            .detail(json!({ "cp_num": c.cp_num, "name": c.name }));
+        let audit = audit::cp_created(actor, &pattern);
         let entry =
             json!({ "props": props, "graph": graph_form(c)?, "audit": audit_props(&audit) });
         Ok((entry, pattern))
@@ -364,13 +251,10 @@ impl PatternStore for JanusGraphStore {
         match results.first() {
             Some(CreateResult {
                 conflict: Some(existing),
-            }) => Err(StoreError::Conflict(format!(
-                "cp_num {} is already stored as CP {existing}",
-                cp_num.unwrap_or_default()
-            ))),
+            }) => Err(rules::cp_num_taken(cp_num.unwrap_or_default(), existing)),
             Some(_) => Ok(pattern),
-            None => Err(StoreError::Internal(
-                "JanusGraph answered nothing for a create".into(),
+            None => Err(StoreError::internal(
+                "JanusGraph answered nothing for a create",
             )),
         }
     }
@@ -403,10 +287,10 @@ impl PatternStore for JanusGraphStore {
     }
 
     async fn get_pattern(&self, id: Uuid) -> StoreResult<Option<Pattern>> {
-        let row: Option<CpRow> = self
+        let row: Option<PatternRow> = self
             .call(scripts::CP_GET, json!({ "id": id.to_string() }))
             .await?;
-        row.map(CpRow::into_pattern).transpose()
+        row.map(PatternRow::decode).transpose()
     }
 
     async fn list_patterns(
@@ -420,10 +304,10 @@ impl PatternStore for JanusGraphStore {
             params["after_key"] = json!(cursor.key);
             params["after_id"] = json!(cursor.id);
         }
-        let rows: Vec<CpRow> = self.call(scripts::CP_LIST, params).await?;
+        let rows: Vec<PatternRow> = self.call(scripts::CP_LIST, params).await?;
         let items = rows
             .into_iter()
-            .map(CpRow::into_pattern)
+            .map(PatternRow::decode)
             .collect::<StoreResult<Vec<_>>>()?;
         Ok(Page::from_overfetch(items, page.limit, |p| Cursor {
             key: micros(p.created_at),
@@ -446,7 +330,11 @@ impl PatternStore for JanusGraphStore {
     ) -> StoreResult<Pattern> {
         let mut props = content_props(&content)?;
         props.insert("updated_us".into(), json!(micros(super::now())));
-        let audit = AuditEntry::new(actor, "cp.update", id.to_string());
+        props.insert(
+            "version".into(),
+            json!(rules::next_version(expected_version)),
+        );
+        let audit = audit::cp_updated(actor, id, expected_version);
         let params = json!({
             "id": id.to_string(),
             "expected": expected_version,
@@ -456,13 +344,27 @@ impl PatternStore for JanusGraphStore {
             "audit": audit_props(&audit),
         });
         match self
-            .write::<Outcome<CpRow>>(scripts::CP_UPDATE, params)
+            .write::<Outcome<PatternRow>>(scripts::CP_UPDATE, params)
             .await?
         {
-            Outcome::Done(row) => row.into_pattern(),
-            Outcome::Refused { error, current } => {
-                Err(refused(&error, id, expected_version, current))
+            Outcome::Done(row) => row.decode(),
+            // The script found another version or cp_num than ours: the rule says which error.
+            Outcome::Refused {
+                error,
+                current: Some(current),
+                cp_num,
+            } if error == "moved" => {
+                Err(
+                    rules::check_update(current, cp_num, expected_version, content.cp_num)
+                        .err()
+                        .unwrap_or_else(|| {
+                            StoreError::internal(format!(
+                                "JanusGraph refused an update of {id} that keeps the rules"
+                            ))
+                        }),
+                )
             }
+            Outcome::Refused { error, .. } => Err(refused(&error, id)),
         }
     }
 
@@ -473,13 +375,8 @@ impl PatternStore for JanusGraphStore {
         reason: &str,
         actor: &Actor,
     ) -> StoreResult<Pattern> {
-        let action = match status {
-            Status::Active => "cp.enable",
-            Status::Disabled => "cp.disable",
-            Status::Pending => "cp.pend",
-        };
-        let audit =
-            AuditEntry::new(actor, action, id.to_string()).detail(json!({ "reason": reason }));
+        // The script fills in the versions: only its transaction knows the one it raises.
+        let audit = audit::cp_status(actor, id, status, reason, None);
         let params = json!({
             "id": id.to_string(),
             "status": status.as_str(),
@@ -488,23 +385,24 @@ impl PatternStore for JanusGraphStore {
             "audit": audit_props(&audit),
         });
         match self
-            .write::<Outcome<CpRow>>(scripts::CP_STATUS, params)
+            .write::<Outcome<PatternRow>>(scripts::CP_STATUS, params)
             .await?
         {
-            Outcome::Done(row) => row.into_pattern(),
-            Outcome::Refused { error, current } => Err(refused(&error, id, 0, current)),
+            Outcome::Done(row) => row.decode(),
+            Outcome::Refused { error, .. } => Err(refused(&error, id)),
         }
     }
 
     async fn delete_pattern(&self, id: Uuid, actor: &Actor) -> StoreResult<()> {
-        let audit = AuditEntry::new(actor, "cp.delete", id.to_string());
+        // The script fills in the version and detail of the CP it deletes.
+        let audit = audit::cp_deleted(actor, id, None);
         let params = json!({ "id": id.to_string(), "audit": audit_props(&audit) });
         match self
             .write::<Outcome<Value>>(scripts::CP_DELETE, params)
             .await?
         {
             Outcome::Done(_) => Ok(()),
-            Outcome::Refused { error, current } => Err(refused(&error, id, 0, current)),
+            Outcome::Refused { error, .. } => Err(refused(&error, id)),
         }
     }
 
@@ -517,7 +415,7 @@ impl PatternStore for JanusGraphStore {
         #[derive(Deserialize)]
         struct Feed {
             latest: u64,
-            live: Vec<CpRow>,
+            live: Vec<PatternRow>,
             dead: Vec<Dead>,
         }
         let feed: Feed = self
@@ -526,7 +424,7 @@ impl PatternStore for JanusGraphStore {
         let mut changes = Vec::with_capacity(feed.live.len() + feed.dead.len());
         for row in feed.live {
             let seq = row.change_seq.unwrap_or_default();
-            let pattern = row.into_pattern()?;
+            let pattern = row.decode()?;
             changes.push(Change {
                 seq,
                 id: pattern.id,
@@ -537,7 +435,7 @@ impl PatternStore for JanusGraphStore {
             changes.push(Change {
                 seq: dead.change_seq,
                 id: Uuid::parse_str(&dead.cp_id)
-                    .map_err(|e| StoreError::Internal(format!("tombstone id: {e}")))?,
+                    .map_err(|e| StoreError::caused("tombstone id", e))?,
                 pattern: None,
             });
         }
@@ -579,7 +477,7 @@ impl AuditStore for JanusGraphStore {
     ) -> StoreResult<Page<AuditEntry>> {
         let mut params = json!({
             "target": filter.target,
-            "action": filter.action,
+            "action": filter.action.map(AuditAction::as_str),
             "limit": page.limit + 1,
         });
         if let Some(cursor) = &page.after {
@@ -589,7 +487,7 @@ impl AuditStore for JanusGraphStore {
         let rows: Vec<AuditRow> = self.call(scripts::AUDIT_LIST, params).await?;
         let items = rows
             .into_iter()
-            .map(AuditRow::into_entry)
+            .map(AuditRow::decode)
             .collect::<StoreResult<Vec<_>>>()?;
         Ok(Page::from_overfetch(items, page.limit, |e| Cursor {
             key: micros(e.at),
@@ -601,8 +499,7 @@ impl AuditStore for JanusGraphStore {
 #[async_trait]
 impl KeyStore for JanusGraphStore {
     async fn create_key(&self, key: &ApiKey, secret_hash: &str, actor: &Actor) -> StoreResult<()> {
-        let audit = AuditEntry::new(actor, "key.create", key.id.to_string())
-            .detail(json!({ "name": key.name, "role": key.role }));
+        let audit = audit::key_created(actor, key);
         let params = json!({
             "key": {
                 "key_id": key.id.to_string(),
@@ -619,11 +516,9 @@ impl KeyStore for JanusGraphStore {
             .await
         {
             Ok(Outcome::Done(_)) => Ok(()),
-            Ok(Outcome::Refused { error, current }) => Err(refused(&error, key.id, 0, current)),
+            Ok(Outcome::Refused { error, .. }) => Err(refused(&error, key.id)),
             // Two registrations racing: the unique index caught the second.
-            Err(StoreError::Conflict(_)) => Err(StoreError::Conflict(
-                "this key is already registered".into(),
-            )),
+            Err(StoreError::Conflict(_)) => Err(rules::key_taken()),
             Err(e) => Err(e),
         }
     }
@@ -632,16 +527,17 @@ impl KeyStore for JanusGraphStore {
         let rows: Vec<KeyRow> = self
             .call(scripts::KEY_READ, json!({ "hash": secret_hash }))
             .await?;
-        rows.into_iter().next().map(KeyRow::into_key).transpose()
+        rows.into_iter().next().map(KeyRow::decode).transpose()
     }
 
     async fn list_keys(&self) -> StoreResult<Vec<ApiKey>> {
         let rows: Vec<KeyRow> = self.call(scripts::KEY_READ, json!({})).await?;
-        rows.into_iter().map(KeyRow::into_key).collect()
+        rows.into_iter().map(KeyRow::decode).collect()
     }
 
     async fn revoke_key(&self, id: Uuid, actor: &Actor) -> StoreResult<ApiKey> {
-        let audit = AuditEntry::new(actor, "key.revoke", id.to_string());
+        // The script fills in the name of the key it revokes.
+        let audit = audit::key_revoked(actor, id, None);
         let params = json!({
             "id": id.to_string(),
             "revoked_us": micros(super::now()),
@@ -651,8 +547,8 @@ impl KeyStore for JanusGraphStore {
             .write::<Outcome<KeyRow>>(scripts::KEY_REVOKE, params)
             .await?
         {
-            Outcome::Done(row) => row.into_key(),
-            Outcome::Refused { error, current } => Err(refused(&error, id, 0, current)),
+            Outcome::Done(row) => row.decode(),
+            Outcome::Refused { error, .. } => Err(refused(&error, id)),
         }
     }
 }

@@ -6,19 +6,12 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 use uuid::Uuid;
 
-use super::{JanusGraphStore, audit_props, from_micros, micros, scripts};
+use super::{JanusGraphStore, audit_props, scripts};
 use crate::domain::{Activation, Actor, RunStatus, TrainingRun};
 use crate::store::runs::RunStore;
-use crate::store::{AuditEntry, Cursor, Page, PageRequest, StoreError, StoreResult};
-
-fn decode<T: serde::de::DeserializeOwned>(doc: &str) -> StoreResult<T> {
-    serde_json::from_str(doc)
-        .map_err(|e| StoreError::Internal(format!("stored document unreadable: {e}")))
-}
-
-fn encode<T: serde::Serialize>(value: &T) -> StoreResult<String> {
-    serde_json::to_string(value).map_err(|e| StoreError::Internal(e.to_string()))
-}
+use crate::store::shared::audit;
+use crate::store::shared::codec::{from_json as decode, from_micros, micros, to_json as encode};
+use crate::store::{Cursor, Page, PageRequest, StoreError, StoreResult};
 
 #[derive(Debug, Deserialize)]
 struct RunRow {
@@ -39,7 +32,7 @@ impl JanusGraphStore {
             None => Ok(()),
             Some("not_found") => Err(StoreError::NotFound),
             Some("conflict") => Err(StoreError::Conflict("this run is already stored".into())),
-            Some(other) => Err(StoreError::Internal(format!("run write refused: {other}"))),
+            Some(other) => Err(StoreError::internal(format!("run write refused: {other}"))),
         }
     }
 
@@ -80,9 +73,7 @@ impl RunStore for JanusGraphStore {
     async fn create_run(&self, run: &TrainingRun, actor: &Actor) -> StoreResult<()> {
         let mut params = run_params(run)?;
         params["create"] = json!(true);
-        let audit = AuditEntry::new(actor, "run.request", run.id.to_string())
-            .detail(json!({ "trigger": run.trigger, "overrides": run.overrides }));
-        params["audit"] = audit_props(&audit);
+        params["audit"] = audit_props(&audit::run_requested(actor, run));
         self.write_run(params).await
     }
 
@@ -125,9 +116,10 @@ impl RunStore for JanusGraphStore {
 
     async fn interrupt_unfinished(&self) -> StoreResult<u64> {
         let rows = self.runs(json!({ "unfinished": true })).await?;
+        let now = crate::store::now();
         for row in &rows {
             let mut run: TrainingRun = decode(&row.doc)?;
-            run.finish(RunStatus::Failed, Some("interrupted".into()));
+            run.finish(RunStatus::Failed, Some("interrupted".into()), now);
             self.save_run(&run).await?;
         }
         Ok(rows.len() as u64)
@@ -167,21 +159,14 @@ impl RunStore for JanusGraphStore {
             "activated_us": micros(activation.activated_at),
         });
         params["cps"] = json!(encode(&activation.cps)?);
-        params["audit"] = audit_props(&AuditEntry::new(
-            actor,
-            "selection.activate",
-            run.id.to_string(),
-        ));
+        // The script fills in the detail: only its transaction knows what it replaces.
+        params["audit"] = audit_props(&audit::selection_activated(actor, activation, None));
         self.write_run(params).await
     }
 
     async fn reject(&self, run: &TrainingRun, actor: &Actor) -> StoreResult<()> {
-        let reason = run.review.as_ref().and_then(|r| r.reason.clone());
         let mut params = run_params(run)?;
-        params["audit"] = audit_props(
-            &AuditEntry::new(actor, "run.reject", run.id.to_string())
-                .detail(json!({ "reason": reason })),
-        );
+        params["audit"] = audit_props(&audit::run_rejected(actor, run));
         self.write_run(params).await
     }
 
