@@ -56,7 +56,7 @@ impl Condition {
     }
 
     /// Each subject its own condition: one naming both an object and an actor becomes
-    /// "the object is there" and "the actor is there" (DESIGN.md, "Domain model"), since
+    /// "the object is there" and "the actor is there" (ARCHITECTURE.md, "Boxes"), since
     /// no robot reports one thing that is both. Older stores kept such conditions; they
     /// are read through this too, so stored CPs follow the rule without a re-import.
     pub fn one_subject_each(conditions: Vec<Condition>) -> Vec<Condition> {

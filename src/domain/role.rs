@@ -1,4 +1,4 @@
-//! Who may do what (DESIGN.md "Roles").
+//! Who may do what (ARCHITECTURE.md, "Roles").
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;

@@ -134,7 +134,7 @@ impl StudyPattern {
     }
 }
 
-/// Turns situation boxes into conditions (DESIGN.md, "Domain model"):
+/// Turns situation boxes into conditions (ARCHITECTURE.md, "Boxes"):
 /// - a location with an `<Object>`/`<Actor>` placeholder is filled by the box's last
 ///   object/actor item, which is then no subject itself;
 /// - every remaining object and every remaining actor is a subject: one condition per

@@ -1,8 +1,8 @@
 //! The in-memory index the tick path reads: every active CP, its conditions as
 //! interned symbols, and an inverted list so a tick looks only at CPs that can hold.
 //!
-//! A CP holds when each of its conditions is satisfied by one fact (DESIGN.md, "Every
-//! tick"). Each CP is filed under one `(key, value)` that some condition of it names
+//! A CP holds when each of its conditions is satisfied by one fact (ARCHITECTURE.md,
+//! "Conditions"). Each CP is filed under one `(key, value)` that some condition of it names
 //! (the rarest one): any fact set that makes the CP hold contains a fact carrying that
 //! value, so looking up the facts' values finds every CP that can hold.
 //!
@@ -142,7 +142,7 @@ pub enum Source {
     Other,
 }
 
-/// The robot's memory: what the study's robot matched (DESIGN.md, "Serving the robot").
+/// The robot's memory: what the study's robot matched (ARCHITECTURE.md, "The robot's memory").
 #[derive(Debug, Clone, Copy)]
 pub struct Memory<'a> {
     pub preload: &'a HashSet<Uuid>,

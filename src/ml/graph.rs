@@ -1,4 +1,4 @@
-//! CPs as the graphs the RGCN learns from (DESIGN.md "Learning"), all in one batch.
+//! CPs as the graphs the RGCN learns from (ARCHITECTURE.md, "Learning"), all in one batch.
 //!
 //! Per CP: a situation node (class 0), a cp node (class 1), and one node per present action
 //! (human step k → class 2 + k, k < 3; robot step k → class 5 + k, k < 5). Labelled edges

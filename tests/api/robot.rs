@@ -188,7 +188,7 @@ async fn a_pinned_cp_is_preloaded_until_disabled_and_then_stops_matching() {
     assert_eq!(response.status(), 403);
 }
 
-/// The semantics of DESIGN.md "Every tick", written independently of the service.
+/// The semantics of ARCHITECTURE.md "Conditions" and "The stop rule", written independently of the service.
 mod oracle {
     use serde_json::Value;
 

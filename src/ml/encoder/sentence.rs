@@ -1,4 +1,4 @@
-//! The text a situation or action node is embedded from (DESIGN.md "Learning").
+//! The text a situation or action node is embedded from (ARCHITECTURE.md, "Learning").
 
 /// `"Action: {a}. Actor: {b}. Location: {c}. Object: {d}. "` with only the present keys, in
 /// that order, each followed by a space (the trailing space is part of the paper's text and

@@ -1,4 +1,4 @@
-//! The paper's two-layer RGCN with the node-type objective (DESIGN.md "Learning"):
+//! The paper's two-layer RGCN with the node-type objective (ARCHITECTURE.md, "Learning"):
 //! `W_up` (6 → D, no bias) on cp nodes; RGCN(D → 8, mean per relation, root weight, bias);
 //! ReLU; RGCN(8 → 8); linear 8 → 10; cross-entropy over all nodes; Adam, lr 1e-3.
 //!
