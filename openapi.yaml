@@ -3390,7 +3390,7 @@ components:
           $ref: '#/components/schemas/Summary'
     RunOverrides:
       type: object
-      description: What a request may change about the recipe; the rest is DESIGN.md's.
+      description: What a request may change about the recipe; the rest is the recipe's (ARCHITECTURE.md, "Learning").
       properties:
         epochs:
           type:
