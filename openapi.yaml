@@ -1895,7 +1895,7 @@ paths:
       tags:
       - training
       summary: |-
-        Request a training run (optionally with `epochs`, `seed`, `k`); it runs in the
+        Request a training run (optionally with `epochs`, `seed`, `k`, `runs`); it runs in the
         background, one at a time.
       operationId: create_run
       requestBody:
@@ -3393,6 +3393,13 @@ components:
           - 'null'
           format: int32
           description: Clusters (default 5).
+          minimum: 0
+        runs:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: Seeded trainings whose picks make the consensus (default 5).
           minimum: 0
         seed:
           type:

@@ -74,7 +74,7 @@ impl From<ActivationError> for ApiError {
     }
 }
 
-/// Request a training run (optionally with `epochs`, `seed`, `k`); it runs in the
+/// Request a training run (optionally with `epochs`, `seed`, `k`, `runs`); it runs in the
 /// background, one at a time.
 #[utoipa::path(post, path = "/v1/training-runs", tag = "training",
     request_body(content = Option<RunOverrides>, description = "Optional overrides; an empty body trains with the defaults"),

@@ -56,11 +56,14 @@ pub struct RunOverrides {
     pub seed: Option<u64>,
     /// Clusters (default 5).
     pub k: Option<u32>,
+    /// Seeded trainings whose picks make the consensus (default 5).
+    pub runs: Option<u32>,
 }
 
 impl RunOverrides {
     pub const MAX_EPOCHS: u32 = 100_000;
     pub const MAX_K: u32 = 50;
+    pub const MAX_RUNS: u32 = 20;
 
     pub fn validated(self) -> Result<Self, ValidationError> {
         if let Some(epochs) = self.epochs
@@ -77,6 +80,14 @@ impl RunOverrides {
             return Err(ValidationError::new(
                 "k",
                 format!("between 2 and {}", Self::MAX_K),
+            ));
+        }
+        if let Some(runs) = self.runs
+            && !(1..=Self::MAX_RUNS).contains(&runs)
+        {
+            return Err(ValidationError::new(
+                "runs",
+                format!("between 1 and {}", Self::MAX_RUNS),
             ));
         }
         Ok(self)

@@ -256,7 +256,7 @@ impl Inner {
             epochs: run.overrides.epochs.unwrap_or(defaults.epochs),
             seed: run.overrides.seed.unwrap_or(defaults.seed),
             k: run.overrides.k.unwrap_or(defaults.k),
-            runs: defaults.runs,
+            runs: run.overrides.runs.unwrap_or(defaults.runs),
             progress: &report,
             cancel,
         };

@@ -156,6 +156,28 @@ async fn a_run_trains_clusters_and_its_activated_selection_is_served() {
 }
 
 #[tokio::test]
+async fn a_run_asked_for_two_trainings_trains_two_seeds() {
+    let app = spawn_app().await;
+    app.import_study().await;
+    let run = start_run(&app, &json!({"epochs": 5, "runs": 2})).await;
+    assert_eq!(run["overrides"]["runs"], 2);
+    let run = wait_for_run(&app, run["id"].as_str().unwrap(), Duration::from_secs(600)).await;
+    assert_eq!(run["status"], "succeeded", "{run}");
+    let seeds: Vec<&Value> = run["result"]["per_seed_picks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| &p["seed"])
+        .collect();
+    assert_eq!(
+        seeds.len(),
+        2,
+        "one pick per seeded training, not the settings' five"
+    );
+    assert_ne!(seeds[0], seeds[1]);
+}
+
+#[tokio::test]
 async fn a_selection_whose_cp_was_disabled_is_refused_and_a_rejected_run_stays_inactive() {
     let app = spawn_app().await;
     app.import_study().await;
@@ -340,6 +362,9 @@ async fn bad_run_requests_are_refused() {
     for (body, field) in [
         (json!({"epochs": 0}), "epochs"),
         (json!({"k": 1}), "k"),
+        (json!({"runs": 0}), "runs"),
+        (json!({"runs": 21}), "runs"),
+        (json!({"runs": -1}), "runs"),
         (json!({"lr": 0.1}), "lr"),
         (json!({"epochs": "many"}), "epochs"),
     ] {

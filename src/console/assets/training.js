@@ -7,16 +7,17 @@ import { h, put, table, errorBox, slot, when, pct, num } from "./ui.js";
 export async function show(view, [id]) {
   if (id) return showRun(view, id);
   const startSlot = slot();
-  const input = (name, label, value, min) =>
+  const input = (name, label, min) =>
     h("label", { for: `run-${name}` }, label,
-      h("input", { id: `run-${name}`, type: "number", min, value, size: 6 }));
+      h("input", { id: `run-${name}`, type: "number", min, placeholder: "default", size: 6 }));
   const form = h("form", { class: "inline", "aria-label": "Start a training run" },
-    input("epochs", "Epochs", 2000, 1), input("seed", "Seed", 0, 0), input("k", "Clusters (k)", 5, 1),
+    input("epochs", "Epochs", 1), input("seed", "Seed", 0), input("k", "Clusters (k)", 2),
+    input("runs", "Seeded trainings (runs)", 1),
     h("button", { type: "submit" }, "Start run"));
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
     const body = {};
-    for (const name of ["epochs", "seed", "k"]) {
+    for (const name of ["epochs", "seed", "k", "runs"]) {
       const value = form.querySelector(`#run-${name}`).value;
       if (value !== "") body[name] = Number(value);
     }
@@ -33,7 +34,8 @@ export async function show(view, [id]) {
     h("h1", {}, "Training"),
     h("section", { "aria-labelledby": "start-title" },
       h("h2", { id: "start-title" }, "Start a run"),
-      h("p", { class: "note" }, "Five seeded trainings and their consensus pick; one run at a time."),
+      h("p", { class: "note" }, "The seeded trainings and their consensus pick; one run at a time. ",
+        "Empty fields take the service's settings."),
       form, startSlot),
     h("section", { "aria-labelledby": "selection-title" },
       h("h2", { id: "selection-title" }, "Active selection"), selection),
@@ -133,7 +135,8 @@ function drawRun(head, body, run) {
     h("p", {}, "Status: ", h("strong", { id: "run-status" }, run.status),
       run.reason ? ` — ${run.reason}` : "",
       ` · ${run.trigger}, requested by ${run.requested_by} at ${when(run.created_at)}`,
-      ` · epochs ${o.epochs ?? "default"}, seed ${o.seed ?? "default"}, k ${o.k ?? "default"}`),
+      ` · epochs ${o.epochs ?? "default"}, seed ${o.seed ?? "default"}, k ${o.k ?? "default"}, `,
+      `runs ${o.runs ?? "default"}`),
     live ? h("div", { id: "run-progress" },
       h("label", { for: "run-bar" }, `Progress (${p.phase || run.status})`,
         h("progress", { id: "run-bar", max: total || 1, value: done })),
