@@ -326,6 +326,7 @@ def test_a_50_epoch_run_succeeds_and_activating_it_changes_the_preload(console, 
     epochs = console.field("Epochs")
     epochs.clear()
     epochs.send_keys("50")
+    console.field("Seeded trainings (runs)").send_keys("2")
     console.button("Start run").click()
     console.wait(lambda: console._css("#run-status"), "the run page")
     seen = set()
@@ -343,10 +344,11 @@ def test_a_50_epoch_run_succeeds_and_activating_it_changes_the_preload(console, 
     clusters = console.rows("section[aria-labelledby=clusters-title] tbody tr")
     assert len(clusters) == 5
     picks = console.rows("section[aria-labelledby=picks-title] tbody tr")
-    assert len(picks) == 5
+    assert len(picks) == 2  # the form's "runs", not the settings' five
     selected = console.text_of("#run-selected")
     run_id = console.d.current_url.rsplit("/", 1)[1]
     run = server["operator"].ok("GET", f"/v1/training-runs/{run_id}")
+    assert run["overrides"] == {"epochs": 50, "seed": None, "k": None, "runs": 2}
     pick = run["result"]["selected"]["cp"]
     assert pick["name"] in selected
     console.shot("10-training-run")
@@ -417,3 +419,35 @@ def test_admin_creates_and_revokes_a_key_and_sees_readiness(console, server):
     while Http(server["base"], secret).call("POST", "/v1/match", {"facts": []})[0] != 401:
         assert time.monotonic() < deadline, "the revoked key still works"
         time.sleep(0.2)
+
+
+def test_admin_imports_a_study_file_with_progress_and_names_the_skipped(console, server, tmp_path):
+    study = json.loads(STUDY_FILE.read_text())
+    unusable = {sk["index"] for sk in server["imported"]["skipped"]}
+    usable = [cp for i, cp in enumerate(study) if i not in unusable]
+    cps = [dict(cp, cp_num=300_000 + i) for i, cp in enumerate(usable[:60])]
+    cps.insert(55, dict(usable[0], cp_num=399_999, situation=[]))  # a CP without a situation
+    upload = tmp_path / "part-of-the-study.json"
+    upload.write_text(json.dumps(cps))
+    console.open("/console/")
+    console.sign_in(server["admin_key"], "/console/admin")
+    console.field("Study JSON file").send_keys(str(upload))
+    # Every value the progress bar takes, as the page shows it.
+    console.d.execute_script("""
+        window.importSeen = [];
+        new MutationObserver(() => {
+          const bar = document.getElementById('import-bar');
+          if (bar && window.importSeen.at(-1) !== bar.value) window.importSeen.push(bar.value);
+        }).observe(document.getElementById('import-result'), { childList: true, subtree: true });
+    """)
+    console.button("Import").click()
+    summary = console.text_of("#import-result [role=status]")
+    assert "read 60, created 60, already present 0, skipped 1" in summary
+    seen = console.d.execute_script("return window.importSeen")
+    assert seen == [0, 25, 50, 61], seen  # parts of 25 CPs, not one busy bar
+    skipped = console.rows("#import-result tbody tr")
+    assert len(skipped) == 1
+    cells = [td.text for td in skipped[0].find_elements(By.TAG_NAME, "td")]
+    assert cells[:3] == ["55", "399999", "situation"], cells  # its place in the whole file
+    assert server["operator"].ok("GET", f"/v1/cps?cp_num={300_059}")["items"]
+    console.shot("15-admin-import")

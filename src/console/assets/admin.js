@@ -42,16 +42,11 @@ export async function show(view) {
   importForm.addEventListener("submit", async (event) => {
     event.preventDefault();
     if (!file.files.length) return put(importSlot, errorBox("Choose a file first."));
-    const bar = h("progress", { "aria-label": "Import progress" });
-    put(importSlot, h("p", {}, `Uploading and importing ${file.files[0].name}… `), bar);
+    const chosen = file.files[0];
     try {
-      const summary = await api("POST", "/v1/import", { body: await file.files[0].text() });
-      put(importSlot,
-        h("p", { class: "ok", role: "status" },
-          `Read ${summary.read}, created ${summary.created}, already present ${summary.already_present}, `,
-          `skipped ${summary.skipped.length}.`),
-        summary.skipped.length ? table("Skipped CPs", ["index", "cp_num", "field", "reason"],
-          summary.skipped.map((sk) => [String(sk.index), sk.cp_num ?? "—", sk.field, sk.reason])) : null);
+      showImport(importSlot, chosen.name, await importInParts(await chosen.text(), (done, total) =>
+        put(importSlot, h("label", { for: "import-bar" }, `Importing ${chosen.name}: ${done} of ${total} CPs`,
+          h("progress", { id: "import-bar", max: total, value: done })))));
     } catch (err) {
       put(importSlot, errorBox(err));
     }
@@ -63,6 +58,52 @@ export async function show(view) {
     h("section", { "aria-labelledby": "keys-title" }, h("h2", { id: "keys-title" }, "API keys"), form, createSlot, keys),
     h("section", { "aria-labelledby": "import-title" }, h("h2", { id: "import-title" }, "Import"), importForm, importSlot));
   await Promise.all([drawKeys(keys), drawHealth(health)]);
+}
+
+/** CPs per request: the progress moves in steps this size, and each body stays far under
+ * the API's body limit however large the file. */
+const IMPORT_PART = 25;
+
+/**
+ * Sends a study file to POST /v1/import in parts of IMPORT_PART CPs, telling `progress`
+ * after each, and adds the answers up (skipped indexes counted from the file's start).
+ * A file that is not a JSON list goes as it is, so the API's own error names the problem.
+ */
+async function importInParts(text, progress) {
+  let list;
+  try {
+    list = JSON.parse(text);
+  } catch {
+    list = null;
+  }
+  if (!Array.isArray(list)) return api("POST", "/v1/import", { body: text });
+  const total = { read: 0, created: 0, already_present: 0, skipped: [] };
+  progress(0, list.length);
+  for (let at = 0; at < list.length; at += IMPORT_PART) {
+    let part;
+    try {
+      part = await api("POST", "/v1/import", { body: JSON.stringify(list.slice(at, at + IMPORT_PART)) });
+    } catch (err) {
+      // The parts before are stored; importing the file again finds them already present.
+      if (at > 0) err.message = `Stopped after ${at} of ${list.length} CPs (those are stored): ${err.message}`;
+      throw err;
+    }
+    total.read += part.read;
+    total.created += part.created;
+    total.already_present += part.already_present;
+    total.skipped.push(...part.skipped.map((sk) => ({ ...sk, index: sk.index + at })));
+    progress(Math.min(at + IMPORT_PART, list.length), list.length);
+  }
+  return total;
+}
+
+function showImport(el, name, summary) {
+  put(el,
+    h("p", { class: "ok", role: "status" },
+      `${name}: read ${summary.read}, created ${summary.created}, already present ${summary.already_present}, `,
+      `skipped ${summary.skipped.length}.`),
+    summary.skipped.length ? table("Skipped CPs", ["index", "cp_num", "field", "reason"],
+      summary.skipped.map((sk) => [String(sk.index), sk.cp_num ?? "—", sk.field, sk.reason])) : null);
 }
 
 async function drawHealth(el) {
