@@ -5,34 +5,51 @@ import { api, go, isAdmin, link } from "./app.js";
 import { h, s, put, table, errorBox, slot, when, describe } from "./ui.js";
 
 export async function show(view, [id]) {
-  const response = await api("GET", `/v1/cps/${encodeURIComponent(id)}`, { raw: true });
-  const cp = await response.json();
-  const title = cp.cp_num != null ? `CP ${cp.cp_num}: ` : "CP: ";
-  document.title = `${title}${cp.name} · cpmem console`;
-
-  const actions = h("section", { "aria-labelledby": "actions-title" },
-    h("h2", { id: "actions-title" }, "Actions"));
+  const cp = await api("GET", `/v1/cps/${encodeURIComponent(id)}`);
+  const head = h("div", {});
+  const content = h("div", {});
+  const actions = h("section", { "aria-labelledby": "actions-title" });
   const similar = h("section", { "aria-labelledby": "similar-title" },
     h("h2", { id: "similar-title" }, "Most similar CPs (latest training run)"));
   const audit = h("section", { "aria-labelledby": "history-title" },
-    h("h2", { id: "history-title" }, "History"));
+    h("h2", { id: "history-title" }, "History"), h("div", { id: "cp-history" }));
+  put(view, h("p", {}, link("/console/cps", "← All CPs")), head, content, actions, similar, audit);
 
-  put(view,
-    h("p", {}, link("/console/cps", "← All CPs")),
+  // An action redraws only what it changed (a 10,000-CP store made full reloads slow):
+  // the head and the actions always, the graph and content after an edit, and the history.
+  const page = {
+    pins: api("GET", "/v1/preload").then((preload) => preload.cps || []),
+    changed(next, { edited = false } = {}) {
+      drawHead(head, next);
+      if (edited) drawContent(content, next);
+      drawActions(actions, next, page);
+      drawAudit(audit.lastChild, next);
+    },
+  };
+  drawHead(head, cp);
+  drawContent(content, cp);
+  drawActions(actions, cp, page);
+  drawSimilar(similar, cp);
+  drawAudit(audit.lastChild, cp);
+}
+
+function drawHead(head, cp) {
+  const title = cp.cp_num != null ? `CP ${cp.cp_num}: ` : "CP: ";
+  document.title = `${title}${cp.name} · cpmem console`;
+  put(head,
     h("h1", { id: "cp-title" }, title, h("span", { id: "cp-name" }, cp.name)),
     h("p", {},
       "Status: ", h("strong", { id: "cp-status", class: `status-${cp.status}` }, cp.status),
       cp.status_reason ? h("span", { id: "cp-status-reason" }, ` — ${cp.status_reason}`) : null,
       " · version ", h("span", { id: "cp-version" }, String(cp.version)),
-      " · updated ", when(cp.updated_at)),
+      " · updated ", when(cp.updated_at)));
+}
+
+function drawContent(el, cp) {
+  put(el,
     h("section", { "aria-labelledby": "graph-title" },
       h("h2", { id: "graph-title" }, "Knowledge graph"), graph(cp)),
-    details(cp),
-    actions, similar, audit);
-
-  drawActions(actions, cp);
-  drawSimilar(similar, cp);
-  drawAudit(audit, cp);
+    details(cp));
 }
 
 function details(cp) {
@@ -116,7 +133,7 @@ function graph(cp) {
   }));
 }
 
-function drawActions(section, cp) {
+function drawActions(section, cp, page) {
   const editSlot = slot();
   const name = h("input", { id: "edit-name", type: "text", value: cp.name, required: true, size: 40 });
   const participant = h("input", { id: "edit-participant", type: "text", value: cp.participant ?? "", size: 8 });
@@ -134,8 +151,9 @@ function drawActions(section, cp) {
     const r = round.value === "" ? null : Number(round.value);
     if (r !== (cp.round ?? null)) patch.round = r;
     try {
-      await api("PATCH", `/v1/cps/${cp.id}`, { body: patch, headers: { "If-Match": `"${cp.version}"` } });
-      go(location.pathname);
+      const next = await api("PATCH", `/v1/cps/${cp.id}`, { body: patch, headers: { "If-Match": `"${cp.version}"` } });
+      page.changed(next, { edited: true });
+      section.querySelector("#edit-name").focus();
     } catch (err) {
       if (err.status === 412) {
         put(editSlot, h("div", { class: "error", role: "alert", id: "edit-conflict" },
@@ -158,8 +176,10 @@ function drawActions(section, cp) {
   statusForm.addEventListener("submit", async (event) => {
     event.preventDefault();
     try {
-      await api("POST", `/v1/cps/${cp.id}/${disabling ? "disable" : "enable"}`, { body: { reason: reason.value } });
-      go(location.pathname);
+      const next = await api("POST", `/v1/cps/${cp.id}/${disabling ? "disable" : "enable"}`,
+        { body: { reason: reason.value } });
+      page.changed(next);
+      section.querySelector("#status-reason").focus();
     } catch (err) {
       statusSlot.error(err);
     }
@@ -167,8 +187,7 @@ function drawActions(section, cp) {
 
   const pinSlot = slot();
   const pinRow = h("div", { class: "row" }, h("span", { class: "note" }, "Loading pins…"));
-  api("GET", "/v1/preload").then((preload) => {
-    const pins = preload.cps || [];
+  page.pins.then((pins) => {
     const pinned = pins.includes(cp.id);
     put(pinRow,
       h("span", { id: "pin-state" }, pinned ? "Pinned: robots preload it when no training selection is active."
@@ -176,8 +195,10 @@ function drawActions(section, cp) {
       h("button", { type: "button", class: "secondary", onclick: async () => {
         const next = pinned ? pins.filter((p) => p !== cp.id) : [...pins, cp.id];
         try {
-          await api("PUT", "/v1/preload", { body: { cps: next } });
-          go(location.pathname);
+          const saved = await api("PUT", "/v1/preload", { body: { cps: next } });
+          page.pins = Promise.resolve(saved.cps || next);
+          page.changed(cp);
+          section.querySelector("#pin-state + button").focus();
         } catch (err) {
           pinSlot.error(err);
         }
@@ -185,6 +206,7 @@ function drawActions(section, cp) {
   }).catch((err) => put(pinRow, errorBox(err)));
 
   put(section,
+    h("h2", { id: "actions-title" }, "Actions"),
     h("h3", {}, "Edit"), editForm, editSlot,
     h("h3", {}, disabling ? "Disable" : "Enable"), statusForm, statusSlot,
     h("h3", {}, "Preload pin"), pinRow, pinSlot);
@@ -224,16 +246,16 @@ async function drawSimilar(section, cp) {
   }
 }
 
-async function drawAudit(section, cp) {
+async function drawAudit(el, cp) {
   try {
     const page = await api("GET", `/v1/audit?target=${encodeURIComponent(cp.id)}&limit=50`);
-    section.append(page.items.length
+    put(el, page.items.length
       ? table(null, ["when", "who", "action", "versions", "detail"], page.items.map((e) => [
         when(e.at), `${e.actor} (${e.role})`, e.action,
         `${e.before_version ?? "—"} → ${e.after_version ?? "—"}`,
         e.detail ? h("code", {}, JSON.stringify(e.detail)) : ""]))
       : h("p", { class: "note" }, "No audit entries."));
   } catch (err) {
-    section.append(errorBox(err));
+    put(el, errorBox(err));
   }
 }
