@@ -67,10 +67,10 @@ fn limits(value: &serde_json::Value, path: &str, found: &mut Vec<(String, String
     match value {
         serde_json::Value::Object(map) => {
             for (key, child) in map {
-                if ["minLength", "maxLength", "minimum", "maximum"].contains(&key.as_str()) {
-                    if let Some(n) = child.as_i64() {
-                        found.push((path.to_owned(), key.clone(), n));
-                    }
+                if ["minLength", "maxLength", "minimum", "maximum"].contains(&key.as_str())
+                    && let Some(n) = child.as_i64()
+                {
+                    found.push((path.to_owned(), key.clone(), n));
                 }
                 limits(child, &format!("{path}/{key}"), found);
             }
