@@ -92,6 +92,26 @@ paths:
         required: false
         schema:
           type: string
+      - name: actor
+        in: query
+        description: Only what this key (by name) did.
+        required: false
+        schema:
+          type: string
+      - name: from
+        in: query
+        description: Entries at or after this instant (RFC 3339).
+        required: false
+        schema:
+          type: string
+          format: date-time
+      - name: to
+        in: query
+        description: Entries before this instant (RFC 3339); after `from`.
+        required: false
+        schema:
+          type: string
+          format: date-time
       - name: cursor
         in: query
         required: false
@@ -123,7 +143,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Bad cursor or limit
+          description: Bad cursor, limit or time; `field` names it
           content:
             application/json:
               schema:

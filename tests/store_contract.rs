@@ -7,6 +7,7 @@ mod support {
     pub mod backends;
 }
 
+use chrono::SubsecRound;
 use cpmem::domain::Outcome;
 use cpmem::domain::{Actor, PatternContent, Role, Status, parse_pattern_json};
 use cpmem::store::episodes::{EpisodeOutcome, ImportedRound, NewEpisode, PreloadSource};
@@ -80,6 +81,7 @@ contract!(
     deleted_cps_are_gone_and_leave_a_tombstone,
     the_change_feed_counts_every_write,
     every_write_lands_in_the_audit_log,
+    the_audit_log_filters_by_actor_and_time,
     api_keys_are_found_by_hash_until_revoked,
     concurrent_patches_of_one_version_let_one_win,
     concurrent_creates_of_one_cp_num_let_one_win,
@@ -474,6 +476,11 @@ async fn every_write_lands_in_the_audit_log(store: Backend) {
             .all(|e| e.actor == "contract-operator" && e.role == Role::Operator)
     );
     assert_eq!(page.items[1].detail, json!({"reason": "because"}));
+    // An edit records the fields it changed, before and after.
+    assert_eq!(
+        page.items[2].detail,
+        json!({"before": {"name": "audited"}, "after": {"name": "audited 2"}})
+    );
     assert_eq!(page.items[0].detail["cp_num"], 9);
     assert_eq!(page.items[0].detail["name"], "audited 2");
 
@@ -511,6 +518,87 @@ async fn every_write_lands_in_the_audit_log(store: Backend) {
     let mut sorted = seen.clone();
     sorted.sort_by(|a, b| b.cmp(a));
     assert_eq!(seen, sorted);
+}
+
+async fn the_audit_log_filters_by_actor_and_time(store: Backend) {
+    let t0 = chrono::Utc::now().trunc_subsecs(6) - chrono::Duration::hours(1);
+    let at = |s: i64| t0 + chrono::Duration::seconds(s);
+    let mut written = Vec::new();
+    for (s, name) in [(0, "ana"), (10, "ben"), (20, "ana"), (30, "ana")] {
+        let mut entry = AuditEntry::new(
+            &Actor {
+                name: name.into(),
+                role: Role::Operator,
+            },
+            "selection.approve",
+            format!("run-{s}"),
+        );
+        entry.at = at(s);
+        store.append_audit(entry.clone()).await.unwrap();
+        written.push(entry);
+    }
+    let targets = |filter: AuditFilter| {
+        let store = &store;
+        async move {
+            let page = store
+                .list_audit(&filter, PageRequest::first(10))
+                .await
+                .unwrap();
+            page.items
+                .into_iter()
+                .filter(|e| e.target.starts_with("run-"))
+                .map(|e| e.target)
+                .collect::<Vec<_>>()
+        }
+    };
+    let by = |name: &str| AuditFilter {
+        actor: Some(name.into()),
+        ..Default::default()
+    };
+    assert_eq!(targets(by("ana")).await, ["run-30", "run-20", "run-0"]);
+    assert_eq!(targets(by("ben")).await, ["run-10"]);
+    assert!(targets(by("nobody")).await.is_empty());
+    // `from` counts its own instant, `to` does not.
+    let window = AuditFilter {
+        from: Some(at(10)),
+        to: Some(at(30)),
+        ..Default::default()
+    };
+    assert_eq!(targets(window).await, ["run-20", "run-10"]);
+    let ana_since = AuditFilter {
+        from: Some(at(5)),
+        ..by("ana")
+    };
+    assert_eq!(targets(ana_since).await, ["run-30", "run-20"]);
+    let before = AuditFilter {
+        to: Some(at(10)),
+        ..Default::default()
+    };
+    assert_eq!(targets(before).await, ["run-0"]);
+
+    // A time window pages like the whole log.
+    let window = AuditFilter {
+        from: Some(at(0)),
+        to: Some(at(31)),
+        ..by("ana")
+    };
+    let first = store
+        .list_audit(&window, PageRequest::first(2))
+        .await
+        .unwrap();
+    assert_eq!(first.items, vec![written[3].clone(), written[2].clone()]);
+    let rest = store
+        .list_audit(
+            &window,
+            PageRequest {
+                after: Some(Cursor::decode(first.next_cursor.as_deref().unwrap()).unwrap()),
+                limit: 2,
+            },
+        )
+        .await
+        .unwrap();
+    assert_eq!(rest.items, vec![written[0].clone()]);
+    assert_eq!(rest.next_cursor, None);
 }
 
 async fn api_keys_are_found_by_hash_until_revoked(store: Backend) {

@@ -3,6 +3,7 @@
 use axum::Json;
 use axum::extract::{Extension, Request, State};
 use axum::http::StatusCode;
+use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -23,6 +24,12 @@ pub struct AuditQuery {
     pub target: Option<String>,
     /// Only this action, e.g. `cp.disable`.
     pub action: Option<String>,
+    /// Only what this key (by name) did.
+    pub actor: Option<String>,
+    /// Entries at or after this instant (RFC 3339).
+    pub from: Option<DateTime<Utc>>,
+    /// Entries before this instant (RFC 3339); after `from`.
+    pub to: Option<DateTime<Utc>>,
     pub cursor: Option<String>,
     pub limit: Option<usize>,
 }
@@ -39,7 +46,7 @@ pub struct AuditPage {
 #[utoipa::path(get, path = "/v1/audit", tag = "admin", params(AuditQuery),
     responses(
         (status = 200, description = "A page of audit entries", body = AuditPage),
-        (status = 422, description = "Bad cursor or limit", body = ErrorBody),
+        (status = 422, description = "Bad cursor, limit or time; `field` names it", body = ErrorBody),
     ),
     security(("api_key" = ["operator"])))]
 pub async fn list_audit(
@@ -47,9 +54,17 @@ pub async fn list_audit(
     QueryParams(query): QueryParams<AuditQuery>,
 ) -> ApiResult<Json<Page<AuditEntry>>> {
     let page = page_request(query.cursor.as_deref(), query.limit)?;
+    if let (Some(from), Some(to)) = (query.from, query.to)
+        && from >= to
+    {
+        return Err(ApiError::invalid("to", "must be after from"));
+    }
     let filter = AuditFilter {
         target: query.target,
         action: query.action,
+        actor: query.actor,
+        from: query.from,
+        to: query.to,
     };
     Ok(Json(state.store.list_audit(&filter, page).await?))
 }

@@ -151,10 +151,35 @@ impl AuditEntry {
     }
 }
 
+/// A `cp.update` entry's detail: the fields the edit changed, `{"before": {..}, "after": {..}}`,
+/// so the log shows them side by side. `situation_flat` is left out: it follows `situation`.
+pub fn edit_detail(before: &PatternContent, after: &PatternContent) -> serde_json::Value {
+    let (Ok(serde_json::Value::Object(old)), Ok(serde_json::Value::Object(new))) =
+        (serde_json::to_value(before), serde_json::to_value(after))
+    else {
+        return serde_json::Value::Null;
+    };
+    let (mut was, mut is) = (serde_json::Map::new(), serde_json::Map::new());
+    for (field, value) in new {
+        let previous = old.get(&field).cloned().unwrap_or(serde_json::Value::Null);
+        if field != "situation_flat" && previous != value {
+            was.insert(field.clone(), previous);
+            is.insert(field, value);
+        }
+    }
+    serde_json::json!({ "before": was, "after": is })
+}
+
 #[derive(Debug, Clone, Default)]
 pub struct AuditFilter {
     pub target: Option<String>,
     pub action: Option<String>,
+    /// The key name that acted.
+    pub actor: Option<String>,
+    /// Entries at or after this instant.
+    pub from: Option<DateTime<Utc>>,
+    /// Entries before this instant.
+    pub to: Option<DateTime<Utc>>,
 }
 
 /// An API key as stored: only the SHA-256 of the secret is kept.

@@ -353,3 +353,86 @@ async fn a_key_revoked_on_one_replica_stops_working_on_another_within_the_rechec
         "the revocation did not reach the other replica"
     );
 }
+
+#[tokio::test]
+async fn the_audit_log_filters_by_actor_and_time_and_shows_an_edit_before_and_after() {
+    let app = spawn_app().await;
+    let created = app.create_cp(&sample_cp()).await;
+    let id = created["id"].as_str().unwrap();
+    let patched = app
+        .request(
+            Method::PATCH,
+            &format!("/v1/cps/{id}"),
+            Some(Role::Operator),
+        )
+        .header("if-match", "1")
+        .json(&json!({"name": "Clear the top, then the left", "round": 4}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(patched.status(), 200);
+    let disabled = app
+        .post_json(
+            &format!("/v1/cps/{id}/disable"),
+            Role::Admin,
+            &json!({"reason": "unsafe"}),
+        )
+        .await;
+    assert_eq!(disabled.status(), 200);
+
+    let audit = |query: Vec<(&'static str, String)>| {
+        let app = &app;
+        async move {
+            let response = app
+                .request(Method::GET, "/v1/audit", Some(Role::Operator))
+                .query(&query)
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(response.status(), 200);
+            let page: Value = response.json().await.unwrap();
+            page["items"].as_array().unwrap().clone()
+        }
+    };
+    let target = || ("target", id.to_string());
+    let actions = |items: &[Value]| -> Vec<String> {
+        items
+            .iter()
+            .map(|e| e["action"].as_str().unwrap().to_owned())
+            .collect()
+    };
+    let all = audit(vec![target()]).await;
+    assert_eq!(actions(&all), ["cp.disable", "cp.update", "cp.create"]);
+    let update = &all[1];
+    assert_eq!(
+        update["detail"],
+        json!({
+            "before": {"name": created["name"], "round": created["round"]},
+            "after": {"name": "Clear the top, then the left", "round": 4},
+        })
+    );
+
+    let by_operator = audit(vec![target(), ("actor", "test-operator".into())]).await;
+    assert_eq!(actions(&by_operator), ["cp.update"]);
+    let by_admin = audit(vec![target(), ("actor", "test-admin".into())]).await;
+    assert_eq!(actions(&by_admin), ["cp.disable"]);
+
+    let at = |entry: &Value| entry["at"].as_str().unwrap().to_owned();
+    let since_update = audit(vec![target(), ("from", at(update))]).await;
+    assert_eq!(actions(&since_update), ["cp.disable", "cp.update"]);
+    let before_update = audit(vec![target(), ("to", at(update))]).await;
+    assert_eq!(actions(&before_update), ["cp.create"]);
+    let just_the_update = audit(vec![target(), ("from", at(update)), ("to", at(&all[0]))]).await;
+    assert_eq!(actions(&just_the_update), ["cp.update"]);
+
+    for (query, field) in [
+        ("from=yesterday", "from"),
+        ("to=2026-13-01T00:00:00Z", "to"),
+        ("from=2026-01-02T00:00:00Z&to=2026-01-01T00:00:00Z", "to"),
+        ("who=me", "who"),
+    ] {
+        let (status, _, named) =
+            error_of(app.get(&format!("/v1/audit?{query}"), Role::Operator).await).await;
+        assert_eq!((status, named.as_deref()), (422, Some(field)), "{query}");
+    }
+}

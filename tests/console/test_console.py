@@ -378,7 +378,7 @@ def test_study_rounds_table_and_chart(console, server):
     console.shot("12-study")
 
 
-def test_the_audit_log_filters_by_cp_and_action(console, server):
+def test_the_audit_log_filters_by_cp_actor_action_and_time(console, server):
     cp = cp_by_num(server, 95)
     status, _, _ = server["operator"].call("PATCH", f"/v1/cps/{cp['id']}", {"name": "audited rename"},
                                            {"If-Match": str(cp["version"])})
@@ -388,15 +388,41 @@ def test_the_audit_log_filters_by_cp_and_action(console, server):
     console.field("CP or target id").send_keys(cp["id"])
     console.field("Action").send_keys("cp.update")
     console.button("Apply filters").click()
-    console.wait(lambda: len(console.rows("#audit-results tbody tr")) == 1, "the one audit row")
-    assert "1 → 2" in console.rows("#audit-results tbody tr")[0].text
+    rows = "#audit-results > .scroll > table > tbody > tr"
+    console.wait(lambda: len(console.rows(rows)) == 1, "the one audit row")
+    assert "1 → 2" in console.rows(rows)[0].text
+    # The edit's before and after, side by side: field | before | after.
+    changed = console.rows(rows)[0].find_elements(By.CSS_SELECTOR, "table.side tbody tr")
+    assert [[c.text for c in r.find_elements(By.XPATH, "./*")] for r in changed] == \
+        [["name", cp["name"], "audited rename"]]
     console.field("Action").clear()
     console.button("Apply filters").click()
-    console.wait(lambda: len(console.rows("#audit-results tbody tr")) == 2, "its create and update")
+    console.wait(lambda: len(console.rows(rows)) == 2, "its create and update")
+    # By actor: the import was the admin's, the rename the operator's.
+    console.field("Actor").send_keys("console-operator")
+    console.button("Apply filters").click()
+    console.wait(lambda: "actor=console-operator" in console.d.current_url
+                 and len(console.rows(rows)) == 1, "the operator's one entry")
+    assert console.rows(rows)[0].find_elements(By.TAG_NAME, "td")[2].text == "cp.update"
+    # By time (UTC, to the minute): nothing of this CP happened before 2000.
+    console.field("Actor").clear()
+    set_value = "arguments[0].value = arguments[1]"
+    console.d.execute_script(set_value, console.field("To (UTC)"), "2000-01-01T00:00")
+    console.button("Apply filters").click()
+    console.wait(lambda: "No audit entry matches" in console.text_of("#audit-results"), "an empty window")
+    assert "to=2000-01-01T00%3A00%3A00.000Z" in console.d.current_url
+    console.d.execute_script(set_value, console.field("To (UTC)"), "")
+    console.d.execute_script(set_value, console.field("From (UTC)"), "2000-01-01T00:00")
+    console.button("Apply filters").click()
+    console.wait(lambda: "to=" not in console.d.current_url and len(console.rows(rows)) == 2, "since 2000")
+    # A window that ends before it starts: the API's error, naming the field.
+    console.d.execute_script(set_value, console.field("To (UTC)"), "1999-01-01T00:00")
+    console.button("Apply filters").click()
+    assert "must be after from (field: to)" in console.text_of("#audit-results .error")
     console.open("/console/")
     console.sign_in(server["operator_key"], "/console/audit?action=cp.update")
-    console.wait(lambda: console.rows("#audit-results tbody tr"), "the audit rows")
-    actions = {r.find_elements(By.TAG_NAME, "td")[2].text for r in console.rows("#audit-results tbody tr")}
+    console.wait(lambda: console.rows(rows), "the audit rows")
+    actions = {r.find_elements(By.TAG_NAME, "td")[2].text for r in console.rows(rows)}
     assert actions == {"cp.update"}
     console.shot("13-audit")
 

@@ -459,6 +459,7 @@ impl PatternStore for EmbeddedStore {
                 return Err(StoreError::Conflict("cp_num cannot be changed".into()));
             }
             let before = pattern.version;
+            let changes = crate::store::edit_detail(&pattern.content, &content);
             pattern.version += 1;
             pattern.updated_at = crate::store::now();
             pattern.content = content;
@@ -482,7 +483,9 @@ impl PatternStore for EmbeddedStore {
             .map_err(internal)?;
             insert_audit(
                 tx,
-                &AuditEntry::new(&actor, "cp.update", id.to_string()).versions(Some(before), Some(pattern.version)),
+                &AuditEntry::new(&actor, "cp.update", id.to_string())
+                    .versions(Some(before), Some(pattern.version))
+                    .detail(changes),
             )?;
             Ok(pattern)
         })
@@ -660,6 +663,18 @@ impl AuditStore for EmbeddedStore {
             if let Some(action) = filter.action {
                 clauses.push("action = ?");
                 values.push(Box::new(action));
+            }
+            if let Some(actor) = filter.actor {
+                clauses.push("actor = ?");
+                values.push(Box::new(actor));
+            }
+            if let Some(from) = filter.from {
+                clauses.push("at_us >= ?");
+                values.push(Box::new(micros(from)));
+            }
+            if let Some(to) = filter.to {
+                clauses.push("at_us < ?");
+                values.push(Box::new(micros(to)));
             }
             if let Some(cursor) = &page.after {
                 clauses.push("(at_us, id) < (?, ?)");

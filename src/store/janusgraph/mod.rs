@@ -446,7 +446,15 @@ impl PatternStore for JanusGraphStore {
     ) -> StoreResult<Pattern> {
         let mut props = content_props(&content)?;
         props.insert("updated_us".into(), json!(micros(super::now())));
-        let audit = AuditEntry::new(actor, "cp.update", id.to_string());
+        // The script checks the version; when it writes, this read was of that version,
+        // so the changes recorded are the edit's own.
+        let changes = match self.get_pattern(id).await? {
+            Some(current) if current.version == expected_version => {
+                super::edit_detail(&current.content, &content)
+            }
+            _ => Value::Null,
+        };
+        let audit = AuditEntry::new(actor, "cp.update", id.to_string()).detail(changes);
         let params = json!({
             "id": id.to_string(),
             "expected": expected_version,
@@ -580,6 +588,9 @@ impl AuditStore for JanusGraphStore {
         let mut params = json!({
             "target": filter.target,
             "action": filter.action,
+            "actor": filter.actor,
+            "from_us": filter.from.map(micros),
+            "to_us": filter.to.map(micros),
             "limit": page.limit + 1,
         });
         if let Some(cursor) = &page.after {
