@@ -240,8 +240,11 @@ async function drawSimilar(section, cp) {
       table(null, ["CP", "cluster", "distance"], similar.neighbours.map((n) =>
         [link(`/console/cps/${n.cp}`, n.name), String(n.cluster), n.distance.toFixed(3)]), [1, 2]));
   } catch (err) {
+    // 404: no run has succeeded yet (or this CP was not in it), which is no fault.
     section.append(err.status === 404
-      ? h("p", { class: "note" }, err.message)
+      ? h("p", { class: "note", id: "similar-none" },
+        "None yet: similar CPs come from a succeeded training run that included this CP. ",
+        `(The API says: ${err.message}.)`)
       : errorBox(err));
   }
 }
