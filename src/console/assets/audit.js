@@ -81,7 +81,7 @@ export async function show(view, _params, query) {
 }
 
 /** An edit's changed fields as field | before | after rows; other details as JSON. */
-function detail(d) {
+export function detail(d) {
   if (!d || (typeof d === "object" && !Object.keys(d).length)) return "";
   if (d.before && d.after && typeof d.before === "object" && typeof d.after === "object") {
     const fields = [...new Set([...Object.keys(d.before), ...Object.keys(d.after)])];

@@ -3,6 +3,7 @@
 
 import { api, go, isAdmin, link } from "./app.js";
 import { h, s, put, table, errorBox, slot, when, describe } from "./ui.js";
+import { detail } from "./audit.js";
 
 export async function show(view, [id]) {
   const cp = await api("GET", `/v1/cps/${encodeURIComponent(id)}`);
@@ -256,7 +257,7 @@ async function drawAudit(el, cp) {
       ? table(null, ["when", "who", "action", "versions", "detail"], page.items.map((e) => [
         when(e.at), `${e.actor} (${e.role})`, e.action,
         `${e.before_version ?? "—"} → ${e.after_version ?? "—"}`,
-        e.detail ? h("code", {}, JSON.stringify(e.detail)) : ""]))
+        detail(e.detail)]))
       : h("p", { class: "note" }, "No audit entries."));
   } catch (err) {
     put(el, errorBox(err));
