@@ -119,10 +119,12 @@ paths:
           type: string
       - name: limit
         in: query
+        description: Page size, 1..=500 (default 50).
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of audit entries
@@ -213,7 +215,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of CPs
@@ -807,7 +810,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 50
+          minimum: 1
       responses:
         '200':
           description: Nearest CPs, nearest first
@@ -1870,7 +1874,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of runs
@@ -2349,30 +2354,21 @@ components:
         location, and the learning pipeline keeps it as a node, as the paper did.
       properties:
         action:
-          type:
-          - string
-          - 'null'
-          example: Pick up <object> in <location>
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         actor:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         location:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         object:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
       additionalProperties: false
     Activation:
       type: object
@@ -2428,7 +2424,8 @@ components:
           type: integer
           format: int32
           description: Progress quartile of the task, 1..=4.
-          minimum: 0
+          maximum: 4
+          minimum: 1
       additionalProperties: false
     ApiKey:
       type: object
@@ -2521,26 +2518,17 @@ components:
         In the situation all conditions must hold for the CP to apply.
       properties:
         actor:
-          type:
-          - string
-          - 'null'
-          example: Human
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         location:
-          type:
-          - string
-          - 'null'
-          example: Top of rock pile
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         object:
-          type:
-          - string
-          - 'null'
-          example: Large rock
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
       additionalProperties: false
     ConditionTruth:
       type: object
@@ -2605,10 +2593,7 @@ components:
           - string
           - 'null'
         name:
-          type: string
-          example: Rock to the right
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         postsitu:
           type: array
           items:
@@ -2708,7 +2693,8 @@ components:
           type:
           - integer
           - 'null'
-          minimum: 0
+          maximum: 100000
+          minimum: 1
         scope:
           $ref: '#/components/schemas/Scope'
           description: '`memory` (default): the preload and the team''s own CPs; `all`: every active CP.'
@@ -2912,8 +2898,9 @@ components:
           type:
           - integer
           - 'null'
-          description: Most matches to return (default 100); `total` counts them all.
-          minimum: 0
+          description: Most matches to return, 1..=100000 (default 100); `total` counts them all.
+          maximum: 100000
+          minimum: 1
       additionalProperties: false
     NearMiss:
       type: object
@@ -2959,9 +2946,7 @@ components:
       - role
       properties:
         name:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         role:
           $ref: '#/components/schemas/Role'
       additionalProperties: false
@@ -2972,13 +2957,10 @@ components:
       - round
       properties:
         condition:
-          type:
-          - string
-          - 'null'
-          description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
-          example: memory
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+            description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
+          - type: 'null'
         participant:
           $ref: '#/components/schemas/ParticipantInput'
           description: The participant, as text or as the number MATRX sends.
@@ -3146,21 +3128,15 @@ components:
           - 'null'
           format: date-time
         name:
-          type: string
-          example: Pick up large rock
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
-          example: '4081'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
@@ -3206,19 +3182,15 @@ components:
           - 'null'
           format: date-time
         name:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
@@ -3275,21 +3247,17 @@ components:
           - 'null'
           format: date-time
         name:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
@@ -3336,9 +3304,7 @@ components:
       - reason
       properties:
         reason:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
       additionalProperties: false
     Review:
       type: object
@@ -3444,7 +3410,7 @@ components:
           $ref: '#/components/schemas/Summary'
     RunOverrides:
       type: object
-      description: What a request may change about the recipe; the rest is DESIGN.md's.
+      description: What a request may change about the recipe; the rest is the recipe's (ARCHITECTURE.md, "Learning").
       properties:
         epochs:
           type:
@@ -3654,10 +3620,8 @@ components:
       - reason
       properties:
         reason:
-          type: string
+          $ref: '#/components/schemas/Text'
           description: Why; kept on the CP and in the audit log.
-          maxLength: 200
-          minLength: 1
       additionalProperties: false
     Step:
       type: object
@@ -3687,9 +3651,7 @@ components:
       - content
       properties:
         content:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         type:
           $ref: '#/components/schemas/StudyItemKind'
       additionalProperties: false
@@ -3722,9 +3684,7 @@ components:
             items:
               $ref: '#/components/schemas/StudyItem'
         cp_name:
-          type: string
-          maxLength: 200
-          minLength: 1
+          $ref: '#/components/schemas/Text'
         cp_num:
           type:
           - integer
@@ -3742,11 +3702,9 @@ components:
             The end situation (the editor's `postsitu`): boxes as in `situation`; when they
             all hold the robot stops the CP. The study's export has none.
         participant:
-          type:
-          - string
-          - 'null'
-          maxLength: 200
-          minLength: 1
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         remaining_rocks:
           type:
           - integer
@@ -3829,6 +3787,12 @@ components:
           - number
           - 'null'
           format: double
+    Text:
+      type: string
+      description: 'Free text: 1 to 200 characters, not all of them spaces, and no control characters; leading and trailing spaces are dropped.'
+      maxLength: 200
+      minLength: 1
+      pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
     TickAnswer:
       type: object
       description: The answer to a tick.

@@ -7,11 +7,11 @@ mod support {
     pub mod backends;
 }
 
-use chrono::SubsecRound;
 use cpmem::domain::Outcome;
 use cpmem::domain::{Actor, PatternContent, Role, Status, parse_pattern_json};
-use cpmem::store::episodes::{EpisodeOutcome, ImportedRound, NewEpisode, PreloadSource};
-use cpmem::store::{AuditEntry, AuditFilter, Cursor, PageRequest, PatternFilter, StoreError};
+use cpmem::domain::{AuditAction, AuditEntry, EpisodeOutcome, NewEpisode, PreloadSource};
+use cpmem::store::episodes::ImportedRound;
+use cpmem::store::{AuditFilter, Cursor, PageRequest, PatternFilter, StoreError};
 use serde_json::{Value, json};
 use uuid::Uuid;
 
@@ -443,8 +443,13 @@ async fn every_write_lands_in_the_audit_log(store: Backend) {
         .await
         .unwrap();
     store.delete_pattern(cp.id, &operator()).await.unwrap();
-    let extra = AuditEntry::new(&operator(), "selection.approve", "run-1")
-        .detail(json!({"note": "it's \"fine\""}));
+    let extra = AuditEntry::new(
+        cpmem::store::now(),
+        &operator(),
+        AuditAction::RunReject,
+        "run-1",
+    )
+    .detail(json!({"note": "it's \"fine\""}));
     store.append_audit(extra.clone()).await.unwrap();
 
     let target = AuditFilter {
@@ -485,7 +490,7 @@ async fn every_write_lands_in_the_audit_log(store: Backend) {
     assert_eq!(page.items[0].detail["name"], "audited 2");
 
     let by_action = AuditFilter {
-        action: Some("selection.approve".into()),
+        action: Some(AuditAction::RunReject),
         ..Default::default()
     };
     let page = store
@@ -521,19 +526,19 @@ async fn every_write_lands_in_the_audit_log(store: Backend) {
 }
 
 async fn the_audit_log_filters_by_actor_and_time(store: Backend) {
-    let t0 = chrono::Utc::now().trunc_subsecs(6) - chrono::Duration::hours(1);
+    let t0 = cpmem::store::now() - chrono::Duration::hours(1);
     let at = |s: i64| t0 + chrono::Duration::seconds(s);
     let mut written = Vec::new();
     for (s, name) in [(0, "ana"), (10, "ben"), (20, "ana"), (30, "ana")] {
-        let mut entry = AuditEntry::new(
+        let entry = AuditEntry::new(
+            at(s),
             &Actor {
                 name: name.into(),
                 role: Role::Operator,
             },
-            "selection.approve",
+            AuditAction::RunReject,
             format!("run-{s}"),
         );
-        entry.at = at(s);
         store.append_audit(entry.clone()).await.unwrap();
         written.push(entry);
     }
@@ -816,7 +821,7 @@ async fn an_episode_outcome_fills_its_cps_once(store: Backend) {
     let audit = store
         .list_audit(
             &AuditFilter {
-                action: Some("cp.outcome".into()),
+                action: Some(AuditAction::CpOutcome),
                 ..Default::default()
             },
             PageRequest::first(10),
@@ -839,7 +844,7 @@ async fn pins_rewards_and_imported_rounds_persist(store: Backend) {
     let audit = store
         .list_audit(
             &AuditFilter {
-                action: Some("preload.pin".into()),
+                action: Some(AuditAction::PreloadPin),
                 ..Default::default()
             },
             PageRequest::first(10),

@@ -12,9 +12,9 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{JsonBody, PathId, QueryParams, body_bytes};
 use super::state::AppState;
 use crate::auth::{self, Principal};
-use crate::domain::{Role, Text};
+use crate::domain::{ApiKey, AuditAction, AuditEntry, Role, Text};
 use crate::importer::{self, ImportSummary};
-use crate::store::{ApiKey, AuditEntry, AuditFilter, Page, StoreError};
+use crate::store::{AuditFilter, Page, StoreError};
 
 #[derive(Debug, Deserialize, IntoParams)]
 #[serde(deny_unknown_fields)]
@@ -31,6 +31,8 @@ pub struct AuditQuery {
     /// Entries before this instant (RFC 3339); after `from`.
     pub to: Option<DateTime<Utc>>,
     pub cursor: Option<String>,
+    /// Page size, 1..=500 (default 50).
+    #[param(minimum = 1, maximum = 500)]
     pub limit: Option<usize>,
 }
 
@@ -59,9 +61,20 @@ pub async fn list_audit(
     {
         return Err(ApiError::invalid("to", "must be after from"));
     }
+    let action = match query.action.as_deref().map(AuditAction::parse) {
+        None => None,
+        Some(Some(action)) => Some(action),
+        // No entry was ever recorded under an action that does not exist.
+        Some(None) => {
+            return Ok(Json(Page {
+                items: Vec::new(),
+                next_cursor: None,
+            }));
+        }
+    };
     let filter = AuditFilter {
         target: query.target,
-        action: query.action,
+        action,
         actor: query.actor,
         from: query.from,
         to: query.to,
@@ -72,7 +85,6 @@ pub async fn list_audit(
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewKey {
-    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub name: Text,
     pub role: Role,
 }
