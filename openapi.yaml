@@ -92,6 +92,26 @@ paths:
         required: false
         schema:
           type: string
+      - name: actor
+        in: query
+        description: Only what this key (by name) did.
+        required: false
+        schema:
+          type: string
+      - name: from
+        in: query
+        description: Entries at or after this instant (RFC 3339).
+        required: false
+        schema:
+          type: string
+          format: date-time
+      - name: to
+        in: query
+        description: Entries before this instant (RFC 3339); after `from`.
+        required: false
+        schema:
+          type: string
+          format: date-time
       - name: cursor
         in: query
         required: false
@@ -125,7 +145,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Bad cursor or limit
+          description: Bad cursor, limit or time; `field` names it
           content:
             application/json:
               schema:
@@ -1900,7 +1920,7 @@ paths:
       tags:
       - training
       summary: |-
-        Request a training run (optionally with `epochs`, `seed`, `k`); it runs in the
+        Request a training run (optionally with `epochs`, `seed`, `k`, `runs`); it runs in the
         background, one at a time.
       operationId: create_run
       requestBody:
@@ -3405,6 +3425,13 @@ components:
           - 'null'
           format: int32
           description: Clusters (default 5).
+          minimum: 0
+        runs:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: Seeded trainings whose picks make the consensus (default 5).
           minimum: 0
         seed:
           type:

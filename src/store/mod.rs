@@ -163,6 +163,12 @@ pub struct ChangeSet {
 pub struct AuditFilter {
     pub target: Option<String>,
     pub action: Option<AuditAction>,
+    /// The key name that acted.
+    pub actor: Option<String>,
+    /// Entries at or after this instant.
+    pub from: Option<DateTime<Utc>>,
+    /// Entries before this instant.
+    pub to: Option<DateTime<Utc>>,
 }
 
 #[async_trait]

@@ -326,6 +326,7 @@ def test_a_50_epoch_run_succeeds_and_activating_it_changes_the_preload(console, 
     epochs = console.field("Epochs")
     epochs.clear()
     epochs.send_keys("50")
+    console.field("Seeded trainings (runs)").send_keys("2")
     console.button("Start run").click()
     console.wait(lambda: console._css("#run-status"), "the run page")
     seen = set()
@@ -343,10 +344,11 @@ def test_a_50_epoch_run_succeeds_and_activating_it_changes_the_preload(console, 
     clusters = console.rows("section[aria-labelledby=clusters-title] tbody tr")
     assert len(clusters) == 5
     picks = console.rows("section[aria-labelledby=picks-title] tbody tr")
-    assert len(picks) == 5
+    assert len(picks) == 2  # the form's "runs", not the settings' five
     selected = console.text_of("#run-selected")
     run_id = console.d.current_url.rsplit("/", 1)[1]
     run = server["operator"].ok("GET", f"/v1/training-runs/{run_id}")
+    assert run["overrides"] == {"epochs": 50, "seed": None, "k": None, "runs": 2}
     pick = run["result"]["selected"]["cp"]
     assert pick["name"] in selected
     console.shot("10-training-run")
@@ -376,7 +378,7 @@ def test_study_rounds_table_and_chart(console, server):
     console.shot("12-study")
 
 
-def test_the_audit_log_filters_by_cp_and_action(console, server):
+def test_the_audit_log_filters_by_cp_actor_action_and_time(console, server):
     cp = cp_by_num(server, 95)
     status, _, _ = server["operator"].call("PATCH", f"/v1/cps/{cp['id']}", {"name": "audited rename"},
                                            {"If-Match": str(cp["version"])})
@@ -386,15 +388,41 @@ def test_the_audit_log_filters_by_cp_and_action(console, server):
     console.field("CP or target id").send_keys(cp["id"])
     console.field("Action").send_keys("cp.update")
     console.button("Apply filters").click()
-    console.wait(lambda: len(console.rows("#audit-results tbody tr")) == 1, "the one audit row")
-    assert "1 → 2" in console.rows("#audit-results tbody tr")[0].text
+    rows = "#audit-results > .scroll > table > tbody > tr"
+    console.wait(lambda: len(console.rows(rows)) == 1, "the one audit row")
+    assert "1 → 2" in console.rows(rows)[0].text
+    # The edit's before and after, side by side: field | before | after.
+    changed = console.rows(rows)[0].find_elements(By.CSS_SELECTOR, "table.side tbody tr")
+    assert [[c.text for c in r.find_elements(By.XPATH, "./*")] for r in changed] == \
+        [["name", cp["name"], "audited rename"]]
     console.field("Action").clear()
     console.button("Apply filters").click()
-    console.wait(lambda: len(console.rows("#audit-results tbody tr")) == 2, "its create and update")
+    console.wait(lambda: len(console.rows(rows)) == 2, "its create and update")
+    # By actor: the import was the admin's, the rename the operator's.
+    console.field("Actor").send_keys("console-operator")
+    console.button("Apply filters").click()
+    console.wait(lambda: "actor=console-operator" in console.d.current_url
+                 and len(console.rows(rows)) == 1, "the operator's one entry")
+    assert console.rows(rows)[0].find_elements(By.TAG_NAME, "td")[2].text == "cp.update"
+    # By time (UTC, to the minute): nothing of this CP happened before 2000.
+    console.field("Actor").clear()
+    set_value = "arguments[0].value = arguments[1]"
+    console.d.execute_script(set_value, console.field("To (UTC)"), "2000-01-01T00:00")
+    console.button("Apply filters").click()
+    console.wait(lambda: "No audit entry matches" in console.text_of("#audit-results"), "an empty window")
+    assert "to=2000-01-01T00%3A00%3A00.000Z" in console.d.current_url
+    console.d.execute_script(set_value, console.field("To (UTC)"), "")
+    console.d.execute_script(set_value, console.field("From (UTC)"), "2000-01-01T00:00")
+    console.button("Apply filters").click()
+    console.wait(lambda: "to=" not in console.d.current_url and len(console.rows(rows)) == 2, "since 2000")
+    # A window that ends before it starts: the API's error, naming the field.
+    console.d.execute_script(set_value, console.field("To (UTC)"), "1999-01-01T00:00")
+    console.button("Apply filters").click()
+    assert "must be after from (field: to)" in console.text_of("#audit-results .error")
     console.open("/console/")
     console.sign_in(server["operator_key"], "/console/audit?action=cp.update")
-    console.wait(lambda: console.rows("#audit-results tbody tr"), "the audit rows")
-    actions = {r.find_elements(By.TAG_NAME, "td")[2].text for r in console.rows("#audit-results tbody tr")}
+    console.wait(lambda: console.rows(rows), "the audit rows")
+    actions = {r.find_elements(By.TAG_NAME, "td")[2].text for r in console.rows(rows)}
     assert actions == {"cp.update"}
     console.shot("13-audit")
 
@@ -417,3 +445,35 @@ def test_admin_creates_and_revokes_a_key_and_sees_readiness(console, server):
     while Http(server["base"], secret).call("POST", "/v1/match", {"facts": []})[0] != 401:
         assert time.monotonic() < deadline, "the revoked key still works"
         time.sleep(0.2)
+
+
+def test_admin_imports_a_study_file_with_progress_and_names_the_skipped(console, server, tmp_path):
+    study = json.loads(STUDY_FILE.read_text())
+    unusable = {sk["index"] for sk in server["imported"]["skipped"]}
+    usable = [cp for i, cp in enumerate(study) if i not in unusable]
+    cps = [dict(cp, cp_num=300_000 + i) for i, cp in enumerate(usable[:60])]
+    cps.insert(55, dict(usable[0], cp_num=399_999, situation=[]))  # a CP without a situation
+    upload = tmp_path / "part-of-the-study.json"
+    upload.write_text(json.dumps(cps))
+    console.open("/console/")
+    console.sign_in(server["admin_key"], "/console/admin")
+    console.field("Study JSON file").send_keys(str(upload))
+    # Every value the progress bar takes, as the page shows it.
+    console.d.execute_script("""
+        window.importSeen = [];
+        new MutationObserver(() => {
+          const bar = document.getElementById('import-bar');
+          if (bar && window.importSeen.at(-1) !== bar.value) window.importSeen.push(bar.value);
+        }).observe(document.getElementById('import-result'), { childList: true, subtree: true });
+    """)
+    console.button("Import").click()
+    summary = console.text_of("#import-result [role=status]")
+    assert "read 60, created 60, already present 0, skipped 1" in summary
+    seen = console.d.execute_script("return window.importSeen")
+    assert seen == [0, 25, 50, 61], seen  # parts of 25 CPs, not one busy bar
+    skipped = console.rows("#import-result tbody tr")
+    assert len(skipped) == 1
+    cells = [td.text for td in skipped[0].find_elements(By.TAG_NAME, "td")]
+    assert cells[:3] == ["55", "399999", "situation"], cells  # its place in the whole file
+    assert server["operator"].ok("GET", f"/v1/cps?cp_num={300_059}")["items"]
+    console.shot("15-admin-import")

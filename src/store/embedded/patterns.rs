@@ -238,6 +238,7 @@ impl PatternStore for EmbeddedStore {
                 content.cp_num,
             )?;
             let before = pattern.version;
+            let audit = audit::cp_updated(&actor, id, before, Some(&pattern.content), &content);
             pattern.version = rules::next_version(before);
             pattern.updated_at = crate::store::now();
             pattern.content = content;
@@ -258,7 +259,7 @@ impl PatternStore for EmbeddedStore {
                     to_json(c)?,
                 ],
             )?;
-            insert_audit(tx, &audit::cp_updated(&actor, id, before))?;
+            insert_audit(tx, &audit)?;
             Ok(pattern)
         })
         .await

@@ -334,7 +334,14 @@ impl PatternStore for JanusGraphStore {
             "version".into(),
             json!(rules::next_version(expected_version)),
         );
-        let audit = audit::cp_updated(actor, id, expected_version);
+        // The script checks the version; when it writes, this read was of that version,
+        // so the changes recorded are the edit's own.
+        let stored = self.get_pattern(id).await?;
+        let before = stored
+            .as_ref()
+            .filter(|cp| cp.version == expected_version)
+            .map(|cp| &cp.content);
+        let audit = audit::cp_updated(actor, id, expected_version, before, &content);
         let params = json!({
             "id": id.to_string(),
             "expected": expected_version,
@@ -478,6 +485,9 @@ impl AuditStore for JanusGraphStore {
         let mut params = json!({
             "target": filter.target,
             "action": filter.action.map(AuditAction::as_str),
+            "actor": filter.actor,
+            "from_us": filter.from.map(micros),
+            "to_us": filter.to.map(micros),
             "limit": page.limit + 1,
         });
         if let Some(cursor) = &page.after {
