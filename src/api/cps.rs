@@ -179,7 +179,7 @@ pub async fn get_cp(
 
 /// Change fields of a CP; needs `If-Match: <version>`.
 #[utoipa::path(patch, path = "/v1/cps/{id}", tag = "cps",
-    params(("id" = uuid::Uuid, Path), ("If-Match" = String, Header, description = "The version last read")),
+    params(("id" = uuid::Uuid, Path), ("If-Match" = String, Header, description = "The version last read: `3`, `\"3\"` or `W/\"3\"`", pattern = r#"^(W/)?"?[0-9]{1,19}"?$"#)),
     request_body = PatternPatch,
     responses(
         (status = 200, description = "Updated", body = Pattern),

@@ -26,7 +26,7 @@ use crate::store::StoreError;
 #[serde(untagged)]
 pub enum ParticipantInput {
     Text(String),
-    Number(u64),
+    Number(u32),
 }
 
 #[derive(Debug, Deserialize, ToSchema)]

@@ -16,6 +16,7 @@ use super::{PatternContent, StudyItem, StudyItemKind, StudyPattern, Text, Valida
 pub struct EditorMessage {
     #[schema(example = "Rock to the right")]
     pub name: Text,
+    #[schema(min_items = 1)]
     pub situation: Vec<String>,
     #[serde(default)]
     pub actionA: Vec<String>,

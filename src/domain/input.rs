@@ -26,6 +26,7 @@ pub struct PatternInput {
     pub round: Option<u32>,
     #[serde(default)]
     pub event_time: Option<DateTime<Utc>>,
+    #[schema(min_items = 1)]
     pub situation: Vec<Condition>,
     #[serde(default)]
     pub end_conditions: Vec<Condition>,
@@ -70,6 +71,7 @@ pub struct PatternPatch {
     #[schema(value_type = Option<DateTime<Utc>>)]
     pub event_time: Option<Option<DateTime<Utc>>>,
     #[serde(default, deserialize_with = "not_null")]
+    #[schema(min_items = 1)]
     pub situation: Option<Vec<Condition>>,
     #[serde(default, deserialize_with = "not_null")]
     pub end_conditions: Option<Vec<Condition>>,

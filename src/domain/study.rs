@@ -53,6 +53,7 @@ pub struct StudyPattern {
     pub remaining_rocks: Option<u32>,
     #[serde(default)]
     pub victim_harm: Option<u32>,
+    #[schema(min_items = 1)]
     pub situation: Vec<Vec<StudyItem>>,
     #[serde(default)]
     pub HumanAction: Vec<Vec<StudyItem>>,

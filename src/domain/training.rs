@@ -50,13 +50,16 @@ pub enum Trigger {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RunOverrides {
-    /// Epochs per training (default 2000).
+    /// Epochs per training, 1..=100000 (default 2000).
+    #[schema(minimum = 1, maximum = 100000)]
     pub epochs: Option<u32>,
     /// Base seed (default 0); the consensus runs derive theirs from it.
     pub seed: Option<u64>,
-    /// Clusters (default 5).
+    /// Clusters, 2..=50 (default 5).
+    #[schema(minimum = 2, maximum = 50)]
     pub k: Option<u32>,
-    /// Seeded trainings whose picks make the consensus (default 5).
+    /// Seeded trainings whose picks make the consensus, 1..=20 (default 5).
+    #[schema(minimum = 1, maximum = 20)]
     pub runs: Option<u32>,
 }
 
