@@ -411,19 +411,7 @@ async fn train(settings: &Settings, args: &TrainArgs) -> anyhow::Result<()> {
         status: Some(crate::domain::Status::Active),
         ..Default::default()
     };
-    let mut patterns = Vec::new();
-    let mut page = crate::store::PageRequest::first(crate::store::page::MAX_PAGE);
-    loop {
-        let got = store.list_patterns(&filter, page.clone()).await?;
-        patterns.extend(got.items);
-        let Some(next) = got.next_cursor else { break };
-        page = crate::store::PageRequest {
-            after: Some(
-                crate::store::Cursor::decode(&next).map_err(|_| anyhow::anyhow!("bad cursor"))?,
-            ),
-            limit: crate::store::page::MAX_PAGE,
-        };
-    }
+    let patterns = crate::store::all_patterns(store.as_ref(), &filter).await?;
     anyhow::ensure!(
         !patterns.is_empty(),
         "no active CPs in the store; import some first (cpmem import FILE)"

@@ -81,6 +81,15 @@ pub struct Application {
     state: AppState,
 }
 
+/// The trainer the service uses: the RGCN pipeline with the configured encoder model, its
+/// run folders under the data directory.
+fn default_trainer(settings: &Settings) -> Arc<dyn Trainer> {
+    Arc::new(jobs::RgcnTrainer::new(
+        settings.model_dir.clone(),
+        settings.data_dir.join("runs"),
+    ))
+}
+
 impl Application {
     /// Opens the store, registers the bootstrap admin key and binds the listener
     /// (port 0 picks a free one, as tests do).
@@ -94,7 +103,7 @@ impl Application {
     }
 
     pub async fn with_store(settings: Settings, store: Arc<dyn Store>) -> anyhow::Result<Self> {
-        let trainer = jobs::default_trainer(&settings);
+        let trainer = default_trainer(&settings);
         Self::with_parts(settings, store, trainer).await
     }
 

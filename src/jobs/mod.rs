@@ -9,6 +9,7 @@ mod schedule;
 mod trainer;
 
 pub use activation::{ActivationError, activate, reject};
+pub use rgcn_trainer::RgcnTrainer;
 pub use runner::{Jobs, SubmitError};
 pub use schedule::spawn_schedule;
-pub use trainer::{TrainError, Trainer, TrainingJob, TrainingOutput, default_trainer};
+pub use trainer::{TrainError, Trainer, TrainingJob, TrainingOutput};

@@ -14,7 +14,7 @@ use crate::config::{ActivationPolicy, TrainingSettings, WhenBusy};
 use crate::domain::{
     Actor, Pattern, RunOverrides, RunProgress, RunStatus, Status, TrainingRun, Trigger,
 };
-use crate::store::{self, PageRequest, PatternFilter, Store, StoreError, page::MAX_PAGE};
+use crate::store::{self, PatternFilter, Store, StoreError};
 
 /// How often a running run's progress is written to the store (readers on this replica
 /// see every epoch through [`Jobs::live_progress`]).
@@ -325,21 +325,7 @@ async fn load_active(store: &dyn Store) -> Result<(Vec<Pattern>, u64), StoreErro
         status: Some(Status::Active),
         ..PatternFilter::default()
     };
-    let mut page = PageRequest::first(MAX_PAGE);
-    let mut patterns = Vec::new();
-    loop {
-        let batch = store.list_patterns(&filter, page.clone()).await?;
-        patterns.extend(batch.items);
-        match batch.next_cursor {
-            Some(cursor) => {
-                page.after = Some(
-                    crate::store::Cursor::decode(&cursor)
-                        .map_err(|e| StoreError::caused("a listing's cursor", e))?,
-                )
-            }
-            None => break,
-        }
-    }
+    let patterns = store::all_patterns(store, &filter).await?;
     Ok((patterns, latest))
 }
 

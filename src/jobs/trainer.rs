@@ -51,11 +51,3 @@ pub trait Trainer: Send + Sync {
 
     fn train(&self, job: TrainingJob<'_>) -> Result<TrainingOutput, TrainError>;
 }
-
-/// The trainer the service uses: the RGCN pipeline with the configured encoder model.
-pub fn default_trainer(settings: &crate::config::Settings) -> std::sync::Arc<dyn Trainer> {
-    std::sync::Arc::new(super::rgcn_trainer::RgcnTrainer::new(
-        settings.model_dir.clone(),
-        settings.data_dir.join("runs"),
-    ))
-}

@@ -228,6 +228,25 @@ pub trait PatternStore: Send + Sync {
     async fn changes_since(&self, after: u64) -> StoreResult<ChangeSet>;
 }
 
+/// Every CP the filter matches, oldest first, read page by page (the training run and
+/// `cpmem train` read all active CPs).
+pub async fn all_patterns(
+    store: &dyn PatternStore,
+    filter: &PatternFilter,
+) -> StoreResult<Vec<Pattern>> {
+    let mut page = PageRequest::first(page::MAX_PAGE);
+    let mut patterns = Vec::new();
+    loop {
+        let batch = store.list_patterns(filter, page.clone()).await?;
+        patterns.extend(batch.items);
+        let Some(next) = batch.next_cursor else {
+            return Ok(patterns);
+        };
+        page.after =
+            Some(Cursor::decode(&next).map_err(|e| StoreError::caused("a listing's cursor", e))?);
+    }
+}
+
 #[async_trait]
 pub trait AuditStore: Send + Sync {
     /// For changes that are not a CP write (those record their own entry).

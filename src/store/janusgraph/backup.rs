@@ -16,7 +16,7 @@ use serde::Deserialize;
 use serde::de::DeserializeOwned;
 use serde_json::{Value, json};
 
-use super::{JanusGraphStore, audit_props, content_props, graph_form, scripts};
+use super::{JanusGraphStore, audit_props, cp_props, graph_form, scripts};
 use crate::domain::{Activation, RUN_PLOTS, TrainingRun};
 use crate::store::backup::{
     BackupStore, Contents, Progress, Snapshot, StoredEpisode, StoredKey, StoredPattern, StoredPlot,
@@ -331,22 +331,12 @@ impl Batch {
 fn entries(s: &Snapshot) -> StoreResult<Vec<(&'static str, Value)>> {
     let mut out = Vec::with_capacity(s.records() as usize);
     for StoredPattern { change_seq, cp } in &s.patterns {
-        let c = &cp.content;
-        let mut props = content_props(c)?;
-        for (k, v) in [
-            ("cp_id", json!(cp.id.to_string())),
-            ("cp_num", json!(c.cp_num)),
-            ("status", json!(cp.status.as_str())),
-            ("status_reason", json!(cp.status_reason)),
-            ("version", json!(cp.version)),
-            ("created_us", json!(micros(cp.created_at))),
-            ("updated_us", json!(micros(cp.updated_at))),
-            ("episode_id", json!(cp.episode_id.map(|e| e.to_string()))),
-            ("change_seq", json!(change_seq)),
-        ] {
-            props.insert(k.into(), v);
-        }
-        out.push(("cps", json!({ "props": props, "graph": graph_form(c)? })));
+        let mut props = cp_props(cp)?;
+        props.insert("change_seq".into(), json!(change_seq));
+        out.push((
+            "cps",
+            json!({ "props": props, "graph": graph_form(&cp.content)? }),
+        ));
     }
     for t in &s.tombstones {
         out.push((

@@ -132,6 +132,25 @@ fn content_props(c: &PatternContent) -> StoreResult<serde_json::Map<String, Valu
     }
 }
 
+/// All of a `cp` vertex's properties but its change sequence: who it is, where it stands,
+/// and what follows from the content.
+pub(crate) fn cp_props(cp: &Pattern) -> StoreResult<serde_json::Map<String, Value>> {
+    let mut props = content_props(&cp.content)?;
+    for (k, v) in [
+        ("cp_id", json!(cp.id.to_string())),
+        ("cp_num", json!(cp.content.cp_num)),
+        ("status", json!(cp.status.as_str())),
+        ("status_reason", json!(cp.status_reason)),
+        ("version", json!(cp.version)),
+        ("created_us", json!(micros(cp.created_at))),
+        ("updated_us", json!(micros(cp.updated_at))),
+        ("episode_id", json!(cp.episode_id.map(|e| e.to_string()))),
+    ] {
+        props.insert(k.into(), v);
+    }
+    Ok(props)
+}
+
 fn action_props(a: &Action) -> Value {
     json!({
         "action": a.action.as_ref().map(|t| t.as_str()),
@@ -215,18 +234,7 @@ impl JanusGraphStore {
     ) -> StoreResult<(Value, Pattern)> {
         let pattern = super::new_pattern(content, episode_id, status);
         let c = &pattern.content;
-        let mut props = content_props(c)?;
-        for (k, v) in [
-            ("cp_id", json!(pattern.id.to_string())),
-            ("cp_num", json!(c.cp_num)),
-            ("status", json!(pattern.status.as_str())),
-            ("version", json!(pattern.version)),
-            ("created_us", json!(micros(pattern.created_at))),
-            ("updated_us", json!(micros(pattern.updated_at))),
-            ("episode_id", json!(episode_id.map(|e| e.to_string()))),
-        ] {
-            props.insert(k.into(), v);
-        }
+        let props = cp_props(&pattern)?;
         let audit = audit::cp_created(actor, &pattern);
         let entry =
             json!({ "props": props, "graph": graph_form(c)?, "audit": audit_props(&audit) });
