@@ -3,6 +3,7 @@
 use axum::Json;
 use axum::extract::{Extension, Request, State};
 use axum::http::StatusCode;
+use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -23,7 +24,15 @@ pub struct AuditQuery {
     pub target: Option<String>,
     /// Only this action, e.g. `cp.disable`.
     pub action: Option<String>,
+    /// Only what this key (by name) did.
+    pub actor: Option<String>,
+    /// Entries at or after this instant (RFC 3339).
+    pub from: Option<DateTime<Utc>>,
+    /// Entries before this instant (RFC 3339); after `from`.
+    pub to: Option<DateTime<Utc>>,
     pub cursor: Option<String>,
+    /// Page size, 1..=500 (default 50).
+    #[param(minimum = 1, maximum = 500)]
     pub limit: Option<usize>,
 }
 
@@ -39,7 +48,7 @@ pub struct AuditPage {
 #[utoipa::path(get, path = "/v1/audit", tag = "admin", params(AuditQuery),
     responses(
         (status = 200, description = "A page of audit entries", body = AuditPage),
-        (status = 422, description = "Bad cursor or limit", body = ErrorBody),
+        (status = 422, description = "Bad cursor, limit or time; `field` names it", body = ErrorBody),
     ),
     security(("api_key" = ["operator"])))]
 pub async fn list_audit(
@@ -47,6 +56,11 @@ pub async fn list_audit(
     QueryParams(query): QueryParams<AuditQuery>,
 ) -> ApiResult<Json<Page<AuditEntry>>> {
     let page = page_request(query.cursor.as_deref(), query.limit)?;
+    if let (Some(from), Some(to)) = (query.from, query.to)
+        && from >= to
+    {
+        return Err(ApiError::invalid("to", "must be after from"));
+    }
     let action = match query.action.as_deref().map(AuditAction::parse) {
         None => None,
         Some(Some(action)) => Some(action),
@@ -61,6 +75,9 @@ pub async fn list_audit(
     let filter = AuditFilter {
         target: query.target,
         action,
+        actor: query.actor,
+        from: query.from,
+        to: query.to,
     };
     Ok(Json(state.store.list_audit(&filter, page).await?))
 }
@@ -68,7 +85,6 @@ pub async fn list_audit(
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewKey {
-    #[schema(value_type = String, min_length = 1, max_length = 200)]
     pub name: Text,
     pub role: Role,
 }

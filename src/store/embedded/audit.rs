@@ -71,6 +71,18 @@ impl AuditStore for EmbeddedStore {
                 clauses.push("action = ?");
                 values.push(Box::new(action.as_str()));
             }
+            if let Some(actor) = filter.actor {
+                clauses.push("actor = ?");
+                values.push(Box::new(actor));
+            }
+            if let Some(from) = filter.from {
+                clauses.push("at_us >= ?");
+                values.push(Box::new(micros(from)));
+            }
+            if let Some(to) = filter.to {
+                clauses.push("at_us < ?");
+                values.push(Box::new(micros(to)));
+            }
             if let Some(cursor) = &page.after {
                 clauses.push("(at_us, id) < (?, ?)");
                 values.push(Box::new(cursor.key));

@@ -7,8 +7,8 @@ use uuid::Uuid;
 
 use super::rules;
 use crate::domain::{
-    Activation, Actor, ApiKey, AuditAction, AuditEntry, Episode, Outcome, Pattern, Status,
-    TrainingRun,
+    Activation, Actor, ApiKey, AuditAction, AuditEntry, Episode, Outcome, Pattern, PatternContent,
+    Status, TrainingRun,
 };
 use crate::store::episodes::RoundImportReport;
 use crate::store::now;
@@ -23,10 +23,41 @@ pub(crate) fn cp_created(actor: &Actor, cp: &Pattern) -> AuditEntry {
         .detail(json!({ "cp_num": cp.content.cp_num, "name": cp.content.name }))
 }
 
-/// A content change of the CP stored at version `before`.
-pub(crate) fn cp_updated(actor: &Actor, id: Uuid, before: u64) -> AuditEntry {
-    entry(actor, AuditAction::CpUpdate, id.to_string())
-        .versions(Some(before), Some(rules::next_version(before)))
+/// A content change of the CP stored at version `before`. With that version's content
+/// (`was`), the detail holds the fields the edit changed, before and after, so the log
+/// can show them side by side.
+pub(crate) fn cp_updated(
+    actor: &Actor,
+    id: Uuid,
+    before: u64,
+    was: Option<&PatternContent>,
+    is: &PatternContent,
+) -> AuditEntry {
+    let entry = entry(actor, AuditAction::CpUpdate, id.to_string())
+        .versions(Some(before), Some(rules::next_version(before)));
+    match was {
+        Some(was) => entry.detail(changed_fields(was, is)),
+        None => entry,
+    }
+}
+
+/// `{"before": {..}, "after": {..}}` of the top-level fields that differ; `situation_flat`
+/// is left out, it follows `situation`.
+fn changed_fields(was: &PatternContent, is: &PatternContent) -> serde_json::Value {
+    let (Ok(serde_json::Value::Object(old)), Ok(serde_json::Value::Object(new))) =
+        (serde_json::to_value(was), serde_json::to_value(is))
+    else {
+        return serde_json::Value::Null;
+    };
+    let (mut before, mut after) = (serde_json::Map::new(), serde_json::Map::new());
+    for (field, value) in new {
+        let previous = old.get(&field).cloned().unwrap_or_default();
+        if field != "situation_flat" && previous != value {
+            before.insert(field.clone(), previous);
+            after.insert(field, value);
+        }
+    }
+    json!({ "before": before, "after": after })
 }
 
 pub(crate) fn cp_status(
