@@ -1,16 +1,20 @@
-//! The sentence encoder against the Python reference and the study data.
+//! The sentence encoders (MiniLM and MPNet) against the Python reference and the study data.
 //!
-//! Needs the model (`cpmem model fetch`). Without it these tests say so and pass, except
-//! under `CI=true`, where a missing model fails the run: CI must never skip the check.
+//! Needs the models (`cpmem model fetch`, `cpmem model fetch --model mpnet`). Without them
+//! these tests say so and pass, except under `CI=true`, where a missing model fails the run:
+//! CI must never skip the check.
 
 #[path = "support/study.rs"]
 mod study;
 
 use std::collections::HashSet;
 
+use cpmem::domain::Encoder;
 use cpmem::ml::encoder::{
-    CachedEncoder, EncoderError, FETCH_COMMAND, SentenceEncoder, model_dir_from_env,
+    CachedEncoder, EncoderError, FETCH_COMMAND, FETCH_MPNET_COMMAND, SentenceEncoder,
+    model_dir_from_env,
 };
+use cpmem::ml::rgcn::parameter_count;
 use serde::Deserialize;
 
 const REFERENCE: &str = concat!(
@@ -25,14 +29,28 @@ struct Reference {
     vectors: Vec<Vec<f32>>,
 }
 
+const MPNET_REFERENCE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/fixtures/mpnet-reference.json"
+);
+
 fn reference() -> Reference {
-    let text = std::fs::read_to_string(REFERENCE).unwrap_or_else(|e| panic!("{REFERENCE}: {e}"));
+    read_reference(REFERENCE)
+}
+
+fn read_reference(path: &str) -> Reference {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
     serde_json::from_str(&text).expect("reference fixture parses")
 }
 
-/// The encoder, or `None` (with a message) when the model is absent outside CI.
+/// The MiniLM encoder, or `None` (with a message) when the model is absent outside CI.
 fn encoder() -> Option<SentenceEncoder> {
-    match SentenceEncoder::load(&model_dir_from_env()) {
+    load(Encoder::Minilm)
+}
+
+/// `encoder`'s model, or `None` (with a message) when it is absent outside CI.
+fn load(encoder: Encoder) -> Option<SentenceEncoder> {
+    match SentenceEncoder::load_encoder(&model_dir_from_env(), encoder) {
         Ok(e) => Some(e),
         Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => {
             panic!("CI=true and the encoder model is unavailable: {e}")
@@ -186,6 +204,59 @@ fn a_corrupt_weights_file_names_the_fetch_command() {
     let message = SentenceEncoder::load(tmp.path()).unwrap_err().to_string();
     assert!(
         message.contains(FETCH_COMMAND) && message.contains("missing"),
+        "{message}"
+    );
+}
+
+#[test]
+fn mpnet_matches_the_sentence_transformers_reference_and_is_bit_identical_across_loads() {
+    // One test, so the 438 MB model is loaded only twice (the second load is the check).
+    let Some(encoder) = load(Encoder::Mpnet) else {
+        return;
+    };
+    let reference = read_reference(MPNET_REFERENCE);
+    assert_eq!((encoder.dim(), reference.dim), (768, 768));
+    assert_eq!(reference.sentences.len(), 28);
+    assert_eq!(reference.vectors.len(), 28);
+    let sentences: Vec<&str> = reference.sentences.iter().map(String::as_str).collect();
+
+    let batched = encoder.encode(&sentences).unwrap();
+    assert_matches_reference("mpnet batched", &reference, &batched);
+    let one_by_one: Vec<Vec<f32>> = sentences
+        .iter()
+        .map(|s| encoder.encode_one(s).unwrap())
+        .collect();
+    assert_matches_reference("mpnet one at a time", &reference, &one_by_one);
+
+    let bits = |v: &[Vec<f32>]| -> Vec<u32> { v.iter().flatten().map(|x| x.to_bits()).collect() };
+    drop(encoder);
+    let reloaded = load(Encoder::Mpnet).expect("loaded a moment ago");
+    assert_eq!(bits(&batched), bits(&reloaded.encode(&sentences).unwrap()));
+}
+
+#[test]
+fn the_rgcn_input_width_follows_the_encoder() {
+    for (encoder, dim, parameters) in [
+        (Encoder::Minilm, 384, 65_130),
+        (Encoder::Mpnet, 768, 128_874),
+    ] {
+        let Some(loaded) = load(encoder) else {
+            continue;
+        };
+        assert_eq!(loaded.dim(), dim, "{encoder:?}");
+        assert_eq!(parameter_count(loaded.dim()), parameters, "{encoder:?}");
+    }
+}
+
+#[test]
+fn a_missing_mpnet_names_its_own_fetch_command() {
+    let tmp = tempfile::tempdir().unwrap();
+    let err = SentenceEncoder::load_encoder(&tmp.path().join("all-MiniLM-L6-v2"), Encoder::Mpnet)
+        .unwrap_err();
+    let message = err.to_string();
+    assert!(
+        message.contains(&format!("`{FETCH_MPNET_COMMAND}`"))
+            && message.contains(&tmp.path().join("all-mpnet-base-v2").display().to_string()),
         "{message}"
     );
 }

@@ -74,7 +74,7 @@ impl From<ActivationError> for ApiError {
     }
 }
 
-/// Request a training run (optionally with `epochs`, `seed`, `k`); it runs in the
+/// Request a training run (optionally with `epochs`, `seed`, `k`, `encoder`); it runs in the
 /// background, one at a time.
 #[utoipa::path(post, path = "/v1/training-runs", tag = "training",
     request_body(content = Option<RunOverrides>, description = "Optional overrides; an empty body trains with the defaults"),
@@ -103,7 +103,8 @@ pub async fn create_run(
         overrides
     };
     let overrides = overrides.validated().map_err(ApiError::Invalid)?;
-    state.jobs.ready().map_err(ApiError::Unavailable)?;
+    let encoder = overrides.encoder.unwrap_or(state.jobs.settings().encoder);
+    state.jobs.ready(encoder).map_err(ApiError::Unavailable)?;
     let run = state
         .jobs
         .submit(Trigger::Manual, overrides, &principal.actor())

@@ -42,6 +42,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_CPS_ROBOT_WRITES", "cps.robot_writes"),
     ("CPMEM_TRAINING_ACTIVATION", "training.activation"),
     ("CPMEM_TRAINING_WHEN_BUSY", "training.when_busy"),
+    ("CPMEM_TRAINING_ENCODER", "training.encoder"),
     ("CPMEM_TRAINING_CRON", "training.schedule.cron"),
     (
         "CPMEM_TRAINING_INTERVAL_SECS",
@@ -135,6 +136,7 @@ pub struct TrainingSettings {
     pub seed: u64,
     pub k: u32,
     pub runs: u32,
+    pub encoder: crate::domain::Encoder,
     pub schedule: ScheduleSettings,
 }
 

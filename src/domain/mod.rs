@@ -23,8 +23,8 @@ pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
 pub use text::{MAX_TEXT_CHARS, Text, normalize};
 pub use training::{
-    Activation, CpEmbedding, RUN_PLOTS, Review, RunOverrides, RunProgress, RunStatus, TrainingRun,
-    Trigger,
+    Activation, CpEmbedding, Encoder, RUN_PLOTS, Review, RunOverrides, RunProgress, RunStatus,
+    TrainingRun, Trigger,
 };
 
 /// A client's mistake in a CP, with the JSON path of the offending field.

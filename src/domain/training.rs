@@ -46,6 +46,32 @@ pub enum Trigger {
     Cli,
 }
 
+/// The sentence encoder that turns node text into the RGCN's input features.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Encoder {
+    /// `all-MiniLM-L6-v2`, 384-d: fast, and what cpmem uses unless told otherwise.
+    #[default]
+    Minilm,
+    /// `all-mpnet-base-v2`, 768-d: the paper's own encoder.
+    Mpnet,
+}
+
+impl Encoder {
+    pub const ALL: [Self; 2] = [Self::Minilm, Self::Mpnet];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Minilm => "minilm",
+            Self::Mpnet => "mpnet",
+        }
+    }
+
+    pub fn parse(raw: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|e| e.as_str() == raw)
+    }
+}
+
 /// What a request may change about the recipe; the rest is DESIGN.md's.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -56,6 +82,8 @@ pub struct RunOverrides {
     pub seed: Option<u64>,
     /// Clusters (default 5).
     pub k: Option<u32>,
+    /// Sentence encoder (default the `training.encoder` setting, `minilm`).
+    pub encoder: Option<Encoder>,
 }
 
 impl RunOverrides {

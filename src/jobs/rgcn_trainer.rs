@@ -1,11 +1,12 @@
-//! The service's trainer: [`train_and_select`] with the sentence encoder loaded once and its
-//! cache kept across runs (the same node sentences recur run after run).
+//! The service's trainer: [`train_and_select`] with each sentence encoder loaded once, on first
+//! use, and its cache kept across runs (the same node sentences recur run after run).
 
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use super::trainer::{TrainError, Trainer, TrainingJob, TrainingOutput};
-use crate::domain::{CpEmbedding, RunProgress};
+use crate::domain::{CpEmbedding, Encoder, RunProgress};
 use crate::ml::encoder::{CachedEncoder, EncoderError, SentenceEncoder};
 use crate::ml::run::{Progress, RunError, TrainConfig, train_and_select};
 
@@ -15,7 +16,8 @@ const EPOCH_STRIDE: usize = 10;
 pub struct RgcnTrainer {
     model_dir: PathBuf,
     runs_dir: PathBuf,
-    encoder: Mutex<Option<Arc<CachedEncoder>>>,
+    /// One per encoder, so each text cache holds only its own encoder's vectors.
+    encoders: Mutex<HashMap<Encoder, Arc<CachedEncoder>>>,
 }
 
 impl RgcnTrainer {
@@ -24,19 +26,22 @@ impl RgcnTrainer {
         Self {
             model_dir,
             runs_dir,
-            encoder: Mutex::new(None),
+            encoders: Mutex::new(HashMap::new()),
         }
     }
 
     /// The encoder, loaded on first use; a missing model is retried on the next call, so
     /// fetching it fixes a running service without a restart.
-    fn encoder(&self) -> Result<Arc<CachedEncoder>, EncoderError> {
-        let mut slot = self.encoder.lock().expect("encoder lock");
-        if let Some(encoder) = slot.as_ref() {
+    fn encoder(&self, kind: Encoder) -> Result<Arc<CachedEncoder>, EncoderError> {
+        let mut loaded = self.encoders.lock().expect("encoder lock");
+        if let Some(encoder) = loaded.get(&kind) {
             return Ok(encoder.clone());
         }
-        let encoder = Arc::new(CachedEncoder::new(SentenceEncoder::load(&self.model_dir)?));
-        *slot = Some(encoder.clone());
+        let encoder = Arc::new(CachedEncoder::new(SentenceEncoder::load_encoder(
+            &self.model_dir,
+            kind,
+        )?));
+        loaded.insert(kind, encoder.clone());
         Ok(encoder)
     }
 }
@@ -49,19 +54,20 @@ fn phase(name: &str) -> RunProgress {
 }
 
 impl Trainer for RgcnTrainer {
-    fn check(&self) -> Result<(), String> {
-        self.encoder().map(|_| ()).map_err(|e| e.to_string())
+    fn check(&self, encoder: Encoder) -> Result<(), String> {
+        self.encoder(encoder).map(|_| ()).map_err(|e| e.to_string())
     }
 
     fn train(&self, job: TrainingJob<'_>) -> Result<TrainingOutput, TrainError> {
         let encoder = self
-            .encoder()
+            .encoder(job.encoder)
             .map_err(|e| TrainError::Failed(e.to_string()))?;
         let config = TrainConfig {
             epochs: job.epochs as usize,
             seed: job.seed,
             k: job.k as usize,
             runs: job.runs as usize,
+            encoder: job.encoder,
             ..TrainConfig::default()
         };
         let report_progress = job.progress;

@@ -12,7 +12,7 @@ use super::activation;
 use super::trainer::{TrainError, Trainer, TrainingJob};
 use crate::config::{ActivationPolicy, TrainingSettings, WhenBusy};
 use crate::domain::{
-    Actor, Pattern, RunOverrides, RunProgress, RunStatus, Status, TrainingRun, Trigger,
+    Actor, Encoder, Pattern, RunOverrides, RunProgress, RunStatus, Status, TrainingRun, Trigger,
 };
 use crate::store::{PageRequest, PatternFilter, Store, StoreError, page::MAX_PAGE};
 
@@ -102,9 +102,9 @@ impl Jobs {
         &self.inner.settings
     }
 
-    /// Whether runs can train here; the message says what to fix.
-    pub fn ready(&self) -> Result<(), String> {
-        self.inner.trainer.check()
+    /// Whether runs with `encoder` can train here; the message says what to fix.
+    pub fn ready(&self, encoder: Encoder) -> Result<(), String> {
+        self.inner.trainer.check(encoder)
     }
 
     /// Files a run; it starts when the ones before it are done.
@@ -257,6 +257,7 @@ impl Inner {
             seed: run.overrides.seed.unwrap_or(defaults.seed),
             k: run.overrides.k.unwrap_or(defaults.k),
             runs: defaults.runs,
+            encoder: run.overrides.encoder.unwrap_or(defaults.encoder),
             progress: &report,
             cancel,
         };

@@ -4,7 +4,7 @@ use std::sync::atomic::AtomicBool;
 
 use uuid::Uuid;
 
-use crate::domain::{CpEmbedding, Pattern, RunProgress};
+use crate::domain::{CpEmbedding, Encoder, Pattern, RunProgress};
 
 /// What one run trains on and how it reports back.
 pub struct TrainingJob<'a> {
@@ -15,6 +15,7 @@ pub struct TrainingJob<'a> {
     pub k: u32,
     /// Seeds the consensus selection trains.
     pub runs: u32,
+    pub encoder: Encoder,
     /// Called often (every few epochs); cheap.
     pub progress: &'a (dyn Fn(RunProgress) + Sync),
     /// Set when the run is cancelled; the trainer stops soon after and returns `Cancelled`.
@@ -44,8 +45,8 @@ pub enum TrainError {
 /// Trains, clusters and selects; synchronous, run on the jobs thread.
 pub trait Trainer: Send + Sync {
     /// Whether training can run at all (e.g. the encoder model is in place); the message
-    /// says how to fix it. Checked before a run is accepted.
-    fn check(&self) -> Result<(), String> {
+    /// says how to fix it. Checked before a run with `encoder` is accepted.
+    fn check(&self, _encoder: Encoder) -> Result<(), String> {
         Ok(())
     }
 

@@ -14,7 +14,7 @@ use burn::module::Module;
 use serde::Serialize;
 use uuid::Uuid;
 
-use crate::domain::{Pattern, PatternContent};
+use crate::domain::{Encoder, Pattern, PatternContent};
 use crate::ml::encoder::EncoderError;
 use crate::ml::graph::{GraphBatch, TextEmbedder, Wiring, action_sentence, situation_sentence};
 use crate::ml::rgcn::{Eval, RgcnModule, TrainOptions, Trained, parameter_count, train};
@@ -32,6 +32,8 @@ pub struct TrainConfig {
     /// Trainings for the consensus; 1 means the paper's rule on one run.
     pub runs: usize,
     pub wiring: Wiring,
+    /// Which encoder's vectors the run is given (recorded in its report).
+    pub encoder: Encoder,
     pub lr: f32,
 }
 
@@ -43,6 +45,7 @@ impl Default for TrainConfig {
             k: 5,
             runs: 5,
             wiring: Wiring::Correct,
+            encoder: Encoder::Minilm,
             lr: 1e-3,
         }
     }

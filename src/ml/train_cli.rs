@@ -7,12 +7,13 @@ use std::sync::atomic::AtomicBool;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 use crate::domain::Pattern;
-use crate::ml::encoder::CachedEncoder;
+use crate::ml::encoder::{CachedEncoder, SentenceEncoder};
 use crate::ml::run::{Progress, RunReport, TrainConfig, train_and_select};
 use crate::ml::selection::ClusterSummary;
 
-/// Trains on `patterns`, records the run under `<data_dir>/runs/`, and prints the result:
-/// a table, or with `json` one JSON object.
+/// Trains on `patterns` with `config.encoder`'s vectors (its model found from `model_dir`),
+/// records the run under `<data_dir>/runs/`, and prints the result: a table, or with `json`
+/// one JSON object.
 pub fn run_train(
     patterns: &[Pattern],
     model_dir: &Path,
@@ -20,7 +21,7 @@ pub fn run_train(
     config: &TrainConfig,
     json: bool,
 ) -> anyhow::Result<()> {
-    let encoder = CachedEncoder::load(model_dir)?;
+    let encoder = CachedEncoder::new(SentenceEncoder::load_encoder(model_dir, config.encoder)?);
     let bars = MultiProgress::new();
     let style = ProgressStyle::with_template(
         "{prefix:>18} {bar:30} {pos:>5}/{len} epochs  {msg}  {elapsed}",
@@ -123,13 +124,14 @@ fn print_table(out: &mut dyn Write, clusters: &[ClusterSummary]) -> std::io::Res
 fn print_report(out: &mut dyn Write, r: &RunReport) -> std::io::Result<()> {
     writeln!(
         out,
-        "{} CPs, {} nodes, {} labelled edges ({} messages); {} parameters (D = {}); {} wiring",
+        "{} CPs, {} nodes, {} labelled edges ({} messages); {} parameters (D = {}, {}); {} wiring",
         r.graphs,
         r.nodes,
         r.labelled_edges,
         r.messages,
         r.parameters,
         r.dim,
+        r.config.encoder.as_str(),
         r.config.wiring.as_str()
     )?;
     for run in &r.runs {

@@ -335,6 +335,30 @@ async fn a_queued_run_can_be_cancelled_and_busy_requests_can_be_refused() {
 }
 
 #[tokio::test]
+async fn a_run_with_an_encoder_whose_model_is_missing_is_a_503_naming_its_fetch_command() {
+    let tmp = tempfile::tempdir().unwrap();
+    let minilm = tmp.path().join("all-MiniLM-L6-v2");
+    let app = spawn_app_with(&[("CPMEM_MODEL_DIR", minilm.to_str().unwrap())]).await;
+    for (encoder, command) in [
+        ("mpnet", "`cpmem model fetch --model mpnet`"),
+        ("minilm", "`cpmem model fetch`"),
+    ] {
+        let response = app
+            .post_json(
+                "/v1/training-runs",
+                Role::Operator,
+                &json!({"encoder": encoder}),
+            )
+            .await;
+        let status = response.status();
+        let body: Value = response.json().await.unwrap();
+        let message = body["error"]["message"].as_str().unwrap_or_default();
+        assert_eq!(status, 503, "{encoder}: {body}");
+        assert!(message.contains(command), "{encoder}: {message}");
+    }
+}
+
+#[tokio::test]
 async fn bad_run_requests_are_refused() {
     let app = spawn_app().await;
     for (body, field) in [
@@ -342,6 +366,7 @@ async fn bad_run_requests_are_refused() {
         (json!({"k": 1}), "k"),
         (json!({"lr": 0.1}), "lr"),
         (json!({"epochs": "many"}), "epochs"),
+        (json!({"encoder": "bert"}), "encoder"),
     ] {
         let (status, _, named) = error_of(
             app.post_json("/v1/training-runs", Role::Operator, &body)

@@ -4,12 +4,19 @@ use std::io::Write;
 use std::path::Path;
 
 use super::SentenceEncoder;
+use crate::domain::Encoder;
 
-/// Embeds `sentences` with the model in `model_dir` and writes the vectors to stdout, in input
+/// Embeds `sentences` with `encoder` (its model found from `model_dir`, see
+/// [`super::encoder_dir`]) and writes the vectors to stdout, in input
 /// order: one line of space-separated numbers per sentence, or with `json`
 /// `{"model": ..., "dim": ..., "vectors": [[...], ...]}`.
-pub fn run_embed(model_dir: &Path, sentences: &[String], json: bool) -> anyhow::Result<()> {
-    let encoder = SentenceEncoder::load(model_dir)?;
+pub fn run_embed(
+    model_dir: &Path,
+    encoder: Encoder,
+    sentences: &[String],
+    json: bool,
+) -> anyhow::Result<()> {
+    let encoder = SentenceEncoder::load_encoder(model_dir, encoder)?;
     let refs: Vec<&str> = sentences.iter().map(String::as_str).collect();
     let vectors = encoder.encode(&refs)?;
     let mut out = std::io::stdout().lock();

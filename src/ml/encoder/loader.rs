@@ -4,12 +4,14 @@
 use std::fs;
 use std::path::Path;
 
-use burn::store::{KeyRemapper, ModuleSnapshot, PyTorchToBurnAdapter, SafetensorsStore};
+use burn::store::{KeyRemapper, PyTorchToBurnAdapter, SafetensorsStore};
 use burn::tensor::Device;
 use serde::Deserialize;
 
+use super::backbone::Backbone;
 use super::error::EncoderError;
-use super::model::{BertConfig, BertModel};
+use super::model::BertConfig;
+use super::mpnet::MpnetConfig;
 use super::tokenize::SentenceTokenizer;
 
 pub(crate) const CONFIG: &str = "config.json";
@@ -33,11 +35,21 @@ const KEY_REMAPS: [(&str, &str); 9] = [
     (r"^embeddings\.LayerNorm\.", "embeddings.layer_norm."),
 ];
 
+/// Hugging Face MPNet names → [`super::mpnet`]'s, which mirror them but for this one.
+const MPNET_KEY_REMAPS: [(&str, &str); 1] = [(r"\.LayerNorm\.", ".layer_norm.")];
+
 /// Everything `SentenceEncoder` is made of.
 pub(crate) struct LoadedModel {
-    pub config: BertConfig,
-    pub model: BertModel,
+    pub model: Backbone,
+    pub dim: usize,
     pub tokenizer: SentenceTokenizer,
+}
+
+/// Which architecture a `config.json` describes; BERT when it does not say.
+#[derive(Deserialize)]
+struct ModelType {
+    #[serde(default)]
+    model_type: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -119,25 +131,52 @@ pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderEr
             return Err(EncoderError::unavailable(dir, format!("{name} is missing")));
         }
     }
-    let config: BertConfig = read_json(dir, CONFIG)?;
-    config
-        .validate()
-        .map_err(|e| EncoderError::unavailable(dir, format!("{CONFIG}: {e}")))?;
+    let invalid = |e: String| EncoderError::unavailable(dir, format!("{CONFIG}: {e}"));
+    // (model, hidden size, longest input the position table allows)
+    let (mut model, dim, max_positions, remaps) =
+        match read_json::<ModelType>(dir, CONFIG)?.model_type.as_deref() {
+            Some("mpnet") => {
+                let config: MpnetConfig = read_json(dir, CONFIG)?;
+                config.validate().map_err(invalid)?;
+                let model = Backbone::Mpnet(config.init(device));
+                (
+                    model,
+                    config.hidden_size,
+                    config.max_tokens(),
+                    &MPNET_KEY_REMAPS[..],
+                )
+            }
+            Some("bert") | None => {
+                let config: BertConfig = read_json(dir, CONFIG)?;
+                config.validate().map_err(invalid)?;
+                let model = Backbone::Bert(config.init(device));
+                (
+                    model,
+                    config.hidden_size,
+                    config.max_position_embeddings,
+                    &KEY_REMAPS[..],
+                )
+            }
+            Some(other) => {
+                return Err(invalid(format!(
+                    "model_type {other:?} is not supported (\"bert\" or \"mpnet\")"
+                )));
+            }
+        };
     check_pipeline(dir)?;
 
-    // sentence-transformers truncates at max_seq_length (256 here), not at the 128 that the
-    // packaged tokenizer.json carries; never beyond the position table.
+    // sentence-transformers truncates at max_seq_length (256 for MiniLM, 384 for MPNet), not
+    // at the 128 that the packaged tokenizer.json carries; never beyond the position table.
     let max_len = if dir.join(SENTENCE_CONFIG).exists() {
         read_json::<SentenceConfig>(dir, SENTENCE_CONFIG)?.max_seq_length
     } else {
-        config.max_position_embeddings
+        max_positions
     }
-    .min(config.max_position_embeddings);
+    .min(max_positions);
     let tokenizer = SentenceTokenizer::from_file(&dir.join(TOKENIZER), max_len)
         .map_err(|e| EncoderError::unavailable(dir, format!("{TOKENIZER}: {e}")))?;
 
-    let mut model = config.init(device);
-    let remapper = KeyRemapper::from_patterns(KEY_REMAPS.to_vec())
+    let remapper = KeyRemapper::from_patterns(remaps.to_vec())
         .expect("the key remap patterns are valid regexes");
     // Partial: the file also holds `embeddings.position_ids` and the unused pooler; that every
     // parameter of the model was found is checked below instead.
@@ -162,8 +201,8 @@ pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderEr
     }
     tracing::debug!(applied = result.applied.len(), unused = ?result.unused, "encoder weights loaded");
     Ok(LoadedModel {
-        config,
         model,
+        dim,
         tokenizer,
     })
 }
