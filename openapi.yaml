@@ -1895,7 +1895,7 @@ paths:
       tags:
       - training
       summary: |-
-        Request a training run (optionally with `epochs`, `seed`, `k`); it runs in the
+        Request a training run (optionally with `epochs`, `seed`, `k`, `encoder`); it runs in the
         background, one at a time.
       operationId: create_run
       requestBody:
@@ -2582,6 +2582,12 @@ components:
           items:
             type: string
       additionalProperties: false
+    Encoder:
+      type: string
+      description: The sentence encoder that turns node text into the RGCN's input features.
+      enum:
+      - minilm
+      - mpnet
     Episode:
       type: object
       required:
@@ -3380,6 +3386,11 @@ components:
       type: object
       description: What a request may change about the recipe; the rest is DESIGN.md's.
       properties:
+        encoder:
+          oneOf:
+          - $ref: '#/components/schemas/Encoder'
+            description: Sentence encoder (default the `training.encoder` setting, `minilm`).
+          - type: 'null'
         epochs:
           type:
           - integer

@@ -18,11 +18,18 @@ const REFERENCE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../shared/fixtures/minilm-reference.json"
 );
-const RUNS: usize = 3;
+/// Runs of each case (`CPMEM_BENCH_RUNS`, default 3).
+fn runs() -> usize {
+    std::env::var("CPMEM_BENCH_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3)
+        .max(1)
+}
 
-/// Seconds of `RUNS` runs of `f`.
+/// Seconds of [`runs`] runs of `f`.
 fn time(mut f: impl FnMut()) -> Vec<f64> {
-    (0..RUNS)
+    (0..runs())
         .map(|_| {
             let t = Instant::now();
             f();
@@ -60,7 +67,7 @@ impl Python {
             "/benches/sentence_transformers_timing.py"
         );
         let job = serde_json::json!({
-            "model_dir": model_dir, "sentences": sentences, "runs": RUNS,
+            "model_dir": model_dir, "sentences": sentences, "runs": runs(),
             "threads": std::thread::available_parallelism().map_or(1, usize::from),
         });
         let mut child = std::process::Command::new(&python)
