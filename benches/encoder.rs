@@ -122,9 +122,14 @@ fn main() {
     let dir = encoder_dir(&model_dir_from_env(), kind);
     let raw = study::load_raw();
     let all = study::node_sentences(&raw);
-    let all: Vec<&str> = all.iter().map(String::as_str).collect();
+    let mut all: Vec<&str> = all.iter().map(String::as_str).collect();
     let mut seen = HashSet::new();
     let distinct: Vec<&str> = all.iter().copied().filter(|s| seen.insert(*s)).collect();
+    // `CPMEM_BENCH_DISTINCT=1`: every case on the 88 distinct texts only, for a quick run of
+    // the big model (the 755 repeat them; the cold cache encodes exactly these).
+    if std::env::var("CPMEM_BENCH_DISTINCT").is_ok_and(|v| v == "1") {
+        all = distinct.clone();
+    }
     let python = Python::measure(&dir, &all, kind);
 
     let t = Instant::now();

@@ -338,7 +338,7 @@ async fn a_queued_run_can_be_cancelled_and_busy_requests_can_be_refused() {
 async fn a_run_with_an_encoder_whose_model_is_missing_is_a_503_naming_its_fetch_command() {
     let tmp = tempfile::tempdir().unwrap();
     let minilm = tmp.path().join("all-MiniLM-L6-v2");
-    let app = spawn_app_with(&[("CPMEM_MODEL_DIR", minilm.to_str().unwrap())]).await;
+    let app = spawn_app_with(&[("model_dir", minilm.to_str().unwrap())]).await;
     for (encoder, command) in [
         ("mpnet", "`cpmem model fetch --model mpnet`"),
         ("minilm", "`cpmem model fetch`"),
