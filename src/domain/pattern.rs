@@ -18,13 +18,13 @@ pub const MAX_CONDITIONS: usize = 16;
 #[serde(deny_unknown_fields)]
 pub struct Condition {
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Large rock")]
+    #[schema(example = "Large rock")]
     pub object: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Top of rock pile")]
+    #[schema(example = "Top of rock pile")]
     pub location: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Human")]
+    #[schema(example = "Human")]
     pub actor: Option<Text>,
 }
 
@@ -56,7 +56,7 @@ impl Condition {
     }
 
     /// Each subject its own condition: one naming both an object and an actor becomes
-    /// "the object is there" and "the actor is there" (DESIGN.md, "Domain model"), since
+    /// "the object is there" and "the actor is there" (ARCHITECTURE.md, "Boxes"), since
     /// no robot reports one thing that is both. Older stores kept such conditions; they
     /// are read through this too, so stored CPs follow the rule without a re-import.
     pub fn one_subject_each(conditions: Vec<Condition>) -> Vec<Condition> {
@@ -108,16 +108,13 @@ fn conditions_one_subject_each<'de, D: serde::Deserializer<'de>>(
 #[serde(deny_unknown_fields)]
 pub struct Action {
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "Pick up <object> in <location>")]
+    #[schema(example = "Pick up <object> in <location>")]
     pub action: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub object: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub location: Option<Text>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200)]
     pub actor: Option<Text>,
 }
 
@@ -223,9 +220,9 @@ pub struct PatternContent {
     /// The source's CP number (the study's `cp_num`), unique when present.
     #[schema(maximum = 2147483647)]
     pub cp_num: Option<u32>,
-    #[schema(value_type = String, min_length = 1, max_length = 200, example = "Pick up large rock")]
+    #[schema(example = "Pick up large rock")]
     pub name: Text,
-    #[schema(value_type = Option<String>, min_length = 1, max_length = 200, example = "4081")]
+    #[schema(example = "4081")]
     pub participant: Option<Text>,
     #[schema(minimum = 1, maximum = 2147483647)]
     pub round: Option<u32>,
