@@ -2603,6 +2603,12 @@ components:
           items:
             type: string
       additionalProperties: false
+    Encoder:
+      type: string
+      description: The sentence encoder that turns node text into the RGCN's input features.
+      enum:
+      - minilm
+      - mpnet
     Episode:
       type: object
       required:
@@ -3412,6 +3418,11 @@ components:
       type: object
       description: What a request may change about the recipe; the rest is the recipe's (ARCHITECTURE.md, "Learning").
       properties:
+        encoder:
+          oneOf:
+          - $ref: '#/components/schemas/Encoder'
+            description: Sentence encoder (default the `training.encoder` setting, `minilm`).
+          - type: 'null'
         epochs:
           type:
           - integer
