@@ -12,16 +12,18 @@
 mod cache;
 mod cli;
 mod error;
+mod fast;
 mod fetch;
+mod kernels;
 mod loader;
 mod model;
+// The padded burn path: the reference `fast` is held to in its tests.
+#[cfg_attr(not(test), allow(dead_code))]
 mod pooling;
 mod sentence;
 mod tokenize;
 
 use std::path::{Path, PathBuf};
-
-use burn::tensor::{Device, Int, Tensor, TensorData};
 
 pub use cache::{CacheStats, CachedEncoder};
 pub use cli::run_embed;
@@ -48,9 +50,8 @@ pub const DEFAULT_BATCH_SIZE: usize = 32;
 /// A loaded sentence encoder. Encoding is deterministic: the same input list gives
 /// bit-identical vectors on one machine.
 pub struct SentenceEncoder {
-    model: BertModel,
+    model: fast::FastBert,
     tokenizer: tokenize::SentenceTokenizer,
-    device: Device,
     name: String,
     dim: usize,
     batch_size: usize,
@@ -84,9 +85,8 @@ impl SentenceEncoder {
             .unwrap_or_else(|| dir.display().to_string());
         Ok(Self {
             dim: loaded.config.hidden_size,
-            model: loaded.model,
+            model: fast::FastBert::new(&loaded.model, &loaded.config, &device)?,
             tokenizer: loaded.tokenizer,
-            device,
             name,
             batch_size: DEFAULT_BATCH_SIZE,
         })
@@ -149,17 +149,7 @@ impl SentenceEncoder {
     }
 
     fn forward_batch(&self, rows: &[&[u32]]) -> Result<Vec<Vec<f32>>, EncoderError> {
-        let b = tokenize::pad_batch(rows, self.tokenizer.pad_id());
-        let shape = [b.batch, b.seq];
-        let ids = Tensor::<2, Int>::from_data(TensorData::new(b.ids, shape), &self.device);
-        let mask = Tensor::<2>::from_data(TensorData::new(b.mask, shape), &self.device);
-        let pad = mask.clone().equal_elem(0.0);
-        let tokens = self.model.forward(ids, pad); // [batch, seq, dim]
-        let pooled = pooling::l2_normalize(pooling::masked_mean(tokens, mask)); // [batch, dim]
-        let flat = pooled
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| EncoderError::Output(format!("{e:?}")))?;
-        Ok(flat.chunks(self.dim).map(<[f32]>::to_vec).collect())
+        let (states, spans) = self.model.forward(rows)?;
+        Ok(kernels::mean_pool_normalize(&states, &spans, self.dim))
     }
 }

@@ -147,7 +147,7 @@ impl BertModel {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     pub(crate) fn tiny_config() -> BertConfig {

@@ -9,6 +9,8 @@ use tokenizers::{Tokenizer, TruncationParams};
 pub struct SentenceTokenizer {
     inner: Tokenizer,
     max_len: usize,
+    // For padded batches (the burn modules' path); the packed pass has no padding.
+    #[allow(dead_code)]
     pad_id: u32,
 }
 
@@ -48,11 +50,14 @@ impl SentenceTokenizer {
         Ok(encoding.get_ids().to_vec())
     }
 
+    #[allow(dead_code)]
     pub fn pad_id(&self) -> u32 {
         self.pad_id
     }
 }
 
+// Padded batches feed the burn module, the reference `fast` is held to in its tests.
+#[cfg_attr(not(test), allow(dead_code))]
 /// A batch padded on the right to its longest sequence, flattened row-major.
 #[derive(Debug, PartialEq)]
 pub struct PaddedBatch {
@@ -64,6 +69,7 @@ pub struct PaddedBatch {
 }
 
 /// Pads `rows` to the longest of them with `pad_id`.
+#[cfg_attr(not(test), allow(dead_code))]
 pub fn pad_batch(rows: &[&[u32]], pad_id: u32) -> PaddedBatch {
     let seq = rows.iter().map(|r| r.len()).max().unwrap_or(0);
     let mut ids = Vec::with_capacity(rows.len() * seq);

@@ -1,0 +1,352 @@
+//! Building blocks of a transformer encoder forward pass over *packed* token rows: the
+//! sentences of a batch lie one after another in one `[tokens][width]` row-major buffer, with
+//! no padding, and a list of spans says which rows belong to which sentence.
+//!
+//! Why: the dense layers are most of the work, and run on all of a batch's tokens at once they
+//! are a few large matrix products (burn's gemm, spread over the cores) instead of one small
+//! one per sentence; padding costs nothing because there is none; and what burn runs as a
+//! dozen separate tensor ops (bias, GELU, residual, LayerNorm, masked softmax) is one pass
+//! over each row here. Nothing here knows BERT: an encoder of another family (MPNet's relative
+//! position bias goes through [`attention`]'s `bias`) builds on the same pieces.
+
+use std::ops::Range;
+use std::sync::LazyLock;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
+
+use super::EncoderError;
+
+/// Rows handed to one rayon task by the row-wise passes: small enough to share a short batch
+/// between the cores, large enough that scheduling costs nothing next to the work.
+const ROWS_PER_TASK: usize = 16;
+
+/// A dense layer `x · W + b`; the product is burn's matmul, the bias one pass over the result.
+pub(crate) struct Dense {
+    weight: Tensor<2>, // [d_in, d_out]
+    bias: Vec<f32>,    // [d_out]
+    device: Device,
+}
+
+impl Dense {
+    pub fn new(weight: Tensor<2>, bias: Vec<f32>, device: &Device) -> Self {
+        assert_eq!(weight.dims()[1], bias.len(), "one bias per output");
+        Self {
+            weight,
+            bias,
+            device: device.clone(),
+        }
+    }
+
+    pub fn d_out(&self) -> usize {
+        self.bias.len()
+    }
+
+    /// # Shapes
+    /// - x: `[rows][d_in]`
+    /// - output: `[rows][d_out]`
+    pub fn forward(&self, x: &[f32]) -> Result<Vec<f32>, EncoderError> {
+        let [d_in, d_out] = self.weight.dims();
+        let rows = x.len() / d_in;
+        let x = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [rows, d_in]), &self.device);
+        let mut y = x
+            .matmul(self.weight.clone())
+            .into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| EncoderError::Output(format!("{e:?}")))?;
+        y.par_chunks_mut(d_out * ROWS_PER_TASK).for_each(|rows| {
+            for row in rows.chunks_exact_mut(d_out) {
+                for (v, b) in row.iter_mut().zip(&self.bias) {
+                    *v += b;
+                }
+            }
+        });
+        Ok(y)
+    }
+}
+
+/// LayerNorm's scale, shift and epsilon.
+pub(crate) struct Norm {
+    pub gamma: Vec<f32>,
+    pub beta: Vec<f32>,
+    pub eps: f32,
+}
+
+impl Norm {
+    fn row(&self, row: &mut [f32]) {
+        let n = row.len() as f32;
+        let mean = row.iter().sum::<f32>() / n;
+        let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / n;
+        let inv = 1.0 / (var + self.eps).sqrt();
+        for ((v, g), b) in row.iter_mut().zip(&self.gamma).zip(&self.beta) {
+            *v = (*v - mean) * inv * g + b;
+        }
+    }
+
+    /// Every row of `x` normalised in place.
+    pub fn forward(&self, x: &mut [f32]) {
+        let d = self.gamma.len();
+        x.par_chunks_mut(d * ROWS_PER_TASK)
+            .for_each(|rows| rows.chunks_exact_mut(d).for_each(|r| self.row(r)));
+    }
+
+    /// `x = LayerNorm(x + residual)`, row by row (a post-LN residual connection).
+    pub fn add_forward(&self, x: &mut [f32], residual: &[f32]) {
+        let d = self.gamma.len();
+        x.par_chunks_mut(d * ROWS_PER_TASK)
+            .zip(residual.par_chunks(d * ROWS_PER_TASK))
+            .for_each(|(rows, res)| {
+                for (r, s) in rows.chunks_exact_mut(d).zip(res.chunks_exact(d)) {
+                    for (v, s) in r.iter_mut().zip(s) {
+                        *v += s;
+                    }
+                    self.row(r);
+                }
+            });
+    }
+}
+
+/// `erf(x) / x` as a Chebyshev series in `s = x²/8 − 1` over `x² ∈ [0, 16]`, its coefficients
+/// computed once from libm's double-precision `erf` at the Chebyshev nodes (interpolation,
+/// which for a function this smooth is within rounding of the best fit).
+const ERF_TERMS: usize = 22;
+static ERF_SERIES: LazyLock<[f32; ERF_TERMS]> = LazyLock::new(|| {
+    let n = ERF_TERMS;
+    let nodes: Vec<(f64, f64)> = (0..n)
+        .map(|k| {
+            let theta = std::f64::consts::PI * (k as f64 + 0.5) / n as f64;
+            let x = (8.0 * (theta.cos() + 1.0)).sqrt();
+            (theta, libm::erf(x) / x)
+        })
+        .collect();
+    let mut c = [0f32; ERF_TERMS];
+    for (j, c) in c.iter_mut().enumerate() {
+        let sum: f64 = nodes
+            .iter()
+            .map(|(theta, f)| f * (j as f64 * theta).cos())
+            .sum();
+        let scale = if j == 0 { 1.0 } else { 2.0 };
+        *c = (scale * sum / n as f64) as f32;
+    }
+    c
+});
+
+/// Lanes the GELU pass computes side by side, so the series' recurrence runs on whole vectors.
+const LANES: usize = 16;
+
+/// The exact (erf) GELU, `x · Φ(x)`, in place: within 1e-6 of the double-precision value
+/// (`gelu_is_within_a_millionth_of_the_exact_one`). Past `|x| = 4√2` erf is 1 to within 2e-8
+/// and the argument is clamped there.
+pub(crate) fn gelu(x: &mut [f32]) {
+    let c = *ERF_SERIES;
+    x.par_chunks_mut(4096)
+        .for_each(|x| pulp::Arch::new().dispatch(GeluPass { x, c: &c }));
+}
+
+/// The GELU loop compiled for the widest vectors the CPU has (AVX-512 or AVX2, chosen at run
+/// time; a closure would stay a function of its own, compiled without those features).
+struct GeluPass<'a> {
+    x: &'a mut [f32],
+    c: &'a [f32; ERF_TERMS],
+}
+
+impl pulp::WithSimd for GeluPass<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        gelu_chunk(self.x, self.c);
+    }
+}
+
+#[inline(always)]
+fn gelu_chunk(x: &mut [f32], c: &[f32; ERF_TERMS]) {
+    let mut blocks = x.chunks_exact_mut(LANES);
+    for block in &mut blocks {
+        let block: &mut [f32; LANES] = block.try_into().expect("LANES wide");
+        gelu_block(block, c);
+    }
+    let rest = blocks.into_remainder();
+    if !rest.is_empty() {
+        let mut block = [0f32; LANES];
+        block[..rest.len()].copy_from_slice(rest);
+        gelu_block(&mut block, c);
+        let n = rest.len();
+        rest.copy_from_slice(&block[..n]);
+    }
+}
+
+#[inline(always)]
+fn gelu_block(x: &mut [f32; LANES], c: &[f32; ERF_TERMS]) {
+    let mut t = [0f32; LANES]; // x / √2, clamped
+    let mut s = [0f32; LANES];
+    for l in 0..LANES {
+        t[l] = (x[l] * std::f32::consts::FRAC_1_SQRT_2).clamp(-4.0, 4.0);
+        s[l] = t[l] * t[l] * 0.125 - 1.0;
+    }
+    // Clenshaw's recurrence, stable in single precision.
+    let (mut b1, mut b2) = ([0f32; LANES], [0f32; LANES]);
+    for &cj in c[1..].iter().rev() {
+        for l in 0..LANES {
+            let b = 2.0 * s[l] * b1[l] - b2[l] + cj;
+            b2[l] = b1[l];
+            b1[l] = b;
+        }
+    }
+    for l in 0..LANES {
+        let erf = t[l] * (c[0] + s[l] * b1[l] - b2[l]);
+        x[l] = 0.5 * x[l] * (1.0 + erf);
+    }
+}
+
+/// Scaled dot-product self-attention of every sentence with itself, head by head.
+///
+/// `qkv` holds each token's query, key and value side by side (`[tokens][3 · width]`, each
+/// `width = heads · head_dim` wide, heads contiguous within it); `bias(head, j − i)` is added
+/// to the score of query `i` for key `j` (BERT: none; MPNet: its relative position bias).
+/// Only a sentence's own tokens take part, which is what a padding mask does in a padded
+/// batch.
+///
+/// # Shapes
+/// - qkv: `[tokens][3 · heads · head_dim]`
+/// - output: `[tokens][heads · head_dim]`
+pub(crate) fn attention<B>(qkv: &[f32], spans: &[Range<usize>], heads: usize, bias: B) -> Vec<f32>
+where
+    B: Fn(usize, isize) -> f32 + Sync,
+{
+    let width = qkv.len() / spans.last().map_or(1, |s| s.end.max(1)) / 3;
+    let head_dim = width / heads;
+    let scale = 1.0 / (head_dim as f32).sqrt();
+    let mut out = vec![0f32; spans.last().map_or(0, |s| s.end) * width];
+    let mut parts = Vec::with_capacity(spans.len());
+    let mut rest = out.as_mut_slice();
+    for span in spans {
+        let (part, tail) = rest.split_at_mut(span.len() * width);
+        parts.push(part);
+        rest = tail;
+    }
+    parts.into_par_iter().zip(spans).for_each(|(out, span)| {
+        let rows = &qkv[span.start * 3 * width..span.end * 3 * width];
+        let len = span.len();
+        let mut scores = vec![0f32; len];
+        for h in 0..heads {
+            let (q0, k0, v0) = (h * head_dim, width + h * head_dim, 2 * width + h * head_dim);
+            for i in 0..len {
+                let q = &rows[i * 3 * width + q0..][..head_dim];
+                let mut max = f32::NEG_INFINITY;
+                for (j, score) in scores.iter_mut().enumerate() {
+                    let k = &rows[j * 3 * width + k0..][..head_dim];
+                    let dot: f32 = q.iter().zip(k).map(|(a, b)| a * b).sum();
+                    *score = dot * scale + bias(h, j as isize - i as isize);
+                    max = max.max(*score);
+                }
+                let mut sum = 0.0;
+                for score in &mut scores {
+                    *score = (*score - max).exp();
+                    sum += *score;
+                }
+                let ctx = &mut out[i * width + h * head_dim..][..head_dim];
+                for (j, &p) in scores.iter().enumerate() {
+                    let v = &rows[j * 3 * width + v0..][..head_dim];
+                    let p = p / sum;
+                    for (c, v) in ctx.iter_mut().zip(v) {
+                        *c += p * v;
+                    }
+                }
+            }
+        }
+    });
+    out
+}
+
+/// Mean of each sentence's token rows, L2-normalised (sentence-transformers' mean `Pooling`
+/// and `Normalize`, with the same floors).
+///
+/// # Shapes
+/// - x: `[tokens][width]`
+/// - output: one `width` vector per span
+pub(crate) fn mean_pool_normalize(
+    x: &[f32],
+    spans: &[Range<usize>],
+    width: usize,
+) -> Vec<Vec<f32>> {
+    spans
+        .iter()
+        .map(|span| {
+            let mut mean = vec![0f32; width];
+            for row in x[span.start * width..span.end * width].chunks_exact(width) {
+                for (m, v) in mean.iter_mut().zip(row) {
+                    *m += v;
+                }
+            }
+            let count = (span.len() as f32).max(1e-9);
+            mean.iter_mut().for_each(|m| *m /= count);
+            let norm = mean.iter().map(|m| m * m).sum::<f32>().sqrt().max(1e-12);
+            mean.iter_mut().for_each(|m| *m /= norm);
+            mean
+        })
+        .collect()
+}
+
+/// Consecutive spans of the given lengths.
+pub(crate) fn spans(lengths: impl IntoIterator<Item = usize>) -> Vec<Range<usize>> {
+    let mut start = 0;
+    lengths
+        .into_iter()
+        .map(|len| {
+            start += len;
+            start - len..start
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gelu_is_within_a_millionth_of_the_exact_one() {
+        let xs: Vec<f32> = (-12_000..=12_000).map(|i| i as f32 * 1e-3).collect();
+        let mut got = xs.clone();
+        gelu(&mut got);
+        let worst = xs
+            .iter()
+            .zip(&got)
+            .map(|(&x, &g)| {
+                let x = f64::from(x);
+                let exact = 0.5 * x * (1.0 + libm::erf(x / std::f64::consts::SQRT_2));
+                (f64::from(g) - exact).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "worst error {worst:e}");
+    }
+
+    #[test]
+    fn attention_stays_within_each_sentence() {
+        // Two sentences, one head of width 2. A sentence's output must not change when the
+        // other sentence changes.
+        let row = |q: [f32; 2], k: [f32; 2], v: [f32; 2]| [q, k, v].concat();
+        let first = [
+            row([1., 0.], [1., 0.], [1., 2.]),
+            row([0., 1.], [0., 1.], [3., 4.]),
+        ]
+        .concat();
+        let second = row([1., 1.], [2., 0.], [5., 6.]);
+        let other = row([9., 9.], [9., 9.], [-7., 7.]);
+        let spans = spans([2, 1]);
+        let a = attention(&[first.clone(), second].concat(), &spans, 1, |_, _| 0.0);
+        let b = attention(&[first, other].concat(), &spans, 1, |_, _| 0.0);
+        assert_eq!(a[..4], b[..4]);
+        // A sentence of one token attends only to itself: its value.
+        assert_eq!(a[4..], [5., 6.]);
+        // Query 0 scores key 0 higher than key 1, so its context leans to value 0.
+        assert!(a[0] < 2.0 && a[0] > 1.0);
+    }
+
+    #[test]
+    fn pooled_rows_are_unit_means() {
+        let x = [2.0, 4.0, 4.0, 4.0, 1.0, 0.0];
+        let v = mean_pool_normalize(&x, &spans([2, 1]), 2);
+        assert!((v[0][0] - 0.6).abs() < 1e-6 && (v[0][1] - 0.8).abs() < 1e-6);
+        assert_eq!(v[1], vec![1.0, 0.0]);
+    }
+}
