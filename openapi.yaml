@@ -99,10 +99,12 @@ paths:
           type: string
       - name: limit
         in: query
+        description: Page size, 1..=500 (default 50).
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of audit entries
@@ -193,7 +195,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of CPs
@@ -787,7 +790,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 50
+          minimum: 1
       responses:
         '200':
           description: Nearest CPs, nearest first
@@ -1850,7 +1854,8 @@ paths:
         required: false
         schema:
           type: integer
-          minimum: 0
+          maximum: 500
+          minimum: 1
       responses:
         '200':
           description: A page of runs
@@ -2329,22 +2334,21 @@ components:
         location, and the learning pipeline keeps it as a node, as the paper did.
       properties:
         action:
-          type:
-          - string
-          - 'null'
-          example: Pick up <object> in <location>
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         actor:
-          type:
-          - string
-          - 'null'
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         location:
-          type:
-          - string
-          - 'null'
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         object:
-          type:
-          - string
-          - 'null'
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
       additionalProperties: false
     Activation:
       type: object
@@ -2400,7 +2404,8 @@ components:
           type: integer
           format: int32
           description: Progress quartile of the task, 1..=4.
-          minimum: 0
+          maximum: 4
+          minimum: 1
       additionalProperties: false
     ApiKey:
       type: object
@@ -2493,20 +2498,17 @@ components:
         In the situation all conditions must hold for the CP to apply.
       properties:
         actor:
-          type:
-          - string
-          - 'null'
-          example: Human
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         location:
-          type:
-          - string
-          - 'null'
-          example: Top of rock pile
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         object:
-          type:
-          - string
-          - 'null'
-          example: Large rock
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
       additionalProperties: false
     ConditionTruth:
       type: object
@@ -2571,8 +2573,7 @@ components:
           - string
           - 'null'
         name:
-          type: string
-          example: Rock to the right
+          $ref: '#/components/schemas/Text'
         postsitu:
           type: array
           items:
@@ -2672,7 +2673,8 @@ components:
           type:
           - integer
           - 'null'
-          minimum: 0
+          maximum: 100000
+          minimum: 1
         scope:
           $ref: '#/components/schemas/Scope'
           description: '`memory` (default): the preload and the team''s own CPs; `all`: every active CP.'
@@ -2876,8 +2878,9 @@ components:
           type:
           - integer
           - 'null'
-          description: Most matches to return (default 100); `total` counts them all.
-          minimum: 0
+          description: Most matches to return, 1..=100000 (default 100); `total` counts them all.
+          maximum: 100000
+          minimum: 1
       additionalProperties: false
     NearMiss:
       type: object
@@ -2923,7 +2926,7 @@ components:
       - role
       properties:
         name:
-          type: string
+          $ref: '#/components/schemas/Text'
         role:
           $ref: '#/components/schemas/Role'
       additionalProperties: false
@@ -2934,14 +2937,13 @@ components:
       - round
       properties:
         condition:
-          type:
-          - string
-          - 'null'
-          description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
-          example: memory
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+            description: Study condition, e.g. `memory` or `control` (`control` gets no memory).
+          - type: 'null'
         participant:
-          type: string
-          example: '4081'
+          $ref: '#/components/schemas/ParticipantInput'
+          description: The participant, as text or as the number MATRX sends.
         round:
           type: integer
           format: int32
@@ -3032,6 +3034,13 @@ components:
           type: integer
           description: Rows read from the CSV.
           minimum: 0
+    ParticipantInput:
+      oneOf:
+      - type: string
+      - type: integer
+        format: int64
+        minimum: 0
+      description: A participant number arrives as a JSON number from MATRX and as text elsewhere.
     Pattern:
       allOf:
       - $ref: '#/components/schemas/PatternContent'
@@ -3087,6 +3096,7 @@ components:
           - 'null'
           format: int32
           description: The source's CP number (the study's `cp_num`), unique when present.
+          maximum: 2147483647
           minimum: 0
         end_conditions:
           type: array
@@ -3098,23 +3108,22 @@ components:
           - 'null'
           format: date-time
         name:
-          type: string
-          example: Pick up large rock
+          $ref: '#/components/schemas/Text'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
-          example: '4081'
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
           - 'null'
           format: int32
-          minimum: 0
+          maximum: 2147483647
+          minimum: 1
         situation:
           type: array
           items:
@@ -3141,6 +3150,7 @@ components:
           - integer
           - 'null'
           format: int32
+          maximum: 2147483647
           minimum: 0
         end_conditions:
           type: array
@@ -3152,21 +3162,22 @@ components:
           - 'null'
           format: date-time
         name:
-          type: string
+          $ref: '#/components/schemas/Text'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
           - 'null'
           format: int32
-          minimum: 0
+          maximum: 2147483647
+          minimum: 1
         situation:
           type: array
           items:
@@ -3216,23 +3227,24 @@ components:
           - 'null'
           format: date-time
         name:
-          type:
-          - string
-          - 'null'
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
           - type: 'null'
         participant:
-          type:
-          - string
-          - 'null'
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         round:
           type:
           - integer
           - 'null'
           format: int32
-          minimum: 0
+          maximum: 2147483647
+          minimum: 1
         situation:
           type:
           - array
@@ -3272,7 +3284,7 @@ components:
       - reason
       properties:
         reason:
-          type: string
+          $ref: '#/components/schemas/Text'
       additionalProperties: false
     Review:
       type: object
@@ -3581,7 +3593,7 @@ components:
       - reason
       properties:
         reason:
-          type: string
+          $ref: '#/components/schemas/Text'
           description: Why; kept on the CP and in the audit log.
       additionalProperties: false
     Step:
@@ -3612,7 +3624,7 @@ components:
       - content
       properties:
         content:
-          type: string
+          $ref: '#/components/schemas/Text'
         type:
           $ref: '#/components/schemas/StudyItemKind'
       additionalProperties: false
@@ -3645,12 +3657,13 @@ components:
             items:
               $ref: '#/components/schemas/StudyItem'
         cp_name:
-          type: string
+          $ref: '#/components/schemas/Text'
         cp_num:
           type:
           - integer
           - 'null'
           format: int32
+          maximum: 2147483647
           minimum: 0
         end_situation:
           type: array
@@ -3662,9 +3675,9 @@ components:
             The end situation (the editor's `postsitu`): boxes as in `situation`; when they
             all hold the robot stops the CP. The study's export has none.
         participant:
-          type:
-          - string
-          - 'null'
+          oneOf:
+          - $ref: '#/components/schemas/Text'
+          - type: 'null'
         remaining_rocks:
           type:
           - integer
@@ -3682,7 +3695,8 @@ components:
           - integer
           - 'null'
           format: int32
-          minimum: 0
+          maximum: 2147483647
+          minimum: 1
         situation:
           type: array
           items:
@@ -3746,6 +3760,12 @@ components:
           - number
           - 'null'
           format: double
+    Text:
+      type: string
+      description: 'Free text: 1 to 200 characters, not all of them spaces, and no control characters; leading and trailing spaces are dropped.'
+      maxLength: 200
+      minLength: 1
+      pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
     TickAnswer:
       type: object
       description: The answer to a tick.

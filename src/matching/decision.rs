@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use uuid::Uuid;
 
-use crate::store::episodes::RewardStat;
+use crate::domain::RewardStat;
 
 /// Weight of the exploration term: UCB1's √2.
 pub const EXPLORATION: f64 = std::f64::consts::SQRT_2;
@@ -28,6 +28,7 @@ pub enum Contributor {
 #[serde(deny_unknown_fields)]
 pub struct AgentState {
     /// Progress quartile of the task, 1..=4.
+    #[schema(minimum = 1, maximum = 4)]
     pub progress_quartile: u8,
     pub contributed_more: Contributor,
     pub human_standing_still: bool,
