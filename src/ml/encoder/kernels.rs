@@ -175,6 +175,8 @@ fn gelu_chunk(x: &mut [f32], c: &[f32; ERF_TERMS]) {
     }
 }
 
+// Lane loops over fixed-size arrays are what LLVM turns into whole-vector operations.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn gelu_block(x: &mut [f32; LANES], c: &[f32; ERF_TERMS]) {
     let mut t = [0f32; LANES]; // x / √2, clamped
