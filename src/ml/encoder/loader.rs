@@ -149,11 +149,15 @@ pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderEr
             Some("bert") | None => {
                 let config: BertConfig = read_json(dir, CONFIG)?;
                 config.validate().map_err(invalid)?;
-                let model = Backbone::Bert(config.init(device));
+                let (dim, max_positions) = (config.hidden_size, config.max_position_embeddings);
+                let model = Backbone::Bert {
+                    model: config.init(device),
+                    config,
+                };
                 (
                     model,
-                    config.hidden_size,
-                    config.max_position_embeddings,
+                    dim,
+                    max_positions,
                     &KEY_REMAPS[..],
                 )
             }

@@ -14,8 +14,10 @@ mod backbone;
 mod cache;
 mod cli;
 mod error;
+mod fast;
 mod fetch;
 mod fetch_mpnet;
+mod kernels;
 mod loader;
 mod model;
 mod mpnet;
@@ -76,9 +78,8 @@ pub const DEFAULT_BATCH_SIZE: usize = 32;
 /// A loaded sentence encoder. Encoding is deterministic: the same input list gives
 /// bit-identical vectors on one machine.
 pub struct SentenceEncoder {
-    model: backbone::Backbone,
+    engine: Engine,
     tokenizer: tokenize::SentenceTokenizer,
-    device: Device,
     name: String,
     dim: usize,
     batch_size: usize,
@@ -112,9 +113,8 @@ impl SentenceEncoder {
             .unwrap_or_else(|| dir.display().to_string());
         Ok(Self {
             dim: loaded.dim,
-            model: loaded.model,
+            engine: Engine::new(loaded.model, device)?,
             tokenizer: loaded.tokenizer,
-            device,
             name,
             batch_size: DEFAULT_BATCH_SIZE,
         })
@@ -184,17 +184,44 @@ impl SentenceEncoder {
     }
 
     fn forward_batch(&self, rows: &[&[u32]]) -> Result<Vec<Vec<f32>>, EncoderError> {
-        let b = tokenize::pad_batch(rows, self.tokenizer.pad_id());
-        let shape = [b.batch, b.seq];
-        let ids = Tensor::<2, Int>::from_data(TensorData::new(b.ids, shape), &self.device);
-        let mask = Tensor::<2>::from_data(TensorData::new(b.mask, shape), &self.device);
-        let pad = mask.clone().equal_elem(0.0);
-        let tokens = self.model.forward(ids, pad); // [batch, seq, dim]
-        let pooled = pooling::l2_normalize(pooling::masked_mean(tokens, mask)); // [batch, dim]
-        let flat = pooled
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| EncoderError::Output(format!("{e:?}")))?;
-        Ok(flat.chunks(self.dim).map(<[f32]>::to_vec).collect())
+        match &self.engine {
+            Engine::Packed(bert) => {
+                let (states, spans) = bert.forward(rows)?;
+                Ok(kernels::mean_pool_normalize(&states, &spans, self.dim))
+            }
+            Engine::Padded { model, device } => {
+                let b = tokenize::pad_batch(rows, self.tokenizer.pad_id());
+                let shape = [b.batch, b.seq];
+                let ids = Tensor::<2, Int>::from_data(TensorData::new(b.ids, shape), device);
+                let mask = Tensor::<2>::from_data(TensorData::new(b.mask, shape), device);
+                let pad = mask.clone().equal_elem(0.0);
+                let tokens = model.forward(ids, pad); // [batch, seq, dim]
+                let pooled = pooling::l2_normalize(pooling::masked_mean(tokens, mask));
+                let flat = pooled
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .map_err(|e| EncoderError::Output(format!("{e:?}")))?;
+                Ok(flat.chunks(self.dim).map(<[f32]>::to_vec).collect())
+            }
+        }
+    }
+}
+
+/// How a batch goes through the model. BERT runs packed, every sentence only its own tokens
+/// ([`fast`]); MPNet runs as burn modules over a batch padded to its longest sentence, its
+/// relative-position bias not being in the packed pass yet.
+enum Engine {
+    Packed(fast::FastBert),
+    Padded { model: mpnet::MpnetModel, device: Device },
+}
+
+impl Engine {
+    fn new(model: backbone::Backbone, device: Device) -> Result<Self, EncoderError> {
+        Ok(match model {
+            backbone::Backbone::Bert { model, config } => {
+                Self::Packed(fast::FastBert::new(&model, &config, &device)?)
+            }
+            backbone::Backbone::Mpnet(model) => Self::Padded { model, device },
+        })
     }
 }
