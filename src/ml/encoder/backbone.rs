@@ -8,7 +8,10 @@ use super::mpnet::MpnetModel;
 #[derive(Debug)]
 pub(crate) enum Backbone {
     /// The config goes along: the packed pass ([`super::fast`]) reads its sizes.
-    Bert { model: BertModel, config: BertConfig },
+    Bert {
+        model: BertModel,
+        config: BertConfig,
+    },
     Mpnet(MpnetModel),
 }
 

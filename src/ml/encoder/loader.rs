@@ -154,12 +154,7 @@ pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderEr
                     model: config.init(device),
                     config,
                 };
-                (
-                    model,
-                    dim,
-                    max_positions,
-                    &KEY_REMAPS[..],
-                )
+                (model, dim, max_positions, &KEY_REMAPS[..])
             }
             Some(other) => {
                 return Err(invalid(format!(

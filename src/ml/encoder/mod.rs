@@ -212,7 +212,10 @@ impl SentenceEncoder {
 /// relative-position bias not being in the packed pass yet.
 enum Engine {
     Packed(fast::FastBert),
-    Padded { model: mpnet::MpnetModel, device: Device },
+    Padded {
+        model: mpnet::MpnetModel,
+        device: Device,
+    },
 }
 
 impl Engine {
