@@ -189,6 +189,7 @@ paths:
         schema:
           type: integer
           format: int32
+          maximum: 2147483647
           minimum: 0
       - name: cp_num
         in: query
@@ -196,6 +197,7 @@ paths:
         schema:
           type: integer
           format: int32
+          maximum: 2147483647
           minimum: 0
       - name: q
         in: query
@@ -356,6 +358,7 @@ paths:
         schema:
           type: integer
           format: int32
+          maximum: 2147483647
           minimum: 0
       - name: cp_num
         in: query
@@ -363,6 +366,7 @@ paths:
         schema:
           type: integer
           format: int32
+          maximum: 2147483647
           minimum: 0
       - name: q
         in: query
@@ -539,10 +543,11 @@ paths:
           format: uuid
       - name: If-Match
         in: header
-        description: The version last read
+        description: 'The version last read: `3`, `"3"` or `W/"3"`'
         required: true
         schema:
           type: string
+          pattern: ^(W/)?"?[0-9]{1,19}"?$
       requestBody:
         content:
           application/json:
@@ -1920,7 +1925,7 @@ paths:
       tags:
       - training
       summary: |-
-        Request a training run (optionally with `epochs`, `seed`, `k`, `runs`); it runs in the
+        Request a training run (optionally with `epochs`, `seed`, `k`, `runs`, `encoder`); it runs in the
         background, one at a time.
       operationId: create_run
       requestBody:
@@ -2602,6 +2607,7 @@ components:
           type: array
           items:
             type: string
+          minItems: 1
       additionalProperties: false
     Encoder:
       type: string
@@ -3064,7 +3070,7 @@ components:
       oneOf:
       - type: string
       - type: integer
-        format: int64
+        format: int32
         minimum: 0
       description: A participant number arrives as a JSON number from MATRX and as text elsewhere.
     Pattern:
@@ -3208,6 +3214,7 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Condition'
+          minItems: 1
         steps:
           type: array
           items:
@@ -3277,6 +3284,7 @@ components:
           - 'null'
           items:
             $ref: '#/components/schemas/Condition'
+          minItems: 1
         steps:
           type:
           - array
@@ -3428,22 +3436,25 @@ components:
           - integer
           - 'null'
           format: int32
-          description: Epochs per training (default 2000).
-          minimum: 0
+          description: Epochs per training, 1..=100000 (default 2000).
+          maximum: 100000
+          minimum: 1
         k:
           type:
           - integer
           - 'null'
           format: int32
-          description: Clusters (default 5).
-          minimum: 0
+          description: Clusters, 2..=50 (default 5).
+          maximum: 50
+          minimum: 2
         runs:
           type:
           - integer
           - 'null'
           format: int32
-          description: Seeded trainings whose picks make the consensus (default 5).
-          minimum: 0
+          description: Seeded trainings whose picks make the consensus, 1..=20 (default 5).
+          maximum: 20
+          minimum: 1
         seed:
           type:
           - integer
@@ -3741,6 +3752,7 @@ components:
             type: array
             items:
               $ref: '#/components/schemas/StudyItem'
+          minItems: 1
         ticks_lasted:
           type:
           - integer

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Contract fuzzing: schemathesis generates requests from openapi.yaml and sends them to a live
 # cpmem (embedded store, the study's CPs imported) on a free loopback port. The run fails on
-# any 5xx, any answer that does not match its documented schema, and any status the spec
-# does not list for the operation.
+# any 5xx, any answer that does not match its documented schema, any status the spec does
+# not list for the operation, any valid request (by the spec) refused with a 4xx, and any
+# invalid one accepted. Where the spec cannot say what the server checks, the config below
+# turns one check off for one operation, with the reason.
 #
 #   scripts/schemathesis.sh [examples_per_operation=25]
 #
@@ -52,13 +54,39 @@ cat > "$work/schemathesis.toml" <<'TOML'
 [[operations]]
 include-name = "DELETE /v1/keys/{id}"
 parameters = { "path.id" = "${CPMEM_FUZZ_VICTIM_KEY}" }
+
+# An import skips the items it cannot read and reports them; refusing the whole file for one
+# bad CP would lose the rest.
+[[operations]]
+include-name = "POST /v1/import"
+checks.negative_data_rejection.enabled = false
+
+# A CSV body: its columns and their values are beyond what a schema of `text/csv` can say.
+[[operations]]
+include-name = "POST /v1/import-outcomes"
+checks.positive_data_acceptance.enabled = false
+
+# A CP in the box format or the editor's message is checked past its shape: a box needs an
+# object or location, an action's placeholders must be filled by its box. No schema says it.
+[[operations]]
+include-name = "POST /v1/cps"
+checks.positive_data_acceptance.enabled = false
+
+[[operations]]
+include-name = "POST /v1/episodes/{id}/cps"
+checks.positive_data_acceptance.enabled = false
+
+# Pins must name CPs that exist and are active: random UUIDs are rightly a 422.
+[[operations]]
+include-name = "PUT /v1/preload"
+checks.positive_data_acceptance.enabled = false
 TOML
 
 status=0
 "$venv/bin/schemathesis" --config-file "$work/schemathesis.toml" run openapi.yaml \
     --url "$base" \
     --header "Authorization: Bearer $fuzz_key" \
-    --checks not_a_server_error,status_code_conformance,response_schema_conformance \
+    --checks not_a_server_error,status_code_conformance,response_schema_conformance,positive_data_acceptance,negative_data_rejection \
     --phases examples,coverage,fuzzing \
     --max-examples "$examples" --seed 1 --workers 2 \
     --request-timeout 30 --no-color || status=$?

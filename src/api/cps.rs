@@ -12,8 +12,8 @@ use super::extract::{IfMatch, JsonBody, PathId, PatternBody, QueryParams};
 use super::state::AppState;
 use crate::auth::Principal;
 use crate::domain::{
-    EditorMessage, MAX_INTEGER, Pattern, PatternInput, PatternPatch, Role, Status, StudyPattern,
-    Text,
+    EditorMessage, Pattern, PatternInput, PatternPatch, Role, Status, StudyPattern, Text,
+    check_integer,
 };
 use crate::store::{Cursor, Page, PageRequest, PatternFilter, StoreError, page};
 
@@ -35,7 +35,9 @@ pub struct ListQuery {
     /// `active`, `disabled` or `pending`.
     pub status: Option<Status>,
     pub participant: Option<String>,
+    #[param(maximum = 2147483647)]
     pub round: Option<u32>,
+    #[param(maximum = 2147483647)]
     pub cp_num: Option<u32>,
     /// Substring of the name, situation or actions (case and `<>` ignored).
     pub q: Option<String>,
@@ -127,23 +129,34 @@ pub async fn list_cps(
     QueryParams(query): QueryParams<ListQuery>,
 ) -> ApiResult<Json<Page<Pattern>>> {
     let page = page_request(query.cursor.as_deref(), query.limit)?;
-    for (field, value) in [("round", query.round), ("cp_num", query.cp_num)] {
-        if value.is_some_and(|v| v > MAX_INTEGER) {
-            return Err(ApiError::invalid(
-                field,
-                format!("must be at most {MAX_INTEGER}"),
-            ));
-        }
-    }
-    let filter = PatternFilter {
-        status: query.status,
-        participant: query.participant,
-        round: query.round,
-        cp_num: query.cp_num,
-        episode_id: None,
-        text: query.q.filter(|q| !q.trim().is_empty()),
-    };
+    let filter = pattern_filter(
+        query.status,
+        query.participant,
+        query.round,
+        query.cp_num,
+        query.q,
+    )?;
     Ok(Json(state.store.list_patterns(&filter, page).await?))
+}
+
+/// The filters `GET /v1/cps` and `GET /v1/cps/count` share, checked to the contract's range.
+pub fn pattern_filter(
+    status: Option<Status>,
+    participant: Option<String>,
+    round: Option<u32>,
+    cp_num: Option<u32>,
+    q: Option<String>,
+) -> ApiResult<PatternFilter> {
+    check_integer("round", round)?;
+    check_integer("cp_num", cp_num)?;
+    Ok(PatternFilter {
+        status,
+        participant,
+        round,
+        cp_num,
+        episode_id: None,
+        text: q.filter(|q| !q.trim().is_empty()),
+    })
 }
 
 /// `Page<Pattern>` as OpenAPI sees it.

@@ -16,8 +16,8 @@ use super::state::AppState;
 use crate::auth::Principal;
 use crate::config::RobotWrites;
 use crate::domain::{
-    Episode, MAX_INTEGER, NewEpisode, Outcome, Pattern, PreloadSource, Role, Status, Text,
-    ValidationError, normalize,
+    Episode, NewEpisode, Outcome, Pattern, PreloadSource, Role, Status, Text, ValidationError,
+    check_integer, normalize,
 };
 use crate::store::StoreError;
 
@@ -93,12 +93,7 @@ pub async fn open_episode(
     if open.round == 0 {
         return Err(ApiError::invalid("round", "rounds count from 1"));
     }
-    if open.round > MAX_INTEGER {
-        return Err(ApiError::invalid(
-            "round",
-            format!("must be at most {MAX_INTEGER}"),
-        ));
-    }
+    check_integer("round", Some(open.round))?;
     let participant = match open.participant {
         ParticipantInput::Text(t) => Text::parse(&t, "participant")?.as_str().to_owned(),
         ParticipantInput::Number(n) => n.to_string(),

@@ -25,16 +25,59 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
     async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
         let bytes = json_bytes(req, state).await?;
         let mut de = serde_json::Deserializer::from_slice(&bytes);
-        let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-            if matches!(e.inner().classify(), serde_json::error::Category::Data) {
-                ApiError::Invalid(field_error(&e.path().to_string(), e.inner().to_string()))
-            } else {
-                ApiError::MalformedBody(format!("body is not valid JSON: {}", e.inner()))
+        let value = match serde_path_to_error::deserialize::<_, T>(&mut de) {
+            Ok(value) => value,
+            // JSON has one number type: `3.0` is the integer 3 to JSON Schema and to
+            // generated clients. Only this rare case pays for the detour through a `Value`.
+            Err(e)
+                if e.inner()
+                    .to_string()
+                    .starts_with("invalid type: floating point") =>
+            {
+                let mut value: serde_json::Value = serde_json::from_slice(&bytes)
+                    .map_err(|e| ApiError::MalformedBody(format!("body is not valid JSON: {e}")))?;
+                integral_floats_as_integers(&mut value);
+                return serde_path_to_error::deserialize(value)
+                    .map(JsonBody)
+                    .map_err(|e| {
+                        ApiError::Invalid(field_error(&e.path().to_string(), e.inner().to_string()))
+                    });
             }
-        })?;
+            Err(e) => return Err(body_error(&e)),
+        };
         de.end()
             .map_err(|e| ApiError::MalformedBody(format!("body is not valid JSON: {e}")))?;
         Ok(JsonBody(value))
+    }
+}
+
+fn body_error(e: &serde_path_to_error::Error<serde_json::Error>) -> ApiError {
+    if matches!(e.inner().classify(), serde_json::error::Category::Data) {
+        ApiError::Invalid(field_error(&e.path().to_string(), e.inner().to_string()))
+    } else {
+        ApiError::MalformedBody(format!("body is not valid JSON: {}", e.inner()))
+    }
+}
+
+/// Rewrites every number with no fractional part (`3.0`, `1e3`) as an integer, so integer
+/// fields accept it; other numbers are left as they are.
+fn integral_floats_as_integers(value: &mut serde_json::Value) {
+    match value {
+        serde_json::Value::Number(n) => {
+            if let Some(f) = n.as_f64().filter(|f| n.is_f64() && f.fract() == 0.0) {
+                // In range of i64/u64 only; larger floats stay floats and are refused as such.
+                if f >= 0.0 && f < u64::MAX as f64 {
+                    *n = (f as u64).into();
+                } else if f < 0.0 && f >= i64::MIN as f64 {
+                    *n = (f as i64).into();
+                }
+            }
+        }
+        serde_json::Value::Array(items) => items.iter_mut().for_each(integral_floats_as_integers),
+        serde_json::Value::Object(fields) => {
+            fields.values_mut().for_each(integral_floats_as_integers)
+        }
+        _ => {}
     }
 }
 
@@ -45,7 +88,8 @@ impl<S: Send + Sync> FromRequest<S> for PatternBody {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
-        let value = json_value(req, state).await?;
+        let mut value = json_value(req, state).await?;
+        integral_floats_as_integers(&mut value);
         parse_pattern_json(value)
             .map(PatternBody)
             .map_err(ApiError::Invalid)

@@ -99,8 +99,10 @@ pub async fn create_run(
     let overrides = if empty {
         RunOverrides::default()
     } else {
-        let JsonBody(overrides) = JsonBody::<RunOverrides>::from_request(req, &state).await?;
-        overrides
+        // `null` is the JSON for "no overrides", as the optional body's schema allows.
+        let JsonBody(overrides) =
+            JsonBody::<Option<RunOverrides>>::from_request(req, &state).await?;
+        overrides.unwrap_or_default()
     };
     let overrides = overrides.validated().map_err(ApiError::Invalid)?;
     let encoder = overrides.encoder.unwrap_or(state.jobs.settings().encoder);

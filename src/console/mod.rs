@@ -14,11 +14,11 @@ use axum::routing::get;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
+use crate::api::cps::pattern_filter;
 use crate::api::error::{ApiError, ApiResult, ErrorBody};
 use crate::api::extract::QueryParams;
 use crate::api::{AppState, auth};
 use crate::domain::Status;
-use crate::store::PatternFilter;
 
 /// No inline script or style, nothing from another origin; plots arrive as `blob:` images.
 const CSP: &str = "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob:; \
@@ -142,7 +142,9 @@ pub struct CountQuery {
     /// `active` or `disabled`.
     pub status: Option<Status>,
     pub participant: Option<String>,
+    #[param(maximum = 2147483647)]
     pub round: Option<u32>,
+    #[param(maximum = 2147483647)]
     pub cp_num: Option<u32>,
     /// Substring of the name, situation or actions (case and `<>` ignored).
     pub q: Option<String>,
@@ -164,14 +166,13 @@ pub async fn count_cps(
     State(state): State<AppState>,
     QueryParams(query): QueryParams<CountQuery>,
 ) -> ApiResult<Json<CpCount>> {
-    let filter = PatternFilter {
-        status: query.status,
-        participant: query.participant,
-        round: query.round,
-        cp_num: query.cp_num,
-        episode_id: None,
-        text: query.q.filter(|q| !q.trim().is_empty()),
-    };
+    let filter = pattern_filter(
+        query.status,
+        query.participant,
+        query.round,
+        query.cp_num,
+        query.q,
+    )?;
     let count = state.store.count_patterns(&filter).await?;
     Ok(Json(CpCount { count }))
 }

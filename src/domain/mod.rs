@@ -24,7 +24,7 @@ pub use input::{PatternInput, PatternPatch, field_error, from_json_value, parse_
 pub use key::ApiKey;
 pub use pattern::{
     Action, Condition, MAX_CONDITIONS, MAX_INTEGER, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
-    PatternContent, Status, Step,
+    PatternContent, Status, Step, check_integer,
 };
 pub use reward::{RewardStat, RewardTable};
 pub use role::{Actor, Role};

@@ -162,6 +162,17 @@ pub struct Outcome {
 /// JanusGraph stores them, so both stores accept the same range.
 pub const MAX_INTEGER: u32 = i32::MAX as u32;
 
+/// `value`, when given, within the contract's integer range.
+pub fn check_integer(field: &str, value: Option<u32>) -> Result<(), ValidationError> {
+    match value {
+        Some(v) if v > MAX_INTEGER => Err(ValidationError::new(
+            field,
+            format!("must be at most {MAX_INTEGER}"),
+        )),
+        _ => Ok(()),
+    }
+}
+
 /// Upper bound for any tick or harm figure: generous, but keeps the normalised
 /// features of the learning code finite and meaningful.
 pub const MAX_OUTCOME_VALUE: u32 = 10_000_000;
@@ -283,14 +294,8 @@ impl PatternContent {
         if self.round == Some(0) {
             return Err(ValidationError::new("round", "rounds count from 1"));
         }
-        for (field, value) in [("round", self.round), ("cp_num", self.cp_num)] {
-            if value.is_some_and(|v| v > MAX_INTEGER) {
-                return Err(ValidationError::new(
-                    field,
-                    format!("must be at most {MAX_INTEGER}"),
-                ));
-            }
-        }
+        check_integer("round", self.round)?;
+        check_integer("cp_num", self.cp_num)?;
         Ok(self)
     }
 

@@ -348,6 +348,23 @@ async fn a_queued_run_can_be_cancelled_and_busy_requests_can_be_refused() {
         cancelled["status"], "cancelled",
         "a queued run is cancelled at once"
     );
+    // A `null` body is the optional body's "no overrides".
+    let with_defaults = start_run(&app, &Value::Null).await;
+    assert_eq!(with_defaults["status"], "queued", "{with_defaults}");
+    let overrides = with_defaults["overrides"].as_object().expect("overrides");
+    assert!(
+        overrides.values().all(Value::is_null),
+        "null asks for no overrides: {with_defaults}"
+    );
+    app.post_json(
+        &format!(
+            "/v1/training-runs/{}/cancel",
+            with_defaults["id"].as_str().unwrap()
+        ),
+        Role::Operator,
+        &json!({}),
+    )
+    .await;
     app.post_json(
         &format!("/v1/training-runs/{}/cancel", first["id"].as_str().unwrap()),
         Role::Operator,

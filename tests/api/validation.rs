@@ -291,12 +291,18 @@ async fn round_and_cp_num_past_the_contracts_integer_range_are_refused() {
             error_of(app.post_json("/v1/episodes", Role::Robot, &episode).await).await;
         assert_eq!((status, named.as_deref()), (422, Some("round")), "episode");
         for filter in ["round", "cp_num"] {
-            let (status, _, named) = error_of(
-                app.get(&format!("/v1/cps?{filter}={value}"), Role::Operator)
-                    .await,
-            )
-            .await;
-            assert_eq!((status, named.as_deref()), (422, Some(filter)), "filter");
+            for listing in ["/v1/cps", "/v1/cps/count"] {
+                let (status, _, named) = error_of(
+                    app.get(&format!("{listing}?{filter}={value}"), Role::Operator)
+                        .await,
+                )
+                .await;
+                assert_eq!(
+                    (status, named.as_deref()),
+                    (422, Some(filter)),
+                    "{listing} filter"
+                );
+            }
         }
     }
     assert_eq!(app.cp_count().await, 0, "nothing stored");
@@ -328,4 +334,51 @@ async fn round_and_cp_num_past_the_contracts_integer_range_are_refused() {
         .unwrap();
     let (status, _, named) = error_of(response).await;
     assert_eq!((status, named.as_deref()), (422, Some("round")), "patch");
+}
+
+/// JSON has one number type, and JSON Schema's `integer` includes `3.0`: an integral float is
+/// the integer, in a CP and in an episode; a fractional one is still refused, naming the field.
+#[tokio::test]
+async fn an_integral_float_is_an_integer_and_a_fraction_is_refused() {
+    let app = spawn_app().await;
+    let created = app
+        .create_cp(&cp_with(|cp| {
+            cp["round"] = json!(3.0);
+            cp["cp_num"] = json!(1e3);
+        }))
+        .await;
+    assert_eq!(
+        (created["round"].as_u64(), created["cp_num"].as_u64()),
+        (Some(3), Some(1000))
+    );
+    let response = app
+        .post_json(
+            "/v1/episodes",
+            Role::Robot,
+            &json!({"participant": 4081, "round": 2.0}),
+        )
+        .await;
+    assert_eq!(response.status(), 201);
+
+    let (status, _, named) = error_of(
+        app.post_json(
+            "/v1/episodes",
+            Role::Robot,
+            &json!({"participant": 4081, "round": 2.5}),
+        )
+        .await,
+    )
+    .await;
+    assert_eq!((status, named.as_deref()), (422, Some("round")), "episode");
+    let (status, _, named) = error_of(
+        app.post_json(
+            "/v1/cps",
+            Role::Robot,
+            &cp_with(|cp| cp["round"] = json!(2.5)),
+        )
+        .await,
+    )
+    .await;
+    assert_eq!((status, named.as_deref()), (422, Some("round")), "cp");
+    assert_eq!(app.cp_count().await, 1, "only the integral one stored");
 }
