@@ -2773,20 +2773,13 @@ components:
       description: 'One observed thing, e.g. `{"object": "Large rock", "location": ["Top of rock pile", "Rock pile"]}`.'
       properties:
         actor:
-          type:
-          - string
-          - 'null'
-          example: Human
+          $ref: '#/components/schemas/Term'
         location:
-          oneOf:
-          - $ref: '#/components/schemas/LocationInput'
-          - type: 'null'
+          $ref: '#/components/schemas/LocationInput'
         object:
-          type:
-          - string
-          - 'null'
-          example: Large rock
+          $ref: '#/components/schemas/Term'
       additionalProperties: false
+      minProperties: 1
     Health:
       type: object
       required:
@@ -2841,10 +2834,18 @@ components:
     LocationInput:
       oneOf:
       - type: string
+        description: 'A term as the robot observes it: 1 to 200 characters with something besides spaces, `<` and `>`, and no control characters; compared normalised.'
+        maxLength: 200
+        minLength: 1
+        pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^<>\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
       - type: array
         items:
           type: string
-      description: 'A location as the agent sends it: one name, or every area the thing is in.'
+          description: 'A term as the robot observes it: 1 to 200 characters with something besides spaces, `<` and `>`, and no control characters; compared normalised.'
+          maxLength: 200
+          minLength: 1
+          pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^<>\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
+        maxItems: 32
     MatchItem:
       type: object
       description: 'One CP that holds, compact: the robot has the bodies of its memory already.'
@@ -3068,7 +3069,7 @@ components:
           minimum: 0
     ParticipantInput:
       oneOf:
-      - type: string
+      - $ref: '#/components/schemas/Text'
       - type: integer
         format: int32
         minimum: 0
@@ -3249,9 +3250,7 @@ components:
         an optional field. Status has its own endpoints.
       properties:
         end_conditions:
-          type:
-          - array
-          - 'null'
+          type: array
           items:
             $ref: '#/components/schemas/Condition'
         event_time:
@@ -3260,9 +3259,7 @@ components:
           - 'null'
           format: date-time
         name:
-          oneOf:
-          - $ref: '#/components/schemas/Text'
-          - type: 'null'
+          $ref: '#/components/schemas/Text'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
@@ -3279,16 +3276,12 @@ components:
           maximum: 2147483647
           minimum: 1
         situation:
-          type:
-          - array
-          - 'null'
+          type: array
           items:
             $ref: '#/components/schemas/Condition'
           minItems: 1
         steps:
-          type:
-          - array
-          - 'null'
+          type: array
           items:
             $ref: '#/components/schemas/Step'
       additionalProperties: false
@@ -3461,6 +3454,7 @@ components:
           - 'null'
           format: int64
           description: Base seed (default 0); the consensus runs derive theirs from it.
+          maximum: 9223372036854775807
           minimum: 0
       additionalProperties: false
     RunPage:
@@ -3810,6 +3804,12 @@ components:
           - number
           - 'null'
           format: double
+    Term:
+      type: string
+      description: 'A term as the robot observes it: 1 to 200 characters with something besides spaces, `<` and `>`, and no control characters; compared normalised.'
+      maxLength: 200
+      minLength: 1
+      pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^<>\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
     Text:
       type: string
       description: 'Free text: 1 to 200 characters, not all of them spaces, and no control characters; leading and trailing spaces are dropped.'

@@ -29,8 +29,9 @@ bin="$target/debug/cpmem"
 work="$(mktemp -d)"
 port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
 admin="cpmem_$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')"
-# Training runs need the encoder (without it POST /v1/training-runs is rightly a 503).
+# Training runs need the encoders (without one POST /v1/training-runs is rightly a 503).
 "$bin" model fetch >/dev/null
+"$bin" model fetch --model mpnet >/dev/null
 # The fuzzer is one client far over any per-key budget: limits off. One training run at a
 # time (others are refused with 409), so the runs it starts do not pile up.
 CPMEM_BIND="127.0.0.1:$port" CPMEM_DATA_DIR="$work/data" CPMEM_ADMIN_KEY="$admin" CPMEM_LOG=warn \
@@ -51,6 +52,16 @@ fuzz_key="$(api -d '{"name":"schemathesis","role":"admin"}' "$base/v1/keys" \
 export CPMEM_FUZZ_VICTIM_KEY="$(api -d '{"name":"fuzz-victim","role":"robot"}' "$base/v1/keys" \
     | python3 -c 'import json,sys; print(json.load(sys.stdin)["key"]["id"])')"
 cat > "$work/schemathesis.toml" <<'TOML'
+# The checks, named here rather than with --checks: a check named on the command line would
+# override the per-operation exceptions below.
+[checks]
+enabled = false
+not_a_server_error.enabled = true
+status_code_conformance.enabled = true
+response_schema_conformance.enabled = true
+positive_data_acceptance.enabled = true
+negative_data_rejection.enabled = true
+
 [[operations]]
 include-name = "DELETE /v1/keys/{id}"
 parameters = { "path.id" = "${CPMEM_FUZZ_VICTIM_KEY}" }
@@ -76,19 +87,51 @@ checks.positive_data_acceptance.enabled = false
 include-name = "POST /v1/episodes/{id}/cps"
 checks.positive_data_acceptance.enabled = false
 
+# A CP named in a tick or a reward must be in the episode's memory (a name, cp_num or id):
+# names the fuzzer makes up are rightly a 422.
+[[operations]]
+include-name = "POST /v1/episodes/{id}/match"
+checks.positive_data_acceptance.enabled = false
+
+[[operations]]
+include-name = "POST /v1/episodes/{id}/reward"
+checks.positive_data_acceptance.enabled = false
+
+# A cursor is opaque: only one this service handed out reads, and made-up ones are rightly a
+# 422 (tests/api/validation.rs checks them). The fuzzer asks for first pages.
+[[operations]]
+include-name = "GET /v1/cps"
+parameters = { "query.cursor" = "" }
+
+[[operations]]
+include-name = "GET /v1/training-runs"
+parameters = { "query.cursor" = "" }
+
+# The same, and `to` must come after `from`: a rule between two parameters no schema states.
+[[operations]]
+include-name = "GET /v1/audit"
+parameters = { "query.cursor" = "" }
+checks.positive_data_acceptance.enabled = false
+
+# If-Match must carry the CP's current version: any other is rightly a 412.
+[[operations]]
+include-name = "PATCH /v1/cps/{id}"
+checks.positive_data_acceptance.enabled = false
+
 # Pins must name CPs that exist and are active: random UUIDs are rightly a 422.
 [[operations]]
 include-name = "PUT /v1/preload"
 checks.positive_data_acceptance.enabled = false
 TOML
 
+# One worker: with two, hypothesis's ast.parse raced under Python 3.11 ("SystemError: AST
+# constructor recursion depth mismatch", a CPython bug), an error of the tool, not of cpmem.
 status=0
 "$venv/bin/schemathesis" --config-file "$work/schemathesis.toml" run openapi.yaml \
     --url "$base" \
     --header "Authorization: Bearer $fuzz_key" \
-    --checks not_a_server_error,status_code_conformance,response_schema_conformance,positive_data_acceptance,negative_data_rejection \
     --phases examples,coverage,fuzzing \
-    --max-examples "$examples" --seed 1 --workers 2 \
+    --max-examples "$examples" --seed 1 --workers 1 \
     --request-timeout 30 --no-color || status=$?
 if [ "$status" -ne 0 ]; then
     echo "schemathesis.sh: contract mismatches (above); the server's log:" >&2

@@ -57,7 +57,11 @@ pub fn page_request(cursor: Option<&str>, limit: Option<usize>) -> ApiResult<Pag
             format!("must be 1..={}", page::MAX_PAGE),
         ));
     }
-    let after = cursor.map(Cursor::decode).transpose()?;
+    // `?cursor=` is no cursor: the first page.
+    let after = cursor
+        .filter(|c| !c.is_empty())
+        .map(Cursor::decode)
+        .transpose()?;
     Ok(PageRequest { after, limit })
 }
 
@@ -214,16 +218,17 @@ pub async fn patch_cp(
         .get_pattern(id)
         .await?
         .ok_or(ApiError::NotFound("CP"))?;
+    // A patch that is wrong in itself is refused as such, whatever the version.
+    if patch.is_empty() {
+        return Err(ApiError::invalid("", "the patch changes nothing"));
+    }
+    let content = patch.apply(current.content)?;
     if current.version != expected {
         return Err(ApiError::VersionMismatch {
             expected,
             current: current.version,
         });
     }
-    if patch.is_empty() {
-        return Err(ApiError::invalid("", "the patch changes nothing"));
-    }
-    let content = patch.apply(current.content)?;
     // The store checks the version again inside its transaction, so two racing
     // patches cannot both win.
     let updated = state

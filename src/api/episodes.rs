@@ -25,6 +25,7 @@ use crate::store::StoreError;
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(untagged)]
 pub enum ParticipantInput {
+    #[schema(value_type = Text)]
     Text(String),
     Number(u32),
 }
@@ -96,7 +97,10 @@ pub async fn open_episode(
     check_integer("round", Some(open.round))?;
     let participant = match open.participant {
         ParticipantInput::Text(t) => Text::parse(&t, "participant")?.as_str().to_owned(),
-        ParticipantInput::Number(n) => n.to_string(),
+        ParticipantInput::Number(n) => {
+            check_integer("participant", Some(n))?;
+            n.to_string()
+        }
     };
     let condition = open.condition.map(|c| c.as_str().to_owned());
     let is_control = condition

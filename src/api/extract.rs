@@ -28,15 +28,14 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
         let value = match serde_path_to_error::deserialize::<_, T>(&mut de) {
             Ok(value) => value,
             // JSON has one number type: `3.0` is the integer 3 to JSON Schema and to
-            // generated clients. Only this rare case pays for the detour through a `Value`.
-            Err(e)
-                if e.inner()
-                    .to_string()
-                    .starts_with("invalid type: floating point") =>
-            {
+            // generated clients. Only a refused body pays for the detour through a `Value`,
+            // and only one with an integral float is read again.
+            Err(e) if matches!(e.inner().classify(), serde_json::error::Category::Data) => {
                 let mut value: serde_json::Value = serde_json::from_slice(&bytes)
                     .map_err(|e| ApiError::MalformedBody(format!("body is not valid JSON: {e}")))?;
-                integral_floats_as_integers(&mut value);
+                if !integral_floats_as_integers(&mut value) {
+                    return Err(body_error(&e));
+                }
                 return serde_path_to_error::deserialize(value)
                     .map(JsonBody)
                     .map_err(|e| {
@@ -60,24 +59,30 @@ fn body_error(e: &serde_path_to_error::Error<serde_json::Error>) -> ApiError {
 }
 
 /// Rewrites every number with no fractional part (`3.0`, `1e3`) as an integer, so integer
-/// fields accept it; other numbers are left as they are.
-fn integral_floats_as_integers(value: &mut serde_json::Value) {
+/// fields accept it; other numbers are left as they are. Whether any was rewritten.
+fn integral_floats_as_integers(value: &mut serde_json::Value) -> bool {
     match value {
         serde_json::Value::Number(n) => {
-            if let Some(f) = n.as_f64().filter(|f| n.is_f64() && f.fract() == 0.0) {
-                // In range of i64/u64 only; larger floats stay floats and are refused as such.
-                if f >= 0.0 && f < u64::MAX as f64 {
-                    *n = (f as u64).into();
-                } else if f < 0.0 && f >= i64::MIN as f64 {
-                    *n = (f as i64).into();
-                }
+            let Some(f) = n.as_f64().filter(|f| n.is_f64() && f.fract() == 0.0) else {
+                return false;
+            };
+            // In range of u64/i64 only; larger floats stay floats and are refused as such.
+            if (0.0..u64::MAX as f64).contains(&f) {
+                *n = (f as u64).into();
+            } else if (i64::MIN as f64..0.0).contains(&f) {
+                *n = (f as i64).into();
+            } else {
+                return false;
             }
+            true
         }
-        serde_json::Value::Array(items) => items.iter_mut().for_each(integral_floats_as_integers),
-        serde_json::Value::Object(fields) => {
-            fields.values_mut().for_each(integral_floats_as_integers)
-        }
-        _ => {}
+        serde_json::Value::Array(items) => items.iter_mut().fold(false, |changed, item| {
+            integral_floats_as_integers(item) | changed
+        }),
+        serde_json::Value::Object(fields) => fields.values_mut().fold(false, |changed, item| {
+            integral_floats_as_integers(item) | changed
+        }),
+        _ => false,
     }
 }
 

@@ -61,6 +61,7 @@ impl TryFrom<PatternInput> for PatternContent {
 #[serde(deny_unknown_fields)]
 pub struct PatternPatch {
     #[serde(default, deserialize_with = "not_null")]
+    #[schema(value_type = Text, required = false)]
     pub name: Option<Text>,
     #[serde(default, deserialize_with = "present_text_or_number")]
     pub participant: Option<Option<Text>>,
@@ -71,11 +72,13 @@ pub struct PatternPatch {
     #[schema(value_type = Option<DateTime<Utc>>)]
     pub event_time: Option<Option<DateTime<Utc>>>,
     #[serde(default, deserialize_with = "not_null")]
-    #[schema(min_items = 1)]
+    #[schema(value_type = Vec<Condition>, required = false, min_items = 1)]
     pub situation: Option<Vec<Condition>>,
     #[serde(default, deserialize_with = "not_null")]
+    #[schema(value_type = Vec<Condition>, required = false)]
     pub end_conditions: Option<Vec<Condition>>,
     #[serde(default, deserialize_with = "not_null")]
+    #[schema(value_type = Vec<Step>, required = false)]
     pub steps: Option<Vec<Step>>,
     #[serde(default, deserialize_with = "present")]
     #[schema(value_type = Option<Outcome>)]

@@ -29,7 +29,7 @@ pub use pattern::{
 pub use reward::{RewardStat, RewardTable};
 pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
-pub use text::{MAX_TEXT_CHARS, TEXT_PATTERN, Text, normalize};
+pub use text::{MAX_TEXT_CHARS, TERM_PATTERN, TEXT_PATTERN, Term, Text, normalize};
 pub use training::{
     Activation, CpEmbedding, Encoder, RUN_PLOTS, Review, RunOverrides, RunProgress, RunStatus,
     TrainingRun, Trigger,

@@ -99,6 +99,32 @@ impl utoipa::PartialSchema for Text {
 
 impl utoipa::ToSchema for Text {}
 
+/// What a tick's fact terms (object, actor, location) must be: [`TEXT_PATTERN`], with `<`
+/// and `>` also not counting as content, since [`normalize`] drops them.
+pub const TERM_PATTERN: &str = "^[^\\u0000-\\u001F\\u007F-\\u009F]*\
+    [^<>\\u0000-\\u0020\\u007F-\\u00A0\\u1680\\u2000-\\u200A\\u2028\\u2029\\u202F\\u205F\\u3000]\
+    [^\\u0000-\\u001F\\u007F-\\u009F]*$";
+
+/// The schema of a fact's term: text that still says something once normalised.
+pub struct Term;
+
+impl utoipa::PartialSchema for Term {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        utoipa::openapi::ObjectBuilder::new()
+            .schema_type(utoipa::openapi::schema::Type::String)
+            .min_length(Some(1))
+            .max_length(Some(MAX_TEXT_CHARS))
+            .pattern(Some(TERM_PATTERN))
+            .description(Some(
+                "A term as the robot observes it: 1 to 200 characters with something besides \
+                 spaces, `<` and `>`, and no control characters; compared normalised.",
+            ))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for Term {}
+
 impl AsRef<str> for Text {
     fn as_ref(&self) -> &str {
         &self.0

@@ -80,6 +80,7 @@ pub struct RunOverrides {
     #[schema(minimum = 1, maximum = 100000)]
     pub epochs: Option<u32>,
     /// Base seed (default 0); the consensus runs derive theirs from it.
+    #[schema(minimum = 0, maximum = 9223372036854775807_i64)]
     pub seed: Option<u64>,
     /// Clusters, 2..=50 (default 5).
     #[schema(minimum = 2, maximum = 50)]
@@ -103,6 +104,13 @@ impl RunOverrides {
             return Err(ValidationError::new(
                 "epochs",
                 format!("between 1 and {}", Self::MAX_EPOCHS),
+            ));
+        }
+        if self.seed.is_some_and(|seed| seed > i64::MAX as u64) {
+            // Stores and JSON clients hold a 64-bit signed integer.
+            return Err(ValidationError::new(
+                "seed",
+                format!("between 0 and {}", i64::MAX),
             ));
         }
         if let Some(k) = self.k

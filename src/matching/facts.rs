@@ -7,7 +7,7 @@ use serde::Deserialize;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use utoipa::ToSchema;
 
-use crate::domain::{MAX_TEXT_CHARS, ValidationError, normalize};
+use crate::domain::{MAX_TEXT_CHARS, Term, ValidationError, normalize};
 
 /// Bound on facts per tick; a MATRX world has a few dozen objects.
 pub const MAX_FACTS: usize = 512;
@@ -15,12 +15,24 @@ pub const MAX_FACTS: usize = 512;
 pub const MAX_LOCATIONS: usize = 32;
 
 /// A location as the agent sends it: one name, or every area the thing is in.
-#[derive(Debug, Clone, ToSchema)]
-#[serde(untagged)]
+#[derive(Debug, Clone)]
 pub enum LocationInput {
     One(String),
     Many(Vec<String>),
 }
+
+/// By hand: a derived schema cannot bound the list or name its items' rules.
+impl utoipa::PartialSchema for LocationInput {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ArrayBuilder, OneOfBuilder};
+        let names = ArrayBuilder::new()
+            .items(Term::schema())
+            .max_items(Some(MAX_LOCATIONS));
+        OneOfBuilder::new().item(Term::schema()).item(names).into()
+    }
+}
+
+impl ToSchema for LocationInput {}
 
 // By hand rather than `#[serde(untagged)]`: untagged buffers every location and builds an
 // error for each variant that does not fit, a cost paid on every fact of every tick.
@@ -57,15 +69,27 @@ impl<'de> Deserialize<'de> for LocationInput {
 /// One observed thing, e.g. `{"object": "Large rock", "location": ["Top of rock pile", "Rock pile"]}`.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(min_properties = 1)]
 pub struct FactInput {
-    #[serde(default)]
-    #[schema(example = "Large rock")]
+    #[serde(default, deserialize_with = "not_null")]
+    #[schema(value_type = Term, required = false, example = "Large rock")]
     pub object: Option<String>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "not_null")]
+    #[schema(value_type = LocationInput, required = false)]
     pub location: Option<LocationInput>,
-    #[serde(default)]
-    #[schema(example = "Human")]
+    #[serde(default, deserialize_with = "not_null")]
+    #[schema(value_type = Term, required = false, example = "Human")]
     pub actor: Option<String>,
+}
+
+/// A fact's key, when present, holds a term: `null` is refused as the schema says, not
+/// read as absent.
+fn not_null<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+    deserializer: D,
+) -> Result<Option<T>, D::Error> {
+    Option::<T>::deserialize(deserializer)?
+        .map(Some)
+        .ok_or_else(|| de::Error::custom("may not be null; leave the key out"))
 }
 
 /// A fact in comparison form ([`normalize`]d strings).
@@ -78,7 +102,8 @@ pub struct NormFact {
 }
 
 fn checked(raw: &str, field: String) -> Result<String, ValidationError> {
-    let chars = raw.trim().chars().count();
+    // Counted as sent, as `Text::parse` does and `TERM_PATTERN` documents.
+    let chars = raw.chars().count();
     if chars > MAX_TEXT_CHARS {
         return Err(ValidationError::new(
             field,
@@ -159,6 +184,31 @@ pub fn normalize_facts(facts: &[FactInput]) -> Result<Vec<NormFact>, ValidationE
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_documented_term_pattern_accepts_what_the_tick_accepts() {
+        let pattern = regex::Regex::new(crate::domain::TERM_PATTERN).unwrap();
+        let long = "r".repeat(MAX_TEXT_CHARS + 1);
+        for term in [
+            "Large rock",
+            " Top of rock pile ",
+            "<Left> side",
+            "<>",
+            "< >",
+            " ",
+            "",
+            "a\tb",
+            "\u{85}x",
+            "x\u{3000}",
+            "\u{3000}",
+            &long,
+            "\u{e9}",
+        ] {
+            let documented = pattern.is_match(term) && term.chars().count() <= MAX_TEXT_CHARS;
+            let accepted = checked(term, "object".into()).is_ok();
+            assert_eq!(documented, accepted, "{term:?}");
+        }
+    }
 
     fn parse(json: serde_json::Value) -> Result<Vec<NormFact>, ValidationError> {
         let facts: Vec<FactInput> = serde_json::from_value(json)

@@ -355,7 +355,7 @@ async fn an_integral_float_is_an_integer_and_a_fraction_is_refused() {
         .post_json(
             "/v1/episodes",
             Role::Robot,
-            &json!({"participant": 4081, "round": 2.0}),
+            &json!({"participant": 4081.0, "round": 2.0}),
         )
         .await;
     assert_eq!(response.status(), 201);
@@ -381,4 +381,23 @@ async fn an_integral_float_is_an_integer_and_a_fraction_is_refused() {
     .await;
     assert_eq!((status, named.as_deref()), (422, Some("round")), "cp");
     assert_eq!(app.cp_count().await, 1, "only the integral one stored");
+}
+
+/// A fact's key holds a term: `null` is refused, naming it, as the spec says.
+#[tokio::test]
+async fn a_null_fact_term_is_refused_naming_it() {
+    let app = spawn_app().await;
+    for key in ["object", "location", "actor"] {
+        let mut fact = json!({"actor": "Robot"});
+        fact[key] = Value::Null;
+        let body = json!({"facts": [fact]});
+        let (status, _, named) =
+            error_of(app.post_json("/v1/match", Role::Robot, &body).await).await;
+        let field = format!("facts[0].{key}");
+        assert_eq!(
+            (status, named.as_deref()),
+            (422, Some(field.as_str())),
+            "{key}"
+        );
+    }
 }
