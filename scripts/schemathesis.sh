@@ -8,7 +8,7 @@
 #
 #   scripts/schemathesis.sh [examples_per_operation=25]
 #
-# 34 operations: the default makes about 3,000 cases, in about a minute here.
+# 35 operations: the default makes about 4,000 cases, in about 80 s here (one worker).
 # Needs python3 (with venv) and curl; schemathesis is installed with pip into a venv
 # under the target dir on first use.
 set -euo pipefail

@@ -84,17 +84,26 @@ pub const TEXT_PATTERN: &str = "^[^\\u0000-\\u001F\\u007F-\\u009F]*\
 /// One schema for every text field, so the spec states the rules [`Text::parse`] applies.
 impl utoipa::PartialSchema for Text {
     fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
-        utoipa::openapi::ObjectBuilder::new()
-            .schema_type(utoipa::openapi::schema::Type::String)
-            .min_length(Some(1))
-            .max_length(Some(MAX_TEXT_CHARS))
-            .pattern(Some(TEXT_PATTERN))
-            .description(Some(
-                "Free text: 1 to 200 characters, not all of them spaces, and no control characters; \
-                 leading and trailing spaces are dropped.",
-            ))
-            .into()
+        string_schema(
+            TEXT_PATTERN,
+            "Free text: 1 to 200 characters, not all of them spaces, and no control characters; \
+             leading and trailing spaces are dropped.",
+        )
     }
+}
+
+/// A string of 1 to [`MAX_TEXT_CHARS`] characters matching `pattern`.
+fn string_schema(
+    pattern: &str,
+    description: &str,
+) -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+    utoipa::openapi::ObjectBuilder::new()
+        .schema_type(utoipa::openapi::schema::Type::String)
+        .min_length(Some(1))
+        .max_length(Some(MAX_TEXT_CHARS))
+        .pattern(Some(pattern))
+        .description(Some(description))
+        .into()
 }
 
 impl utoipa::ToSchema for Text {}
@@ -110,16 +119,11 @@ pub struct Term;
 
 impl utoipa::PartialSchema for Term {
     fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
-        utoipa::openapi::ObjectBuilder::new()
-            .schema_type(utoipa::openapi::schema::Type::String)
-            .min_length(Some(1))
-            .max_length(Some(MAX_TEXT_CHARS))
-            .pattern(Some(TERM_PATTERN))
-            .description(Some(
-                "A term as the robot observes it: 1 to 200 characters with something besides \
-                 spaces, `<` and `>`, and no control characters; compared normalised.",
-            ))
-            .into()
+        string_schema(
+            TERM_PATTERN,
+            "A term as the robot observes it: 1 to 200 characters with something besides \
+             spaces, `<` and `>`, and no control characters; compared normalised.",
+        )
     }
 }
 

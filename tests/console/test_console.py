@@ -348,7 +348,7 @@ def test_a_50_epoch_run_succeeds_and_activating_it_changes_the_preload(console, 
     selected = console.text_of("#run-selected")
     run_id = console.d.current_url.rsplit("/", 1)[1]
     run = server["operator"].ok("GET", f"/v1/training-runs/{run_id}")
-    assert run["overrides"] == {"epochs": 50, "seed": None, "k": None, "runs": 2}
+    assert run["overrides"] == {"epochs": 50, "seed": None, "k": None, "runs": 2, "encoder": None}
     pick = run["result"]["selected"]["cp"]
     assert pick["name"] in selected
     console.shot("10-training-run")
