@@ -3,13 +3,19 @@
 use burn::store::{ApplyResult, ModuleSnapshot, SafetensorsStore, SafetensorsStoreError};
 
 use super::model::{BertConfig, BertModel};
-use super::mpnet::MpnetModel;
+use super::mpnet::{MpnetConfig, MpnetModel};
 
 #[derive(Debug)]
 pub(crate) enum Backbone {
     /// The config goes along: the packed pass ([`super::fast`]) reads its sizes.
-    Bert { model: BertModel, config: BertConfig },
-    Mpnet(MpnetModel),
+    Bert {
+        model: BertModel,
+        config: BertConfig,
+    },
+    Mpnet {
+        model: MpnetModel,
+        config: MpnetConfig,
+    },
 }
 
 impl Backbone {
@@ -19,7 +25,7 @@ impl Backbone {
     ) -> Result<ApplyResult, SafetensorsStoreError> {
         match self {
             Self::Bert { model, .. } => model.load_from(store),
-            Self::Mpnet(m) => m.load_from(store),
+            Self::Mpnet { model, .. } => model.load_from(store),
         }
     }
 }

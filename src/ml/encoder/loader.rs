@@ -138,13 +138,12 @@ pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderEr
             Some("mpnet") => {
                 let config: MpnetConfig = read_json(dir, CONFIG)?;
                 config.validate().map_err(invalid)?;
-                let model = Backbone::Mpnet(config.init(device));
-                (
-                    model,
-                    config.hidden_size,
-                    config.max_tokens(),
-                    &MPNET_KEY_REMAPS[..],
-                )
+                let (dim, max_positions) = (config.hidden_size, config.max_tokens());
+                let model = Backbone::Mpnet {
+                    model: config.init(device),
+                    config,
+                };
+                (model, dim, max_positions, &MPNET_KEY_REMAPS[..])
             }
             Some("bert") | None => {
                 let config: BertConfig = read_json(dir, CONFIG)?;
@@ -154,12 +153,7 @@ pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderEr
                     model: config.init(device),
                     config,
                 };
-                (
-                    model,
-                    dim,
-                    max_positions,
-                    &KEY_REMAPS[..],
-                )
+                (model, dim, max_positions, &KEY_REMAPS[..])
             }
             Some(other) => {
                 return Err(invalid(format!(

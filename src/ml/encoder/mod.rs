@@ -21,15 +21,17 @@ mod kernels;
 mod loader;
 mod model;
 mod mpnet;
-mod pooling;
+#[cfg(test)]
+mod pooling; // the burn modules' pooling, the reference for `fast`'s tests
 mod sentence;
 mod tokenize;
 
 use std::path::{Path, PathBuf};
 
-use burn::tensor::{Device, Int, Tensor, TensorData};
-
 use crate::domain::Encoder;
+
+use backbone::Backbone;
+use fast::FastEncoder;
 
 pub use cache::{CacheStats, CachedEncoder};
 pub use cli::run_embed;
@@ -78,7 +80,7 @@ pub const DEFAULT_BATCH_SIZE: usize = 32;
 /// A loaded sentence encoder. Encoding is deterministic: the same input list gives
 /// bit-identical vectors on one machine.
 pub struct SentenceEncoder {
-    engine: Engine,
+    model: FastEncoder,
     tokenizer: tokenize::SentenceTokenizer,
     name: String,
     dim: usize,
@@ -113,7 +115,10 @@ impl SentenceEncoder {
             .unwrap_or_else(|| dir.display().to_string());
         Ok(Self {
             dim: loaded.dim,
-            engine: Engine::new(loaded.model, device)?,
+            model: match loaded.model {
+                Backbone::Bert { model, config } => FastEncoder::bert(&model, &config, &device)?,
+                Backbone::Mpnet { model, config } => FastEncoder::mpnet(&model, &config, &device)?,
+            },
             tokenizer: loaded.tokenizer,
             name,
             batch_size: DEFAULT_BATCH_SIZE,
@@ -149,9 +154,9 @@ impl SentenceEncoder {
 
     /// One L2-normalised vector per sentence, in input order.
     ///
-    /// Sentences are sorted by token count and run in batches of `batch_size`, each padded to
-    /// its own longest sentence, so similar lengths share a batch and little padding is
-    /// computed (as sentence-transformers does).
+    /// Sentences are sorted by token count and run in batches of `batch_size` (as
+    /// sentence-transformers does), each batch through the packed pass, where no sentence is
+    /// padded.
     pub fn encode(&self, sentences: &[&str]) -> Result<Vec<Vec<f32>>, EncoderError> {
         let ids = sentences
             .iter()
@@ -184,44 +189,7 @@ impl SentenceEncoder {
     }
 
     fn forward_batch(&self, rows: &[&[u32]]) -> Result<Vec<Vec<f32>>, EncoderError> {
-        match &self.engine {
-            Engine::Packed(bert) => {
-                let (states, spans) = bert.forward(rows)?;
-                Ok(kernels::mean_pool_normalize(&states, &spans, self.dim))
-            }
-            Engine::Padded { model, device } => {
-                let b = tokenize::pad_batch(rows, self.tokenizer.pad_id());
-                let shape = [b.batch, b.seq];
-                let ids = Tensor::<2, Int>::from_data(TensorData::new(b.ids, shape), device);
-                let mask = Tensor::<2>::from_data(TensorData::new(b.mask, shape), device);
-                let pad = mask.clone().equal_elem(0.0);
-                let tokens = model.forward(ids, pad); // [batch, seq, dim]
-                let pooled = pooling::l2_normalize(pooling::masked_mean(tokens, mask));
-                let flat = pooled
-                    .into_data()
-                    .try_to_vec::<f32>()
-                    .map_err(|e| EncoderError::Output(format!("{e:?}")))?;
-                Ok(flat.chunks(self.dim).map(<[f32]>::to_vec).collect())
-            }
-        }
-    }
-}
-
-/// How a batch goes through the model. BERT runs packed, every sentence only its own tokens
-/// ([`fast`]); MPNet runs as burn modules over a batch padded to its longest sentence, its
-/// relative-position bias not being in the packed pass yet.
-enum Engine {
-    Packed(fast::FastBert),
-    Padded { model: mpnet::MpnetModel, device: Device },
-}
-
-impl Engine {
-    fn new(model: backbone::Backbone, device: Device) -> Result<Self, EncoderError> {
-        Ok(match model {
-            backbone::Backbone::Bert { model, config } => {
-                Self::Packed(fast::FastBert::new(&model, &config, &device)?)
-            }
-            backbone::Backbone::Mpnet(model) => Self::Padded { model, device },
-        })
+        let (states, spans) = self.model.forward(rows)?;
+        Ok(kernels::mean_pool_normalize(&states, &spans, self.dim))
     }
 }

@@ -299,10 +299,10 @@ impl MpnetModel {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn tiny_config() -> MpnetConfig {
+    pub(crate) fn tiny_config() -> MpnetConfig {
         MpnetConfig {
             vocab_size: 50,
             hidden_size: 8,

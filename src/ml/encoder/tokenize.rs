@@ -1,5 +1,5 @@
-//! WordPiece tokenization from the model's `tokenizer.json`, and packing of token ids into
-//! padded batches.
+//! Tokenization from the model's `tokenizer.json`, and (for the tests that hold the packed
+//! pass to the burn modules) padded batches.
 
 use std::path::Path;
 
@@ -9,20 +9,16 @@ use tokenizers::{Tokenizer, TruncationParams};
 pub struct SentenceTokenizer {
     inner: Tokenizer,
     max_len: usize,
-    // For padded batches (the burn modules' path); the packed pass has no padding.
-    #[allow(dead_code)]
-    pad_id: u32,
 }
 
 impl SentenceTokenizer {
     /// Loads the tokenizer and truncates at `max_len` tokens (special tokens included).
     ///
     /// The file as packaged pads every input to 128 tokens; that padding is switched off here
-    /// because batches are padded to their own longest sentence instead, which for the short
-    /// node sentences (about 21 tokens) is roughly six times less work.
+    /// because the packed pass runs every sentence at its own length, which for the short node
+    /// sentences (about 21 tokens) is roughly six times less work.
     pub fn from_file(path: &Path, max_len: usize) -> Result<Self, String> {
         let mut inner = Tokenizer::from_file(path).map_err(|e| e.to_string())?;
-        let pad_id = inner.get_padding().map_or(0, |p| p.pad_id);
         inner.with_padding(None);
         inner
             .with_truncation(Some(TruncationParams {
@@ -30,11 +26,7 @@ impl SentenceTokenizer {
                 ..TruncationParams::default()
             }))
             .map_err(|e| e.to_string())?;
-        Ok(Self {
-            inner,
-            max_len,
-            pad_id,
-        })
+        Ok(Self { inner, max_len })
     }
 
     pub fn max_len(&self) -> usize {
@@ -49,16 +41,11 @@ impl SentenceTokenizer {
             .map_err(|e| e.to_string())?;
         Ok(encoding.get_ids().to_vec())
     }
-
-    #[allow(dead_code)]
-    pub fn pad_id(&self) -> u32 {
-        self.pad_id
-    }
 }
 
-// Padded batches feed the burn module, the reference `fast` is held to in its tests.
-#[cfg_attr(not(test), allow(dead_code))]
-/// A batch padded on the right to its longest sequence, flattened row-major.
+/// A batch padded on the right to its longest sequence, flattened row-major: what the burn
+/// modules take, the reference `fast` is held to in its tests.
+#[cfg(test)]
 #[derive(Debug, PartialEq)]
 pub struct PaddedBatch {
     pub ids: Vec<i64>,
@@ -69,7 +56,7 @@ pub struct PaddedBatch {
 }
 
 /// Pads `rows` to the longest of them with `pad_id`.
-#[cfg_attr(not(test), allow(dead_code))]
+#[cfg(test)]
 pub fn pad_batch(rows: &[&[u32]], pad_id: u32) -> PaddedBatch {
     let seq = rows.iter().map(|r| r.len()).max().unwrap_or(0);
     let mut ids = Vec::with_capacity(rows.len() * seq);
