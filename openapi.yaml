@@ -189,6 +189,7 @@ paths:
         schema:
           type: integer
           format: int32
+          maximum: 2147483647
           minimum: 0
       - name: cp_num
         in: query
@@ -196,6 +197,7 @@ paths:
         schema:
           type: integer
           format: int32
+          maximum: 2147483647
           minimum: 0
       - name: q
         in: query
@@ -356,6 +358,7 @@ paths:
         schema:
           type: integer
           format: int32
+          maximum: 2147483647
           minimum: 0
       - name: cp_num
         in: query
@@ -363,6 +366,7 @@ paths:
         schema:
           type: integer
           format: int32
+          maximum: 2147483647
           minimum: 0
       - name: q
         in: query
@@ -539,10 +543,11 @@ paths:
           format: uuid
       - name: If-Match
         in: header
-        description: The version last read
+        description: 'The version last read: `3`, `"3"` or `W/"3"`'
         required: true
         schema:
           type: string
+          pattern: ^(W/)?"?[0-9]{1,19}"?$
       requestBody:
         content:
           application/json:
@@ -1920,7 +1925,7 @@ paths:
       tags:
       - training
       summary: |-
-        Request a training run (optionally with `epochs`, `seed`, `k`, `runs`); it runs in the
+        Request a training run (optionally with `epochs`, `seed`, `k`, `runs`, `encoder`); it runs in the
         background, one at a time.
       operationId: create_run
       requestBody:
@@ -2602,6 +2607,7 @@ components:
           type: array
           items:
             type: string
+          minItems: 1
       additionalProperties: false
     Encoder:
       type: string
@@ -2767,20 +2773,13 @@ components:
       description: 'One observed thing, e.g. `{"object": "Large rock", "location": ["Top of rock pile", "Rock pile"]}`.'
       properties:
         actor:
-          type:
-          - string
-          - 'null'
-          example: Human
+          $ref: '#/components/schemas/Term'
         location:
-          oneOf:
-          - $ref: '#/components/schemas/LocationInput'
-          - type: 'null'
+          $ref: '#/components/schemas/LocationInput'
         object:
-          type:
-          - string
-          - 'null'
-          example: Large rock
+          $ref: '#/components/schemas/Term'
       additionalProperties: false
+      minProperties: 1
     Health:
       type: object
       required:
@@ -2835,10 +2834,18 @@ components:
     LocationInput:
       oneOf:
       - type: string
+        description: 'A term as the robot observes it: 1 to 200 characters with something besides spaces, `<` and `>`, and no control characters; compared normalised.'
+        maxLength: 200
+        minLength: 1
+        pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^<>\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
       - type: array
         items:
           type: string
-      description: 'A location as the agent sends it: one name, or every area the thing is in.'
+          description: 'A term as the robot observes it: 1 to 200 characters with something besides spaces, `<` and `>`, and no control characters; compared normalised.'
+          maxLength: 200
+          minLength: 1
+          pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^<>\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
+        maxItems: 32
     MatchItem:
       type: object
       description: 'One CP that holds, compact: the robot has the bodies of its memory already.'
@@ -3062,9 +3069,9 @@ components:
           minimum: 0
     ParticipantInput:
       oneOf:
-      - type: string
+      - $ref: '#/components/schemas/Text'
       - type: integer
-        format: int64
+        format: int32
         minimum: 0
       description: A participant number arrives as a JSON number from MATRX and as text elsewhere.
     Pattern:
@@ -3208,6 +3215,7 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Condition'
+          minItems: 1
         steps:
           type: array
           items:
@@ -3242,9 +3250,7 @@ components:
         an optional field. Status has its own endpoints.
       properties:
         end_conditions:
-          type:
-          - array
-          - 'null'
+          type: array
           items:
             $ref: '#/components/schemas/Condition'
         event_time:
@@ -3253,9 +3259,7 @@ components:
           - 'null'
           format: date-time
         name:
-          oneOf:
-          - $ref: '#/components/schemas/Text'
-          - type: 'null'
+          $ref: '#/components/schemas/Text'
         outcome:
           oneOf:
           - $ref: '#/components/schemas/Outcome'
@@ -3272,15 +3276,12 @@ components:
           maximum: 2147483647
           minimum: 1
         situation:
-          type:
-          - array
-          - 'null'
+          type: array
           items:
             $ref: '#/components/schemas/Condition'
+          minItems: 1
         steps:
-          type:
-          - array
-          - 'null'
+          type: array
           items:
             $ref: '#/components/schemas/Step'
       additionalProperties: false
@@ -3428,28 +3429,32 @@ components:
           - integer
           - 'null'
           format: int32
-          description: Epochs per training (default 2000).
-          minimum: 0
+          description: Epochs per training, 1..=100000 (default 2000).
+          maximum: 100000
+          minimum: 1
         k:
           type:
           - integer
           - 'null'
           format: int32
-          description: Clusters (default 5).
-          minimum: 0
+          description: Clusters, 2..=50 (default 5).
+          maximum: 50
+          minimum: 2
         runs:
           type:
           - integer
           - 'null'
           format: int32
-          description: Seeded trainings whose picks make the consensus (default 5).
-          minimum: 0
+          description: Seeded trainings whose picks make the consensus, 1..=20 (default 5).
+          maximum: 20
+          minimum: 1
         seed:
           type:
           - integer
           - 'null'
           format: int64
           description: Base seed (default 0); the consensus runs derive theirs from it.
+          maximum: 9223372036854775807
           minimum: 0
       additionalProperties: false
     RunPage:
@@ -3741,6 +3746,7 @@ components:
             type: array
             items:
               $ref: '#/components/schemas/StudyItem'
+          minItems: 1
         ticks_lasted:
           type:
           - integer
@@ -3798,6 +3804,12 @@ components:
           - number
           - 'null'
           format: double
+    Term:
+      type: string
+      description: 'A term as the robot observes it: 1 to 200 characters with something besides spaces, `<` and `>`, and no control characters; compared normalised.'
+      maxLength: 200
+      minLength: 1
+      pattern: ^[^\u0000-\u001F\u007F-\u009F]*[^<>\u0000-\u0020\u007F-\u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000][^\u0000-\u001F\u007F-\u009F]*$
     Text:
       type: string
       description: 'Free text: 1 to 200 characters, not all of them spaces, and no control characters; leading and trailing spaces are dropped.'

@@ -24,12 +24,12 @@ pub use input::{PatternInput, PatternPatch, field_error, from_json_value, parse_
 pub use key::ApiKey;
 pub use pattern::{
     Action, Condition, MAX_CONDITIONS, MAX_INTEGER, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
-    PatternContent, Status, Step,
+    PatternContent, Status, Step, check_integer,
 };
 pub use reward::{RewardStat, RewardTable};
 pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
-pub use text::{MAX_TEXT_CHARS, TEXT_PATTERN, Text, normalize};
+pub use text::{MAX_TEXT_CHARS, TERM_PATTERN, TEXT_PATTERN, Term, Text, normalize};
 pub use training::{
     Activation, CpEmbedding, Encoder, RUN_PLOTS, Review, RunOverrides, RunProgress, RunStatus,
     TrainingRun, Trigger,
