@@ -3,7 +3,7 @@
 use burn::store::{ApplyResult, ModuleSnapshot, SafetensorsStore, SafetensorsStoreError};
 
 use super::model::{BertConfig, BertModel};
-use super::mpnet::MpnetModel;
+use super::mpnet::{MpnetConfig, MpnetModel};
 
 #[derive(Debug)]
 pub(crate) enum Backbone {
@@ -12,7 +12,10 @@ pub(crate) enum Backbone {
         model: BertModel,
         config: BertConfig,
     },
-    Mpnet(MpnetModel),
+    Mpnet {
+        model: MpnetModel,
+        config: MpnetConfig,
+    },
 }
 
 impl Backbone {
@@ -22,7 +25,7 @@ impl Backbone {
     ) -> Result<ApplyResult, SafetensorsStoreError> {
         match self {
             Self::Bert { model, .. } => model.load_from(store),
-            Self::Mpnet(m) => m.load_from(store),
+            Self::Mpnet { model, .. } => model.load_from(store),
         }
     }
 }
