@@ -208,7 +208,8 @@ async fn each_route_answers_each_role_as_intended() {
             if let Some(version) = if_match {
                 request = request.header("if-match", version);
             }
-            let status = request.send().await.unwrap().status();
+            let response = request.send().await.unwrap();
+            let status = response.status();
             let expected = match (route.min_role, caller) {
                 (None, _) => route.success,
                 (Some(_), None) => 401,
@@ -216,8 +217,10 @@ async fn each_route_answers_each_role_as_intended() {
                 (Some(_), Some(_)) => route.success,
             };
             if status != StatusCode::from_u16(expected).unwrap() {
+                // The body says why (a store error's message), for a failure seen only in CI.
+                let body = response.text().await.unwrap_or_default();
                 wrong.push(format!(
-                    "{} {} as {caller:?}: {status}, expected {expected}",
+                    "{} {} as {caller:?}: {status}, expected {expected}: {body:.300}",
                     route.method, route.template
                 ));
             }

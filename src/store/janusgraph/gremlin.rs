@@ -147,7 +147,7 @@ impl Gremlin {
             }
         }
         Err(StoreError::Unavailable(format!(
-            "write contention did not clear after {ATTEMPTS} attempts: {last}"
+            "JanusGraph refused the write {ATTEMPTS} times (contention or a failing store): {last}"
         )))
     }
 
@@ -238,13 +238,12 @@ fn parse_answer<T: DeserializeOwned>(text: &str) -> StoreResult<T> {
 /// What JanusGraph says when it refuses a script because it is shutting down (the graph,
 /// its ID pools or its storage closed under the request). The script did not commit.
 /// ("Graph has been closed", "ID Pool has been closed for partition ...", BerkeleyJE's
-/// "Database was closed" wrapped in a backend exception, ...)
+/// "Database was closed", ...)
 const SHUTTING_DOWN: &[&str] = &[
     "has been closed",
     "has been shut down",
     "Database was closed",
     "Environment is invalid",
-    "Could not execute operation due to backend exception",
 ];
 
 /// Script errors all arrive as code 597 (598 is the server's own time-out): tell them
@@ -267,17 +266,22 @@ fn classify(e: GremlinError) -> Failure {
                 // transaction removed it, or the graph is closing (its caches are
                 // cleared). The script rolled back; a re-run sees the store as it is.
                 "was removed",
+                // The storage layer failed the operation without saying why in the message:
+                // under load, BerkeleyJE's SERIALIZABLE read and write locks time out this
+                // way (a 503 in CI's HTTP suite). A closing store also answers it, and then
+                // the re-runs end in one of the outage answers above or a lost connection.
+                "Could not execute operation due to backend exception",
             ];
             if message.contains("violates a uniqueness constraint") {
                 Failure::Store(StoreError::Conflict(
                     "a value that must be unique is already stored".into(),
                 ))
-            } else if contention.iter().any(|c| message.contains(c)) {
-                Failure::Contention(message)
             } else if SHUTTING_DOWN.iter().any(|m| message.contains(m)) {
                 Failure::Store(StoreError::Unavailable(format!(
                     "JanusGraph is shutting down: {message}"
                 )))
+            } else if contention.iter().any(|c| message.contains(c)) {
+                Failure::Contention(message)
             } else if code == 598 {
                 Failure::Store(StoreError::Unavailable(format!(
                     "JanusGraph timed out: {message}"
@@ -347,6 +351,11 @@ mod tests {
         ));
         assert!(matches!(
             classify(req("Deadlock was detected")),
+            Failure::Contention(_)
+        ));
+        // BerkeleyJE's lock time-out under load, with the cause left out of the message.
+        assert!(matches!(
+            classify(req("Could not execute operation due to backend exception")),
             Failure::Contention(_)
         ));
         assert!(matches!(
