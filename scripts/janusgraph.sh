@@ -6,8 +6,8 @@
 #   scripts/janusgraph.sh status            exit 0 when it runs and answers, 1 otherwise
 #   scripts/janusgraph.sh fetch             only download the jars into the cache
 #
-# JanusGraph 1.1.0 (TinkerPop 3.7.3) with BerkeleyJE storage, from Maven Central through the
-# pom in scripts/janusgraph/pom.xml. Gremlin Server on ws://HOST:PORT/gremlin (GraphSON v3 with
+# JanusGraph 1.1.0 (TinkerPop 3.7.3) with BerkeleyJE storage (scripts/cluster.sh runs it on CQL),
+# from Maven Central through the pom in scripts/janusgraph/pom.xml. Gremlin Server on ws://HOST:PORT/gremlin (GraphSON v3 with
 # the JanusGraph IoRegistry) and HTTP POST on the same port.
 #
 # Environment:
@@ -19,11 +19,15 @@
 #   CPMEM_JANUSGRAPH_HEAP     -Xmx value           (default 1g)
 #   CPMEM_JANUSGRAPH_TIMEOUT  seconds to wait for the first answer (default 180)
 #   CPMEM_JANUSGRAPH_JAVA     java binary to use   (default: a Java 17, else 11, else `java`)
+#   CPMEM_JANUSGRAPH_PROPERTIES_TEMPLATE  graph properties template (default: BerkeleyJE,
+#                             scripts/janusgraph/janusgraph.properties.in; scripts/cluster.sh
+#                             passes its CQL one)
 set -euo pipefail
 
 JG_VERSION=1.1.0
 SCRIPT_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 TEMPLATES="$SCRIPT_DIR/janusgraph"
+PROPERTIES_TEMPLATE="${CPMEM_JANUSGRAPH_PROPERTIES_TEMPLATE:-$TEMPLATES/janusgraph.properties.in}"
 HOME_DIR="${CPMEM_JANUSGRAPH_HOME:-${HOME}/.cache/cpmem/janusgraph-${JG_VERSION}}"
 PORT="${CPMEM_JANUSGRAPH_PORT:-8182}"
 HOST="${CPMEM_JANUSGRAPH_HOST:-127.0.0.1}"
@@ -108,7 +112,7 @@ render() { # template output
 write_conf() {
   mkdir -p "$CONF_DIR" "$DATA_DIR"
   render "$TEMPLATES/janusgraph-server.yaml.in" "$CONF_DIR/janusgraph-server.yaml"
-  render "$TEMPLATES/janusgraph.properties.in" "$CONF_DIR/janusgraph.properties"
+  render "$PROPERTIES_TEMPLATE" "$CONF_DIR/janusgraph.properties"
   cp "$TEMPLATES/init.groovy" "$CONF_DIR/init.groovy"
   cp "$TEMPLATES/log4j2.xml" "$CONF_DIR/log4j2.xml"
 }
@@ -238,7 +242,7 @@ cmd_status() {
 }
 
 usage() {
-  sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'
+  sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'
 }
 
 main() {

@@ -42,6 +42,12 @@
       <artifactId>janusgraph-berkeleyje</artifactId>
       <version>${janusgraph.version}</version>
     </dependency>
+    <!-- storage.backend=cql, for the Cassandra cluster of scripts/cluster.sh -->
+    <dependency>
+      <groupId>org.janusgraph</groupId>
+      <artifactId>janusgraph-cql</artifactId>
+      <version>${janusgraph.version}</version>
+    </dependency>
     <dependency>
       <groupId>org.apache.tinkerpop</groupId>
       <artifactId>gremlin-groovy</artifactId>
