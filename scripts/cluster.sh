@@ -23,7 +23,8 @@
 #   CPMEM_CLUSTER_HOME       run dir: node1..3/ (conf, data, log, pid), janusgraph/
 #                            (default ~/.cache/cpmem/cluster)
 #   CPMEM_CASSANDRA_HOME     Cassandra jar cache (default ~/.cache/cpmem/cassandra-5.0.9)
-#   CPMEM_CLUSTER_HEAP       heap of each node (default 384m)
+#   CPMEM_CLUSTER_HEAP       heap of each node (default 384m), CPMEM_CLUSTER_YOUNG its young
+#                            generation (default 96m)
 #   CPMEM_CLUSTER_TIMEOUT    seconds to wait for one node to answer (default 180)
 #   CPMEM_CLUSTER_JAVA       java for the nodes (default: a Java 17, else 11, else `java`)
 #   CPMEM_JANUSGRAPH_PORT    JanusGraph port (default 8184 here: 8182 is janusgraph.sh's own)
@@ -38,6 +39,7 @@ CLUSTER_HOME="${CPMEM_CLUSTER_HOME:-${HOME}/.cache/cpmem/cluster}"
 C_HOME="${CPMEM_CASSANDRA_HOME:-${HOME}/.cache/cpmem/cassandra-${C_VERSION}}"
 C_LIB="$C_HOME/lib"
 HEAP="${CPMEM_CLUSTER_HEAP:-384m}"
+YOUNG="${CPMEM_CLUSTER_YOUNG:-96m}"
 TIMEOUT="${CPMEM_CLUSTER_TIMEOUT:-180}"
 JG_PORT="${CPMEM_JANUSGRAPH_PORT:-8184}"
 JG_HEAP="${CPMEM_JANUSGRAPH_HEAP:-512m}"
@@ -313,12 +315,22 @@ launch_node() { # N: start the JVM, do not wait
   java="$(pick_java)"
   log "starting node $n on $addr (heap $HEAP, JMX 127.0.0.1:$jmx, log $(node_log "$n"))"
   printf '==== %s: cluster.sh starts node %s\n' "$(date -Is)" "$n" >>"$(node_log "$n")"
+  # Cassandra calls mlockall at start, which faults in every page mapped at that moment: the
+  # whole committed heap and the JDK's ~120 MB modules image, for good. It only guards against
+  # swapping, which a dev machine without swap never does: a low memlock limit, and for root no
+  # CAP_IPC_LOCK (which ignores that limit), make it fail with a warning instead.
+  local nolock=()
+  if [[ $EUID -eq 0 ]] && command -v setpriv >/dev/null; then nolock=(setpriv --bounding-set -ipc_lock); fi
   # setsid: its own session, so the caller's Ctrl-C or job control does not reach it.
   # 8>&-: the node must not inherit the cluster lock.
   # skip_wait_for_gossip_to_settle=0: a node otherwise polls gossip for >= 5 s until it is
   # stable before serving CQL; start waits for every node's view of the ring itself.
-  (exec 8>&-; cd "$dir" && exec setsid nohup "$java" \
-      "-Xms$HEAP" "-Xmx$HEAP" -Xss256k \
+  # ring_delay_ms=5000 (default 30000): how long a restarting node looks for live peers in its
+  # shadow gossip round before going on alone (the seed restarting first waited the full 30 s),
+  # and the bootstrap waits no node here makes (auto_bootstrap: false).
+  # -Xmn: a fixed small young generation keeps the pages G1 cycles through (and so RSS) small.
+  (exec 8>&-; ulimit -S -l 64; cd "$dir" && exec setsid nohup "${nolock[@]}" "$java" \
+      "-Xms$HEAP" "-Xmx$HEAP" "-Xmn$YOUNG" -Xss256k \
       -XX:+UseG1GC -XX:+ParallelRefProcEnabled -XX:MaxTenuringThreshold=1 -XX:MaxGCPauseMillis=300 \
       -XX:+PerfDisableSharedMem -XX:+ExitOnOutOfMemoryError \
       -Djava.net.preferIPv4Stack=true -Djava.awt.headless=true \
@@ -328,7 +340,7 @@ launch_node() { # N: start the JVM, do not wait
       "-Dcassandra.storagedir=$dir" \
       -Dcassandra-foreground=yes \
       "-Dcassandra.jmx.local.port=$jmx" \
-      -Dcassandra.skip_wait_for_gossip_to_settle=0 \
+      -Dcassandra.skip_wait_for_gossip_to_settle=0 -Dcassandra.ring_delay_ms=5000 \
       "-Dlogback.configurationFile=$dir/conf/logback.xml" \
       -cp "$C_LIB/*" org.apache.cassandra.service.CassandraDaemon \
       >>"$(node_log "$n")" 2>&1 </dev/null) &
@@ -474,7 +486,7 @@ cmd_status() {
   dir="$(mktemp -d)"
   # In parallel: a read at ALL may wait the nodes' 5 s read timeout when a node just died.
   for n in "${NODES[@]}"; do
-    (probe_node "$(node_addr "$n")" full >"$dir/$n" 2>&1; echo $? >"$dir/$n.rc") &
+    (if probe_node "$(node_addr "$n")" full >"$dir/$n" 2>&1; then echo 0; else echo 1; fi >"$dir/$n.rc") &
   done
   wait
   for n in "${NODES[@]}"; do
@@ -524,7 +536,7 @@ nodetool() { # N ARGS...
 }
 
 usage() {
-  sed -n '2,31p' "$0" | sed 's/^# \{0,1\}//'
+  sed -n '2,32p' "$0" | sed 's/^# \{0,1\}//'
 }
 
 main() {
