@@ -328,6 +328,8 @@ launch_node() { # N: start the JVM, do not wait
   # ring_delay_ms=5000 (default 30000): how long a restarting node looks for live peers in its
   # shadow gossip round before going on alone (the seed restarting first waited the full 30 s),
   # and the bootstrap waits no node here makes (auto_bootstrap: false).
+  # memtable.row_overhead_size=180: what these nodes measure at every start otherwise, by
+  # building rows for several CPU-seconds (16 s on a busy 2-core machine).
   # -Xmn: a fixed small young generation keeps the pages G1 cycles through (and so RSS) small.
   (exec 8>&-; ulimit -S -l 64; cd "$dir" && exec setsid nohup "${nolock[@]}" "$java" \
       "-Xms$HEAP" "-Xmx$HEAP" "-Xmn$YOUNG" -Xss256k \
@@ -341,6 +343,7 @@ launch_node() { # N: start the JVM, do not wait
       -Dcassandra-foreground=yes \
       "-Dcassandra.jmx.local.port=$jmx" \
       -Dcassandra.skip_wait_for_gossip_to_settle=0 -Dcassandra.ring_delay_ms=5000 \
+      -Dcassandra.memtable.row_overhead_size=180 \
       "-Dlogback.configurationFile=$dir/conf/logback.xml" \
       -cp "$C_LIB/*" org.apache.cassandra.service.CassandraDaemon \
       >>"$(node_log "$n")" 2>&1 </dev/null) &
