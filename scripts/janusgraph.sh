@@ -7,8 +7,8 @@
 #   scripts/janusgraph.sh fetch             only download the jars into the cache
 #
 # JanusGraph 1.1.0 (TinkerPop 3.7.3) with BerkeleyJE storage (scripts/cluster.sh runs it on CQL),
-# from Maven Central through the pom in scripts/janusgraph/pom.xml. Gremlin Server on ws://HOST:PORT/gremlin (GraphSON v3 with
-# the JanusGraph IoRegistry) and HTTP POST on the same port.
+# from Maven Central through the pom in scripts/janusgraph/pom.xml. Gremlin Server on
+# ws://HOST:PORT/gremlin (GraphSON v3 with the JanusGraph IoRegistry) and HTTP POST on the same port.
 #
 # Environment:
 #   CPMEM_JANUSGRAPH_HOME     jar cache            (default ~/.cache/cpmem/janusgraph-1.1.0)
