@@ -3918,6 +3918,11 @@ components:
           - string
           - 'null'
           description: Why a run failed or was cancelled (`interrupted` after a crash or restart).
+        replica:
+          type:
+          - string
+          - 'null'
+          description: 'The replica that executes (or executed) it: the `replica_id` of that cpmem process.'
         requested_by:
           type: string
         result:

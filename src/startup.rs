@@ -140,9 +140,21 @@ impl Application {
             .await
             .context("loading the match index")?;
         memory.spawn_refresher(store.clone());
-        let jobs = Jobs::start(store.clone(), trainer, settings.training.clone())
-            .await
-            .context("starting the training queue")?;
+        let jobs = Jobs::start(
+            store.clone(),
+            trainer,
+            settings.training.clone(),
+            settings.replica_id.clone(),
+        )
+        .await
+        .context("starting the training queue")?;
+        // One series per process, so a scrape says which replica answered it.
+        metrics::gauge!(
+            "cpmem_replica_info",
+            "replica" => settings.replica_id.clone(),
+            "store" => store.backend(),
+        )
+        .set(1.0);
         spawn_schedule(jobs.clone());
         let state = AppState {
             memory,

@@ -88,6 +88,9 @@ contract!(
     the_backend_answers_a_ping,
     an_episode_outcome_fills_its_cps_once,
     pins_rewards_and_imported_rounds_persist,
+    a_lease_has_one_holder_until_it_runs_out,
+    concurrent_takers_of_one_lease_let_one_win,
+    a_run_is_saved_conditionally_and_unfinished_runs_come_oldest_first,
 );
 
 async fn a_created_cp_reads_back_identically(store: Backend) {
@@ -905,4 +908,166 @@ async fn pins_rewards_and_imported_rounds_persist(store: Backend) {
         .unwrap();
     assert_eq!(p1r2.outcome.unwrap().remaining_rocks, None);
     assert_eq!(p1r2.outcome.unwrap().success, None);
+}
+
+async fn a_lease_has_one_holder_until_it_runs_out(store: Backend) {
+    let t0 = cpmem::store::now();
+    let secs = chrono::Duration::seconds;
+    assert_eq!(store.lease("training").await.unwrap(), None);
+    assert!(
+        store
+            .acquire_lease("training", "a", t0, t0 + secs(30))
+            .await
+            .unwrap()
+    );
+    // Held: another holder is refused, the holder renews.
+    assert!(
+        !store
+            .acquire_lease("training", "b", t0 + secs(1), t0 + secs(31))
+            .await
+            .unwrap()
+    );
+    assert!(
+        store
+            .acquire_lease("training", "a", t0 + secs(10), t0 + secs(40))
+            .await
+            .unwrap()
+    );
+    let lease = store.lease("training").await.unwrap().unwrap();
+    assert_eq!((lease.holder.as_str(), lease.until), ("a", t0 + secs(40)));
+    // Another name is another lease.
+    assert!(
+        store
+            .acquire_lease("schedule", "b", t0, t0 + secs(5))
+            .await
+            .unwrap()
+    );
+    // Run out: anyone may take it.
+    assert!(
+        store
+            .acquire_lease("training", "b", t0 + secs(40), t0 + secs(70))
+            .await
+            .unwrap()
+    );
+    assert!(
+        !store
+            .acquire_lease("training", "a", t0 + secs(41), t0 + secs(71))
+            .await
+            .unwrap()
+    );
+    // Releasing needs the holder's name.
+    store.release_lease("training", "a").await.unwrap();
+    assert_eq!(store.lease("training").await.unwrap().unwrap().holder, "b");
+    store.release_lease("training", "b").await.unwrap();
+    assert_eq!(store.lease("training").await.unwrap(), None);
+    assert!(
+        store
+            .acquire_lease("training", "a", t0 + secs(42), t0 + secs(72))
+            .await
+            .unwrap()
+    );
+}
+
+async fn concurrent_takers_of_one_lease_let_one_win(store: Backend) {
+    let now = cpmem::store::now();
+    let until = now + chrono::Duration::seconds(30);
+    // Twice: once on a new lease (a create race), once on a run-out one (an update race).
+    for round in 0..2 {
+        let tasks: Vec<_> = (0..4)
+            .map(|i| {
+                let store = store.clone();
+                let holder = format!("replica-{round}-{i}");
+                tokio::spawn(async move {
+                    store
+                        .acquire_lease("contended", &holder, now, until)
+                        .await
+                        .map(|won| won.then_some(holder))
+                })
+            })
+            .collect();
+        let mut winners = Vec::new();
+        for task in tasks {
+            match task.await.unwrap() {
+                Ok(Some(holder)) => winners.push(holder),
+                Ok(None) | Err(StoreError::Conflict(_)) => {}
+                Err(other) => panic!("unexpected {other:?}"),
+            }
+        }
+        assert_eq!(winners.len(), 1, "round {round}: {winners:?}");
+        let lease = store.lease("contended").await.unwrap().unwrap();
+        assert_eq!(lease.holder, winners[0]);
+        // Let it run out for the next round.
+        let past = now - chrono::Duration::seconds(1);
+        assert!(
+            store
+                .acquire_lease(
+                    "contended",
+                    &winners[0],
+                    past - chrono::Duration::seconds(1),
+                    past
+                )
+                .await
+                .unwrap()
+        );
+    }
+}
+
+async fn a_run_is_saved_conditionally_and_unfinished_runs_come_oldest_first(store: Backend) {
+    use cpmem::domain::{RunOverrides, RunStatus, TrainingRun, Trigger};
+    let t0 = cpmem::store::now();
+    let first = TrainingRun::queued(Trigger::Manual, "op", RunOverrides::default(), t0);
+    let second = TrainingRun::queued(
+        Trigger::Manual,
+        "op",
+        RunOverrides::default(),
+        t0 + chrono::Duration::seconds(1),
+    );
+    store.create_run(&second, &operator()).await.unwrap();
+    store.create_run(&first, &operator()).await.unwrap();
+    let ids: Vec<_> = store
+        .unfinished_runs()
+        .await
+        .unwrap()
+        .iter()
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(ids, [first.id, second.id]);
+
+    let mut running = first.clone();
+    running.status = RunStatus::Running;
+    running.replica = Some("a".into());
+    assert!(
+        store
+            .save_run_if(&running, RunStatus::Queued)
+            .await
+            .unwrap()
+    );
+    // A second claim of the same queued run loses, and writes nothing.
+    let mut other = first.clone();
+    other.status = RunStatus::Running;
+    other.replica = Some("b".into());
+    assert!(!store.save_run_if(&other, RunStatus::Queued).await.unwrap());
+    assert_eq!(
+        store.get_run(first.id).await.unwrap().replica.as_deref(),
+        Some("a")
+    );
+
+    let mut done = running.clone();
+    done.finish(RunStatus::Succeeded, None, t0);
+    assert!(store.save_run_if(&done, RunStatus::Running).await.unwrap());
+    let mut late = running.clone();
+    late.finish(RunStatus::Failed, Some("interrupted".into()), t0);
+    assert!(!store.save_run_if(&late, RunStatus::Running).await.unwrap());
+    assert_eq!(
+        store.get_run(first.id).await.unwrap().status,
+        RunStatus::Succeeded
+    );
+    let ids: Vec<_> = store
+        .unfinished_runs()
+        .await
+        .unwrap()
+        .iter()
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(ids, [second.id]);
 }

@@ -20,6 +20,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_MODEL_DIR", "model_dir"),
     ("CPMEM_REQUEST_TIMEOUT_SECS", "request_timeout_secs"),
     ("CPMEM_STUDY_DATA", "study_data"),
+    ("CPMEM_REPLICA_ID", "replica_id"),
     ("CPMEM_AUTH_RECHECK_SECS", "auth.recheck_secs"),
     ("CPMEM_AUTH_OUTAGE_GRACE_SECS", "auth.outage_grace_secs"),
     ("CPMEM_LIMITS_ROBOT_RATE", "limits.robot_rate"),
@@ -43,6 +44,9 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_TRAINING_ACTIVATION", "training.activation"),
     ("CPMEM_TRAINING_WHEN_BUSY", "training.when_busy"),
     ("CPMEM_TRAINING_ENCODER", "training.encoder"),
+    ("CPMEM_TRAINING_EPOCHS", "training.epochs"),
+    ("CPMEM_TRAINING_RUNS", "training.runs"),
+    ("CPMEM_TRAINING_LEASE_SECS", "training.lease_secs"),
     ("CPMEM_TRAINING_CRON", "training.schedule.cron"),
     (
         "CPMEM_TRAINING_INTERVAL_SECS",
@@ -137,6 +141,8 @@ pub struct TrainingSettings {
     pub k: u32,
     pub runs: u32,
     pub encoder: crate::domain::Encoder,
+    /// Seconds the replica executing a run holds the training lease without renewing it.
+    pub lease_secs: u64,
     pub schedule: ScheduleSettings,
 }
 
@@ -220,6 +226,8 @@ pub struct Settings {
     pub admin_key: Option<SecretString>,
     /// The co-learning study's data folder (`raw-data.json`, `data_aggregate_complete.csv`).
     pub study_data: PathBuf,
+    /// This process's name among replicas; empty: the host name and a random suffix.
+    pub replica_id: String,
     pub auth: AuthSettings,
     pub janusgraph: JanusGraphSettings,
     pub cps: CpSettings,
@@ -227,6 +235,18 @@ pub struct Settings {
     pub limits: LimitSettings,
     pub cors: CorsSettings,
     pub metrics: MetricsSettings,
+}
+
+/// The host name and a random suffix: unique among live processes without configuration,
+/// and new at each start (a restarted replica does not inherit its old leases).
+fn generated_replica_id() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .map(|h| h.trim().to_owned())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "cpmem".into());
+    format!("{host}-{:08x}", rand::random::<u32>())
 }
 
 /// The study's CP export, in [`Settings::study_data`].
@@ -328,17 +348,31 @@ impl Settings {
         for (key, value) in env.iter().chain(overrides) {
             set_dotted(&mut table, key, scalar(value));
         }
-        let settings: Settings = toml::Value::Table(table)
+        let mut settings: Settings = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::Invalid(e.message().to_owned()))?;
         settings.validate()?;
+        if settings.replica_id.is_empty() {
+            settings.replica_id = generated_replica_id();
+        }
         Ok(settings)
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
+        let id = &self.replica_id;
+        if id.len() > 100 || id.chars().any(|c| c.is_whitespace() || c.is_control()) {
+            return Err(ConfigError::Invalid(
+                "replica_id must be at most 100 characters without spaces".into(),
+            ));
+        }
         if self.request_timeout_secs == 0 {
             return Err(ConfigError::Invalid(
                 "request_timeout_secs must be at least 1".into(),
+            ));
+        }
+        if self.training.lease_secs < 3 {
+            return Err(ConfigError::Invalid(
+                "training.lease_secs must be at least 3 (it is renewed every third of it)".into(),
             ));
         }
         if self.auth.recheck_secs == 0 {

@@ -9,6 +9,7 @@ mod editor;
 mod episode;
 mod input;
 mod key;
+mod lease;
 mod pattern;
 mod reward;
 mod role;
@@ -22,6 +23,7 @@ pub use editor::EditorMessage;
 pub use episode::{Episode, EpisodeOutcome, NewEpisode, PreloadSource};
 pub use input::{PatternInput, PatternPatch, field_error, from_json_value, parse_pattern_json};
 pub use key::ApiKey;
+pub use lease::{Lease, lease_names};
 pub use pattern::{
     Action, Condition, MAX_CONDITIONS, MAX_INTEGER, MAX_OUTCOME_VALUE, MAX_STEPS, Outcome, Pattern,
     PatternContent, Status, Step, check_integer,

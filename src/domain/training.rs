@@ -196,6 +196,9 @@ pub struct TrainingRun {
     #[schema(ignore)]
     pub embeddings: Vec<CpEmbedding>,
     pub review: Option<Review>,
+    /// The replica that executes (or executed) it: the `replica_id` of that cpmem process.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replica: Option<String>,
 }
 
 impl TrainingRun {
@@ -226,6 +229,7 @@ impl TrainingRun {
             selected_cps: Vec::new(),
             embeddings: Vec::new(),
             review: None,
+            replica: None,
         }
     }
 

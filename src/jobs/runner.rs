@@ -1,6 +1,5 @@
 //! The queue and its one worker thread.
 
-use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -13,6 +12,7 @@ use super::trainer::{TrainError, Trainer, TrainingJob};
 use crate::config::{ActivationPolicy, TrainingSettings, WhenBusy};
 use crate::domain::{
     Actor, Encoder, Pattern, RunOverrides, RunProgress, RunStatus, Status, TrainingRun, Trigger,
+    lease_names,
 };
 use crate::store::{self, PatternFilter, Store, StoreError};
 
@@ -40,16 +40,20 @@ struct Inner {
     store: Arc<dyn Store>,
     trainer: Arc<dyn Trainer>,
     settings: TrainingSettings,
+    /// This process's name on the leases it takes and the runs it executes.
+    replica: String,
     state: Mutex<QueueState>,
     wake: Condvar,
-    /// Serialises submissions so the busy check and the insert are one step.
+    /// Serialises submissions so the busy check and the insert are one step (on this
+    /// replica; see `when_busy` in the README for what replicas racing each other do).
     submit: tokio::sync::Mutex<()>,
     runtime: Handle,
 }
 
 #[derive(Default)]
 struct QueueState {
-    queued: VecDeque<Uuid>,
+    /// A run was filed here since the worker last looked: look now, not at the next poll.
+    filed: bool,
     running: Option<Running>,
 }
 
@@ -60,24 +64,29 @@ struct Running {
 }
 
 impl Jobs {
-    /// Marks runs an earlier process left unfinished as `interrupted`, then starts the
-    /// worker thread. Must be called inside the tokio runtime.
+    /// Marks runs an earlier process left unfinished as `interrupted` (at once on a store
+    /// only this process uses; on a shared one, once their lease has run out), then starts
+    /// the worker thread. Must be called inside the tokio runtime.
     pub async fn start(
         store: Arc<dyn Store>,
         trainer: Arc<dyn Trainer>,
         settings: TrainingSettings,
+        replica: String,
     ) -> Result<Self, StoreError> {
-        let interrupted = store.interrupt_unfinished().await?;
-        if interrupted > 0 {
-            tracing::warn!(
-                interrupted,
-                "training runs of an earlier process marked failed (interrupted)"
-            );
+        if !store.shared() {
+            let interrupted = store.interrupt_unfinished().await?;
+            if interrupted > 0 {
+                tracing::warn!(
+                    interrupted,
+                    "training runs of an earlier process marked failed (interrupted)"
+                );
+            }
         }
         let inner = Arc::new(Inner {
             store,
             trainer,
             settings,
+            replica,
             state: Mutex::new(QueueState::default()),
             wake: Condvar::new(),
             submit: tokio::sync::Mutex::new(()),
@@ -102,12 +111,17 @@ impl Jobs {
         &self.inner.settings
     }
 
+    pub fn replica(&self) -> &str {
+        &self.inner.replica
+    }
+
     /// Whether runs with `encoder` can train here; the message says what to fix.
     pub fn ready(&self, encoder: Encoder) -> Result<(), String> {
         self.inner.trainer.check(encoder)
     }
 
-    /// Files a run; it starts when the ones before it are done.
+    /// Files a run; it starts when the ones before it are done, on whichever replica
+    /// takes the training lease first.
     pub async fn submit(
         &self,
         trigger: Trigger,
@@ -116,26 +130,26 @@ impl Jobs {
     ) -> Result<TrainingRun, SubmitError> {
         let _serial = self.inner.submit.lock().await;
         if self.inner.settings.when_busy == WhenBusy::Reject
-            && let Some(busy) = self.busy_with()
+            && let Some(busy) = self.busy_with().await?
         {
             return Err(SubmitError::Busy(busy));
         }
         let run = TrainingRun::queued(trigger, &actor.name, overrides, store::now());
         self.inner.store.create_run(&run, actor).await?;
-        self.inner.lock().queued.push_back(run.id);
+        self.inner.lock().filed = true;
         self.inner.wake.notify_one();
         tracing::info!(run = %run.id, ?trigger, "training run queued");
         Ok(run)
     }
 
-    /// The run this process is running or will run next, if any.
-    pub fn busy_with(&self) -> Option<Uuid> {
-        let state = self.inner.lock();
-        state
-            .running
-            .as_ref()
-            .map(|r| r.id)
-            .or_else(|| state.queued.front().copied())
+    /// The run any replica is running or will run next, if any.
+    pub async fn busy_with(&self) -> Result<Option<Uuid>, StoreError> {
+        let unfinished = self.inner.store.unfinished_runs().await?;
+        Ok(unfinished
+            .iter()
+            .find(|run| run.status == RunStatus::Running)
+            .or(unfinished.first())
+            .map(|run| run.id))
     }
 
     /// Progress of the run this process is running, fresher than the stored one.
@@ -147,74 +161,168 @@ impl Jobs {
     }
 
     /// Cancels a queued run at once, or asks the running one to stop (it stops within an
-    /// epoch). Returns the run as it is now.
+    /// epoch here, within a third of the lease on another replica). Returns the run as it
+    /// is now.
     pub async fn cancel(&self, id: Uuid, actor: &Actor) -> Result<TrainingRun, StoreError> {
-        let mut run = self.inner.store.get_run(id).await?;
+        let store = self.inner.store.as_ref();
+        let mut run = store.get_run(id).await?;
+        if run.status == RunStatus::Queued {
+            let mut cancelled = run.clone();
+            cancelled.finish(
+                RunStatus::Cancelled,
+                Some(format!("cancelled by {}", actor.name)),
+                store::now(),
+            );
+            cancelled.progress.phase = "cancelled".into();
+            if store.save_run_if(&cancelled, RunStatus::Queued).await? {
+                tracing::info!(run = %id, by = %actor.name, "queued training run cancelled");
+                return Ok(cancelled);
+            }
+            // It started meanwhile.
+            run = store.get_run(id).await?;
+        }
         if run.status.is_finished() {
             return Err(StoreError::Conflict(format!(
                 "run {id} has already {}",
                 run.status.as_str()
             )));
         }
-        let was_queued = {
-            let mut state = self.inner.lock();
-            if let Some(running) = state.running.as_ref().filter(|r| r.id == id) {
-                running.cancel.store(true, Ordering::SeqCst);
-                false
-            } else {
-                state.queued.retain(|queued| *queued != id);
-                true
-            }
+        let here = {
+            let state = self.inner.lock();
+            let running = state.running.as_ref().filter(|r| r.id == id);
+            running
+                .inspect(|r| r.cancel.store(true, Ordering::SeqCst))
+                .is_some()
         };
-        if was_queued {
-            run.finish(
-                RunStatus::Cancelled,
-                Some(format!("cancelled by {}", actor.name)),
-                store::now(),
-            );
-            run.progress.phase = "cancelled".into();
-            self.inner.store.save_run(&run).await?;
+        if !here {
+            let now = store::now();
+            let until = now + self.inner.lease_ttl() * 2;
+            store
+                .acquire_lease(&lease_names::cancel(id), &actor.name, now, until)
+                .await?;
         }
-        tracing::info!(run = %id, by = %actor.name, "training run cancelled");
+        tracing::info!(run = %id, by = %actor.name, "training run asked to stop");
         Ok(run)
     }
 }
+
+/// How often the worker looks for runs filed on other replicas and for runs whose replica
+/// died.
+const POLL: Duration = Duration::from_secs(1);
 
 impl Inner {
     fn lock(&self) -> std::sync::MutexGuard<'_, QueueState> {
         self.state.lock().expect("queue lock")
     }
 
+    fn lease_ttl(&self) -> chrono::Duration {
+        chrono::Duration::seconds(self.settings.lease_secs as i64)
+    }
+
     fn work(self: Arc<Self>) {
         loop {
-            let (id, cancel, progress) = {
-                let mut state = self.lock();
-                let id = loop {
-                    if let Some(id) = state.queued.pop_front() {
-                        break id;
-                    }
-                    state = self.wake.wait(state).expect("queue lock");
-                };
-                let cancel = Arc::new(AtomicBool::new(false));
-                let progress = Arc::new(Mutex::new(RunProgress::default()));
-                state.running = Some(Running {
-                    id,
-                    cancel: cancel.clone(),
-                    progress: progress.clone(),
-                });
-                (id, cancel, progress)
-            };
-            if let Err(e) = self.execute(id, &cancel, &progress) {
-                tracing::error!(run = %id, error = %e.with_causes(), "training run could not be recorded");
+            {
+                let state = self.lock();
+                let (mut state, _) = self
+                    .wake
+                    .wait_timeout_while(state, POLL, |s| !s.filed)
+                    .expect("queue lock");
+                state.filed = false;
             }
-            self.lock().running = None;
+            // Run every run there is before waiting again.
+            loop {
+                match self.next_round() {
+                    Ok(true) => continue,
+                    Ok(false) => break,
+                    Err(e) => {
+                        tracing::warn!(error = %e.with_causes(), "training queue not read");
+                        break;
+                    }
+                }
+            }
         }
+    }
+
+    /// Marks the runs whose replica died `interrupted`, then executes the oldest queued
+    /// run if this replica gets the training lease. True when it executed one.
+    fn next_round(&self) -> Result<bool, StoreError> {
+        let rt = &self.runtime;
+        let store = self.store.as_ref();
+        let unfinished = rt.block_on(store.unfinished_runs())?;
+        if unfinished.is_empty() {
+            return Ok(false);
+        }
+        let now = store::now();
+        let lease = rt.block_on(store.lease(lease_names::TRAINING))?;
+        for run in unfinished.iter().filter(|r| r.status == RunStatus::Running) {
+            // This worker is not executing anything now, so a run under its own name is
+            // one it lost; another replica's is alive while that replica has the lease.
+            let alive = run.replica.as_deref().is_some_and(|replica| {
+                replica != self.replica && lease.as_ref().is_some_and(|l| l.held_by(replica, now))
+            });
+            if !alive {
+                self.interrupt(run)?;
+            }
+        }
+        let Some(next) = unfinished.iter().find(|r| r.status == RunStatus::Queued) else {
+            return Ok(false);
+        };
+        let until = now + self.lease_ttl();
+        if !rt.block_on(store.acquire_lease(lease_names::TRAINING, &self.replica, now, until))? {
+            return Ok(false); // another replica trains; this one looks again at the next poll
+        }
+        let executed = self.execute_leased(next.id);
+        if let Err(e) = rt.block_on(store.release_lease(lease_names::TRAINING, &self.replica)) {
+            tracing::warn!(error = %e.with_causes(), "training lease not released; it runs out by itself");
+        }
+        executed.map(|()| true)
+    }
+
+    fn interrupt(&self, run: &TrainingRun) -> Result<(), StoreError> {
+        let mut dead = run.clone();
+        dead.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
+        dead.progress.phase = "failed".into();
+        if self
+            .runtime
+            .block_on(self.store.save_run_if(&dead, RunStatus::Running))?
+        {
+            tracing::warn!(run = %run.id, replica = ?run.replica, "training run marked interrupted: its replica stopped renewing its lease");
+        }
+        Ok(())
+    }
+
+    /// Executes run `id` while holding the training lease, renewing it on the side.
+    fn execute_leased(&self, id: Uuid) -> Result<(), StoreError> {
+        let cancel = Arc::new(AtomicBool::new(false));
+        let lost = Arc::new(AtomicBool::new(false));
+        let progress = Arc::new(Mutex::new(RunProgress::default()));
+        self.lock().running = Some(Running {
+            id,
+            cancel: cancel.clone(),
+            progress: progress.clone(),
+        });
+        let renewer = self.runtime.spawn(renew(
+            self.store.clone(),
+            self.replica.clone(),
+            self.lease_ttl(),
+            id,
+            cancel.clone(),
+            lost.clone(),
+        ));
+        let executed = self.execute(id, &cancel, &lost, &progress);
+        renewer.abort();
+        self.lock().running = None;
+        if let Err(e) = &executed {
+            tracing::error!(run = %id, error = %e.with_causes(), "training run could not be recorded");
+        }
+        executed
     }
 
     fn execute(
         &self,
         id: Uuid,
         cancel: &AtomicBool,
+        lost: &AtomicBool,
         live: &Mutex<RunProgress>,
     ) -> Result<(), StoreError> {
         let store = self.store.as_ref();
@@ -223,12 +331,25 @@ impl Inner {
         let started = Instant::now();
         run.status = RunStatus::Running;
         run.started_at = Some(crate::store::now());
+        run.replica = Some(self.replica.clone());
         run.progress = RunProgress {
             phase: "loading".into(),
             ..RunProgress::default()
         };
         *live.lock().expect("progress lock") = run.progress.clone();
-        rt.block_on(store.save_run(&run))?;
+        if !rt.block_on(store.save_run_if(&run, RunStatus::Queued))? {
+            return Ok(()); // cancelled since it was listed
+        }
+        // Every later write of this run holds only while it is still running: a replica
+        // that found the lease run out may have marked it interrupted meanwhile.
+        let save = |run: &TrainingRun| -> Result<bool, StoreError> {
+            let saved = rt.block_on(store.save_run_if(run, RunStatus::Running))?;
+            if !saved {
+                lost.store(true, Ordering::SeqCst);
+                tracing::warn!(run = %id, "training run was marked interrupted by another replica; this replica's result is dropped");
+            }
+            Ok(saved)
+        };
 
         let (patterns, change_seq) = rt.block_on(load_active(store))?;
         run.change_seq = Some(change_seq);
@@ -246,8 +367,12 @@ impl Inner {
             if guard.0.elapsed() >= PERSIST_EVERY {
                 guard.0 = Instant::now();
                 guard.1.progress = p;
-                if let Err(e) = self.runtime.block_on(store.save_run(&guard.1)) {
-                    tracing::warn!(run = %id, error = %e.with_causes(), "progress not saved");
+                match save(&guard.1) {
+                    Ok(true) => {}
+                    Ok(false) => cancel.store(true, Ordering::SeqCst),
+                    Err(e) => {
+                        tracing::warn!(run = %id, error = %e.with_causes(), "progress not saved")
+                    }
                 }
             }
         };
@@ -270,6 +395,14 @@ impl Inner {
             started.elapsed().as_secs_f64().into(),
         );
 
+        if lost.load(Ordering::SeqCst) {
+            // The lease ran out under it (this process stalled, or the store was away):
+            // whoever noticed marks it interrupted; mark it so here if nobody has yet.
+            run.progress.phase = "failed".into();
+            run.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
+            rt.block_on(store.save_run_if(&run, RunStatus::Running))?;
+            return Ok(());
+        }
         match outcome {
             Ok(Ok(output)) => {
                 for (name, svg) in &output.plots {
@@ -283,7 +416,9 @@ impl Inner {
                 run.embeddings = output.embeddings;
                 run.progress.phase = "done".into();
                 run.finish(RunStatus::Succeeded, None, store::now());
-                rt.block_on(store.save_run(&run))?;
+                if !save(&run)? {
+                    return Ok(());
+                }
                 tracing::info!(run = %id, seconds = started.elapsed().as_secs_f64(), "training run succeeded");
                 if self.settings.activation == ActivationPolicy::Auto {
                     let actor = Actor::system("auto");
@@ -295,13 +430,13 @@ impl Inner {
             Ok(Err(TrainError::Cancelled)) => {
                 run.progress.phase = "cancelled".into();
                 run.finish(RunStatus::Cancelled, Some("cancelled".into()), store::now());
-                rt.block_on(store.save_run(&run))?;
+                save(&run)?;
             }
             Ok(Err(TrainError::Failed(reason))) => {
                 tracing::warn!(run = %id, %reason, "training run failed");
                 run.progress.phase = "failed".into();
                 run.finish(RunStatus::Failed, Some(reason), store::now());
-                rt.block_on(store.save_run(&run))?;
+                save(&run)?;
             }
             Err(_) => {
                 tracing::error!(run = %id, "training run panicked");
@@ -311,10 +446,50 @@ impl Inner {
                     Some("internal error in training; see the service log".into()),
                     store::now(),
                 );
-                rt.block_on(store.save_run(&run))?;
+                save(&run)?;
             }
         }
         Ok(())
+    }
+}
+
+/// Renews the training lease every third of its length while run `id` executes, and
+/// watches for a cancel asked on another replica. Losing the lease stops the run.
+async fn renew(
+    store: Arc<dyn Store>,
+    replica: String,
+    ttl: chrono::Duration,
+    id: Uuid,
+    cancel: Arc<AtomicBool>,
+    lost: Arc<AtomicBool>,
+) {
+    let every = (ttl / 3).to_std().unwrap_or(Duration::from_secs(1));
+    let cancel_lease = lease_names::cancel(id);
+    loop {
+        tokio::time::sleep(every).await;
+        let now = store::now();
+        match store
+            .acquire_lease(lease_names::TRAINING, &replica, now, now + ttl)
+            .await
+        {
+            Ok(true) => {}
+            Ok(false) => {
+                tracing::warn!(run = %id, "training lease lost to another replica; stopping the run");
+                lost.store(true, Ordering::SeqCst);
+                cancel.store(true, Ordering::SeqCst);
+                return;
+            }
+            // Not fatal yet: the lease lasts three renewals.
+            Err(e) => {
+                tracing::warn!(run = %id, error = %e.with_causes(), "training lease not renewed")
+            }
+        }
+        if let Ok(Some(asked)) = store.lease(&cancel_lease).await
+            && asked.until > now
+        {
+            tracing::info!(run = %id, by = %asked.holder, "training run cancelled from another replica");
+            cancel.store(true, Ordering::SeqCst);
+        }
     }
 }
 

@@ -1,13 +1,14 @@
-//! Files training runs on a cron expression or an interval, when enough CPs changed.
+//! Files training runs on a cron expression or an interval, when enough CPs changed: once
+//! per period across all replicas, whichever takes the period's lease.
 
 use std::time::Duration;
 
-use chrono::Utc;
+use chrono::{DateTime, Utc};
 
 use super::runner::Jobs;
 use crate::config::ScheduleSettings;
-use crate::domain::{Actor, RunOverrides, Trigger};
-use crate::store::StoreError;
+use crate::domain::{Actor, RunOverrides, Trigger, lease_names};
+use crate::store::{self, StoreError};
 
 enum Every {
     Interval(Duration),
@@ -28,16 +29,18 @@ impl Every {
             .then(|| Self::Interval(Duration::from_secs(settings.interval_secs)))
     }
 
-    fn until_next(&self) -> Duration {
+    /// The first period boundary after `now`. Interval periods are aligned to multiples
+    /// of the interval since the Unix epoch, so every replica agrees on them.
+    fn next_after(&self, now: DateTime<Utc>) -> DateTime<Utc> {
         match self {
-            Self::Interval(every) => *every,
-            Self::Cron(cron) => {
-                let now = Utc::now();
-                cron.find_next_occurrence(&now, false)
-                    .ok()
-                    .and_then(|next| (next - now).to_std().ok())
-                    .unwrap_or(Duration::from_secs(60))
+            Self::Interval(every) => {
+                let every = every.as_millis().max(1) as i64;
+                let next = (now.timestamp_millis() / every + 1) * every;
+                DateTime::from_timestamp_millis(next).unwrap_or(now)
             }
+            Self::Cron(cron) => cron
+                .find_next_occurrence(&now, false)
+                .unwrap_or(now + chrono::Duration::seconds(60)),
         }
     }
 }
@@ -49,8 +52,14 @@ pub fn spawn_schedule(jobs: Jobs) -> Option<tokio::task::JoinHandle<()>> {
     tracing::info!(cron = %settings.cron, interval_secs = settings.interval_secs, min_new_cps = settings.min_new_cps, "training schedule on");
     Some(tokio::spawn(async move {
         loop {
-            tokio::time::sleep(every.until_next()).await;
-            match tick(&jobs, settings.min_new_cps).await {
+            let now = Utc::now();
+            let boundary = every.next_after(now);
+            let wait = (boundary - now).to_std().unwrap_or_default();
+            tokio::time::sleep(wait).await;
+            // The period's lease lasts until just before the next boundary, so the replica
+            // that takes it is the only one to file this period's run.
+            let until = every.next_after(boundary) - (every.next_after(boundary) - boundary) / 10;
+            match tick(&jobs, settings.min_new_cps, until).await {
                 Ok(Some(reason)) => tracing::info!(%reason, "scheduled training skipped"),
                 Ok(None) => {}
                 Err(e) => tracing::warn!(error = %e.with_causes(), "scheduled training not filed"),
@@ -59,12 +68,24 @@ pub fn spawn_schedule(jobs: Jobs) -> Option<tokio::task::JoinHandle<()>> {
     }))
 }
 
-/// Files a run unless one is pending or too few CPs changed; says why when it does not.
-async fn tick(jobs: &Jobs, min_new_cps: u64) -> Result<Option<String>, StoreError> {
-    if let Some(busy) = jobs.busy_with() {
+/// Files a run unless another replica filed this period's, one is pending, or too few CPs
+/// changed; says why when it does not.
+async fn tick(
+    jobs: &Jobs,
+    min_new_cps: u64,
+    period_ends: DateTime<Utc>,
+) -> Result<Option<String>, StoreError> {
+    let store = jobs.store();
+    let now = store::now();
+    if !store
+        .acquire_lease(lease_names::SCHEDULE, jobs.replica(), now, period_ends)
+        .await?
+    {
+        return Ok(Some("another replica took this period".into()));
+    }
+    if let Some(busy) = jobs.busy_with().await? {
         return Ok(Some(format!("run {busy} is still queued or running")));
     }
-    let store = jobs.store();
     let since = store
         .latest_succeeded_run()
         .await?

@@ -9,6 +9,7 @@ pub mod backup;
 pub mod embedded;
 pub mod episodes;
 pub mod janusgraph;
+pub mod leases;
 pub mod page;
 pub mod runs;
 mod shared;
@@ -282,10 +283,20 @@ pub trait KeyStore: Send + Sync {
 /// Everything the service keeps, in one backend.
 #[async_trait]
 pub trait Store:
-    PatternStore + AuditStore + KeyStore + episodes::EpisodeStore + runs::RunStore + backup::BackupStore
+    PatternStore
+    + AuditStore
+    + KeyStore
+    + episodes::EpisodeStore
+    + runs::RunStore
+    + backup::BackupStore
+    + leases::LeaseStore
 {
     /// Which backend this is (`embedded`, `janusgraph`), for `/ready` and logs.
     fn backend(&self) -> &'static str;
+
+    /// Whether other cpmem processes may use this store at the same time (JanusGraph).
+    /// When not, nothing another process started can still be running.
+    fn shared(&self) -> bool;
 
     /// Cheap round trip proving the backend answers.
     async fn ping(&self) -> StoreResult<()>;

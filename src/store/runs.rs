@@ -4,7 +4,7 @@ use async_trait::async_trait;
 use uuid::Uuid;
 
 use super::{Page, PageRequest, StoreResult};
-use crate::domain::{Activation, Actor, TrainingRun};
+use crate::domain::{Activation, Actor, RunStatus, TrainingRun};
 
 #[async_trait]
 pub trait RunStore: Send + Sync {
@@ -14,7 +14,15 @@ pub trait RunStore: Send + Sync {
     /// Replaces a run's document (progress, status, result).
     async fn save_run(&self, run: &TrainingRun) -> StoreResult<()>;
 
+    /// [`RunStore::save_run`] only while the stored run's status is still `expected`, in
+    /// one transaction; false (and nothing written) when it is not. Replicas race for a
+    /// run's fate with it: the one that marks it `interrupted` against the one finishing it.
+    async fn save_run_if(&self, run: &TrainingRun, expected: RunStatus) -> StoreResult<bool>;
+
     async fn get_run(&self, id: Uuid) -> StoreResult<TrainingRun>;
+
+    /// The queued and running runs, oldest first.
+    async fn unfinished_runs(&self) -> StoreResult<Vec<TrainingRun>>;
 
     /// Newest first.
     async fn list_runs(&self, page: PageRequest) -> StoreResult<Page<TrainingRun>>;

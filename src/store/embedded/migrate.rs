@@ -32,6 +32,11 @@ const STEPS: &[(u32, &str, &str)] = &[
         "0005_pending_cps",
         include_str!("../../../migrations/embedded/0005_pending_cps.sql"),
     ),
+    (
+        6,
+        "0006_leases",
+        include_str!("../../../migrations/embedded/0006_leases.sql"),
+    ),
 ];
 
 /// Applies the pending steps; returns how many ran.

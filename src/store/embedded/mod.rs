@@ -9,6 +9,7 @@ mod audit;
 mod backup;
 mod episodes;
 mod keys;
+mod leases;
 mod migrate;
 mod patterns;
 mod runs;
@@ -137,6 +138,11 @@ async fn run_blocking<T: Send + 'static>(
 impl Store for EmbeddedStore {
     fn backend(&self) -> &'static str {
         "embedded"
+    }
+
+    // One process owns the database file.
+    fn shared(&self) -> bool {
+        false
     }
 
     async fn ping(&self) -> StoreResult<()> {

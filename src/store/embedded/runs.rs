@@ -53,6 +53,37 @@ impl RunStore for EmbeddedStore {
         self.write(move |tx| update_run(tx, &run)).await
     }
 
+    async fn save_run_if(&self, run: &TrainingRun, expected: RunStatus) -> StoreResult<bool> {
+        let run = run.clone();
+        self.write(move |tx| {
+            let changed = tx.execute(
+                "UPDATE training_runs SET status = ?2, doc = ?3 WHERE id = ?1 AND status = ?4",
+                params![
+                    run.id.to_string(),
+                    run.status.as_str(),
+                    encode(&run)?,
+                    expected.as_str()
+                ],
+            )?;
+            Ok(changed == 1)
+        })
+        .await
+    }
+
+    async fn unfinished_runs(&self) -> StoreResult<Vec<TrainingRun>> {
+        self.read(move |conn| {
+            let mut stmt = conn.prepare(
+                "SELECT doc FROM training_runs WHERE status IN ('queued', 'running')
+                 ORDER BY created_us, id",
+            )?;
+            let docs: Vec<String> = stmt
+                .query_map([], |row| row.get(0))?
+                .collect::<Result<_, _>>()?;
+            docs.iter().map(|doc| decode(doc)).collect()
+        })
+        .await
+    }
+
     async fn get_run(&self, id: Uuid) -> StoreResult<TrainingRun> {
         self.read(move |conn| {
             let doc: Option<String> = conn

@@ -33,6 +33,11 @@ pub const STEPS: &[(u32, &str, &str)] = &[
         "0004_episode_owner",
         include_str!("../../../migrations/janusgraph/0004_episode_owner.groovy"),
     ),
+    (
+        5,
+        "0005_leases",
+        include_str!("../../../migrations/janusgraph/0005_leases.groovy"),
+    ),
 ];
 
 #[derive(Debug, Deserialize)]

@@ -15,6 +15,7 @@
 mod backup;
 mod episodes;
 pub mod gremlin;
+mod leases;
 pub mod migrate;
 mod runs;
 mod scripts;
@@ -575,6 +576,11 @@ impl KeyStore for JanusGraphStore {
 impl Store for JanusGraphStore {
     fn backend(&self) -> &'static str {
         "janusgraph"
+    }
+
+    // Any number of replicas may share one JanusGraph.
+    fn shared(&self) -> bool {
+        true
     }
 
     async fn ping(&self) -> StoreResult<()> {

@@ -26,12 +26,15 @@ struct Answer {
 }
 
 impl JanusGraphStore {
-    async fn write_run(&self, params: Value) -> StoreResult<()> {
+    /// False only when `params.expect` was given and the stored status differs.
+    async fn write_run(&self, params: Value) -> StoreResult<bool> {
         let answer: Answer = self.write(scripts::RUN_WRITE, params).await?;
         match answer.error.as_deref() {
-            None => Ok(()),
+            None => Ok(true),
             Some("not_found") => Err(StoreError::NotFound),
             Some("conflict") => Err(StoreError::Conflict("this run is already stored".into())),
+            // save_run_if's expected status no longer holds: nothing written.
+            Some("changed") => Ok(false),
             Some(other) => Err(StoreError::internal(format!("run write refused: {other}"))),
         }
     }
@@ -74,11 +77,22 @@ impl RunStore for JanusGraphStore {
         let mut params = run_params(run)?;
         params["create"] = json!(true);
         params["audit"] = audit_props(&audit::run_requested(actor, run));
-        self.write_run(params).await
+        self.write_run(params).await.map(drop)
     }
 
     async fn save_run(&self, run: &TrainingRun) -> StoreResult<()> {
-        self.write_run(run_params(run)?).await
+        self.write_run(run_params(run)?).await.map(drop)
+    }
+
+    async fn save_run_if(&self, run: &TrainingRun, expected: RunStatus) -> StoreResult<bool> {
+        let mut params = run_params(run)?;
+        params["expect"] = json!(expected.as_str());
+        self.write_run(params).await
+    }
+
+    async fn unfinished_runs(&self) -> StoreResult<Vec<TrainingRun>> {
+        let rows = self.runs(json!({ "unfinished": true })).await?;
+        rows.iter().rev().map(|row| decode(&row.doc)).collect()
     }
 
     async fn get_run(&self, id: Uuid) -> StoreResult<TrainingRun> {
@@ -161,13 +175,13 @@ impl RunStore for JanusGraphStore {
         params["cps"] = json!(encode(&activation.cps)?);
         // The script fills in the detail: only its transaction knows what it replaces.
         params["audit"] = audit_props(&audit::selection_activated(actor, activation, None));
-        self.write_run(params).await
+        self.write_run(params).await.map(drop)
     }
 
     async fn reject(&self, run: &TrainingRun, actor: &Actor) -> StoreResult<()> {
         let mut params = run_params(run)?;
         params["audit"] = audit_props(&audit::run_rejected(actor, run));
-        self.write_run(params).await
+        self.write_run(params).await.map(drop)
     }
 
     async fn active_activation(&self) -> StoreResult<Option<Activation>> {

@@ -46,6 +46,9 @@ prelude_scripts! {
     RUN_READ = "run_read.groovy";
     PLOT = "plot.groovy";
     ACTIVATIONS = "activations.groovy";
+    LEASE_ACQUIRE = "lease_acquire.groovy";
+    LEASE_RELEASE = "lease_release.groovy";
+    LEASE_READ = "lease_read.groovy";
     MIGRATION_RECORD = "migration_record.groovy";
     BACKUP_READ = "backup_read.groovy";
     BACKUP_STATE = "backup_state.groovy";
