@@ -2,9 +2,10 @@
 # scripts/janusgraph.sh starts the same server from Maven Central instead.
 #
 #   docker compose up                       JanusGraph (BerkeleyJE + Lucene) and cpmem
-#   CPMEM_JANUS_TEMPLATE=cql-es docker compose --profile cluster up
-#                                           JanusGraph on Cassandra + Elasticsearch, for
-#                                           more than one machine
+#   CPMEM_JANUS_TEMPLATE=cql docker compose --profile cluster up
+#                                           three Cassandra nodes, JanusGraph on them (RF 3,
+#                                           QUORUM) and two cpmem replicas: what
+#                                           scripts/cluster.sh runs without Docker
 #
 # Set CPMEM_ADMIN_KEY (cpmem_ followed by 43 characters) for a first admin key.
 name: cpmem
@@ -12,8 +13,13 @@ name: cpmem
 services:
   janusgraph:
     image: janusgraph/janusgraph:1.1.0
+    # In the cluster profile it waits for the Cassandra nodes; without it they do not exist.
+    depends_on:
+      cassandra-1: {condition: service_healthy, required: false}
+      cassandra-2: {condition: service_healthy, required: false}
+      cassandra-3: {condition: service_healthy, required: false}
     environment:
-      # berkeleyje (one machine) or cql-es (the cluster profile's Cassandra + Elasticsearch)
+      # berkeleyje-lucene (one machine) or cql (the cluster profile's three Cassandra nodes)
       JANUS_PROPS_TEMPLATE: ${CPMEM_JANUS_TEMPLATE:-berkeleyje-lucene}
       # seconds the entrypoint waits for the storage backend before starting
       JANUS_STORAGE_TIMEOUT: "120"
@@ -21,9 +27,13 @@ services:
       janusgraph.schema.default: none
       # keeps the unique indexes unique under concurrent writes on BerkeleyJE
       janusgraph.storage.berkeleyje.isolation-level: SERIALIZABLE
-      # used by the cql-es template only
-      janusgraph.storage.hostname: cassandra
-      janusgraph.index.search.hostname: elasticsearch
+      # used by the cql template only: as scripts/cluster/janusgraph-cql.properties.in
+      janusgraph.storage.hostname: cassandra-1,cassandra-2,cassandra-3
+      janusgraph.storage.cql.replication-strategy-class: SimpleStrategy
+      janusgraph.storage.cql.replication-factor: "3"
+      janusgraph.storage.cql.read-consistency-level: QUORUM
+      janusgraph.storage.cql.write-consistency-level: QUORUM
+      janusgraph.storage.cql.local-datacenter: datacenter1
     ports:
       - "127.0.0.1:8182:8182"
     volumes:
@@ -45,6 +55,7 @@ services:
       CPMEM_STORE: janusgraph
       CPMEM_JANUSGRAPH_URL: ws://janusgraph:8182/gremlin
       CPMEM_JANUSGRAPH_NAMESPACE: default
+      CPMEM_REPLICA_ID: cpmem-a
       CPMEM_BIND: 0.0.0.0:8080
       CPMEM_ADMIN_KEY: ${CPMEM_ADMIN_KEY:-}
       CPMEM_LOG_FORMAT: json
@@ -59,38 +70,103 @@ services:
       retries: 5
     restart: unless-stopped
 
-  cassandra:
+  cassandra-1:
     profiles: ["cluster"]
-    image: cassandra:4.1.7
+    # the version scripts/cluster.sh runs
+    image: cassandra:5.0.9
     environment:
-      MAX_HEAP_SIZE: 1G
-      HEAP_NEWSIZE: 256M
+      CASSANDRA_CLUSTER_NAME: cpmem
+      CASSANDRA_SEEDS: cassandra-1
+      # SimpleSnitch: one datacenter, "datacenter1" (JanusGraph's local-datacenter)
+      CASSANDRA_ENDPOINT_SNITCH: SimpleSnitch
+      MAX_HEAP_SIZE: 384M
+      HEAP_NEWSIZE: 96M
     volumes:
-      - cassandra-data:/var/lib/cassandra
+      - cassandra-1-data:/var/lib/cassandra
     healthcheck:
-      test: ["CMD-SHELL", "cqlsh -e 'describe keyspaces' >/dev/null"]
+      test: ["CMD-SHELL", "cqlsh -e 'select release_version from system.local' >/dev/null"]
       interval: 15s
       timeout: 10s
       retries: 20
       start_period: 60s
 
-  elasticsearch:
+  cassandra-2:
     profiles: ["cluster"]
-    image: docker.elastic.co/elasticsearch/elasticsearch:8.15.3
+    # the version scripts/cluster.sh runs
+    image: cassandra:5.0.9
     environment:
-      discovery.type: single-node
-      xpack.security.enabled: "false"
-      ES_JAVA_OPTS: -Xms512m -Xmx512m
+      CASSANDRA_CLUSTER_NAME: cpmem
+      CASSANDRA_SEEDS: cassandra-1
+      # SimpleSnitch: one datacenter, "datacenter1" (JanusGraph's local-datacenter)
+      CASSANDRA_ENDPOINT_SNITCH: SimpleSnitch
+      MAX_HEAP_SIZE: 384M
+      HEAP_NEWSIZE: 96M
     volumes:
-      - elasticsearch-data:/usr/share/elasticsearch/data
+      - cassandra-2-data:/var/lib/cassandra
     healthcheck:
-      test: ["CMD-SHELL", "curl -fsS http://127.0.0.1:9200/_cluster/health >/dev/null"]
+      test: ["CMD-SHELL", "cqlsh -e 'select release_version from system.local' >/dev/null"]
+      interval: 15s
+      timeout: 10s
+      retries: 20
+      start_period: 60s
+    depends_on:
+      cassandra-1:
+        condition: service_healthy
+
+  cassandra-3:
+    profiles: ["cluster"]
+    # the version scripts/cluster.sh runs
+    image: cassandra:5.0.9
+    environment:
+      CASSANDRA_CLUSTER_NAME: cpmem
+      CASSANDRA_SEEDS: cassandra-1
+      # SimpleSnitch: one datacenter, "datacenter1" (JanusGraph's local-datacenter)
+      CASSANDRA_ENDPOINT_SNITCH: SimpleSnitch
+      MAX_HEAP_SIZE: 384M
+      HEAP_NEWSIZE: 96M
+    volumes:
+      - cassandra-3-data:/var/lib/cassandra
+    healthcheck:
+      test: ["CMD-SHELL", "cqlsh -e 'select release_version from system.local' >/dev/null"]
+      interval: 15s
+      timeout: 10s
+      retries: 20
+      start_period: 60s
+    depends_on:
+      cassandra-1:
+        condition: service_healthy
+
+  # A second replica on the same JanusGraph: both serve ticks; one trains at a time (the
+  # training lease), and a schedule fires once per period across them.
+  cpmem-b:
+    profiles: ["cluster"]
+    build: .
+    depends_on:
+      janusgraph:
+        condition: service_healthy
+    environment:
+      CPMEM_STORE: janusgraph
+      CPMEM_JANUSGRAPH_URL: ws://janusgraph:8182/gremlin
+      CPMEM_JANUSGRAPH_NAMESPACE: default
+      CPMEM_REPLICA_ID: cpmem-b
+      CPMEM_BIND: 0.0.0.0:8080
+      CPMEM_ADMIN_KEY: ${CPMEM_ADMIN_KEY:-}
+      CPMEM_LOG_FORMAT: json
+    ports:
+      - "127.0.0.1:8081:8080"
+    volumes:
+      - cpmem-b-data:/var/lib/cpmem
+    healthcheck:
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8080/ready"]
       interval: 10s
-      timeout: 5s
-      retries: 30
+      timeout: 3s
+      retries: 5
+    restart: unless-stopped
 
 volumes:
   janusgraph-data:
   cpmem-data:
-  cassandra-data:
-  elasticsearch-data:
+  cpmem-b-data:
+  cassandra-1-data:
+  cassandra-2-data:
+  cassandra-3-data:

@@ -54,25 +54,104 @@ fn janusgraph_is_pinned_and_health_checked_and_cpmem_waits_for_it() {
     }
 }
 
+/// `key=value` lines of the dev cluster's JanusGraph properties (scripts/cluster.sh).
+fn cluster_properties() -> std::collections::HashMap<String, String> {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scripts/cluster/janusgraph-cql.properties.in"
+    ))
+    .expect("the dev cluster's JanusGraph properties");
+    text.lines()
+        .filter(|line| !line.starts_with('#'))
+        .filter_map(|line| line.split_once('='))
+        .map(|(k, v)| (k.trim().to_owned(), v.trim().to_owned()))
+        .collect()
+}
+
 #[test]
-fn the_cluster_profile_brings_cassandra_and_elasticsearch() {
+fn the_cluster_profile_runs_what_scripts_cluster_sh_runs() {
     let c = compose();
-    for name in ["cassandra", "elasticsearch"] {
-        let service = &c["services"][name];
+    let services = c["services"].as_object().expect("services");
+    // Three Cassandra nodes of the script's version, seeded by the first.
+    let script =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/cluster.sh"))
+            .unwrap();
+    let version = script
+        .lines()
+        .find_map(|line| line.strip_prefix("C_VERSION="))
+        .expect("cluster.sh names its Cassandra version");
+    for i in 1..=3 {
+        let node = &services[&format!("cassandra-{i}")];
         assert_eq!(
-            service["profiles"],
+            node["profiles"],
             serde_json::json!(["cluster"]),
-            "{name}"
+            "cassandra-{i}"
         );
-        assert!(service["healthcheck"]["test"].is_array(), "{name}");
+        assert_eq!(
+            node["image"],
+            format!("cassandra:{version}"),
+            "cassandra-{i}"
+        );
+        assert_eq!(node["environment"]["CASSANDRA_SEEDS"], "cassandra-1");
+        assert!(node["healthcheck"]["test"].is_array(), "cassandra-{i}");
+        assert_eq!(
+            c["services"]["janusgraph"]["depends_on"][format!("cassandra-{i}")]["required"],
+            false,
+            "JanusGraph waits for cassandra-{i} only in the cluster profile"
+        );
     }
-    // The JanusGraph template is switchable to the CQL + Elasticsearch one.
-    let template = c["services"]["janusgraph"]["environment"]["JANUS_PROPS_TEMPLATE"]
-        .as_str()
-        .unwrap();
+    assert!(
+        !services.contains_key("elasticsearch"),
+        "nothing indexes into Elasticsearch: the migrations declare composite indexes only"
+    );
+    // JanusGraph on CQL with the script's replication and consistency.
+    let jg = &c["services"]["janusgraph"]["environment"];
+    let template = jg["JANUS_PROPS_TEMPLATE"].as_str().unwrap();
     assert!(
         template.starts_with("${CPMEM_JANUS_TEMPLATE:-"),
         "{template}"
+    );
+    let properties = cluster_properties();
+    assert_eq!(properties["storage.backend"], "cql");
+    for key in [
+        "storage.cql.replication-strategy-class",
+        "storage.cql.replication-factor",
+        "storage.cql.read-consistency-level",
+        "storage.cql.write-consistency-level",
+        "storage.cql.local-datacenter",
+        "schema.default",
+    ] {
+        assert_eq!(
+            jg[format!("janusgraph.{key}")].as_str(),
+            Some(properties[key].as_str()),
+            "{key}: compose and scripts/cluster agree"
+        );
+    }
+    assert_eq!(
+        jg["janusgraph.storage.hostname"]
+            .as_str()
+            .unwrap()
+            .split(',')
+            .count(),
+        properties["storage.hostname"].split(',').count(),
+        "every node a contact point"
+    );
+    // Two cpmem replicas on it, each with a name of its own.
+    let replicas: Vec<&str> = ["cpmem", "cpmem-b"]
+        .iter()
+        .map(|name| {
+            let env = &services[*name]["environment"];
+            assert_eq!(
+                env["CPMEM_JANUSGRAPH_URL"], "ws://janusgraph:8182/gremlin",
+                "{name}"
+            );
+            env["CPMEM_REPLICA_ID"].as_str().unwrap()
+        })
+        .collect();
+    assert_ne!(replicas[0], replicas[1]);
+    assert_eq!(
+        services["cpmem-b"]["profiles"],
+        serde_json::json!(["cluster"])
     );
     for volume in c["services"]
         .as_object()
