@@ -29,7 +29,16 @@ export CPMEM_JANUSGRAPH_URL="${CPMEM_JANUSGRAPH_URL:-ws://127.0.0.1:8182/gremlin
 scripts/janusgraph.sh start
 trap 'scripts/janusgraph.sh stop' EXIT
 
-step "cargo test (embedded store; the conformance suite also on JanusGraph)"
+step "3-node Cassandra cluster with JanusGraph on it (scripts/cluster.sh start; stopped on exit)"
+# For tests/cluster.rs (replicas, leases, a node killed under writes), which runs in the
+# cargo test step below.
+export CPMEM_CLUSTER_URL="${CPMEM_CLUSTER_URL:-ws://127.0.0.1:8184/gremlin}"
+cluster_started=$SECONDS
+scripts/cluster.sh start
+echo "cluster up in $((SECONDS - cluster_started)) s"
+trap 'scripts/cluster.sh stop; scripts/janusgraph.sh stop' EXIT
+
+step "cargo test (embedded store; the conformance suite also on JanusGraph; replicas on the cluster)"
 # (benches are not run here: `cargo bench` runs them; clippy --all-targets compiles them)
 cargo test --lib --bins --tests --no-fail-fast
 cargo test --doc

@@ -148,7 +148,9 @@ impl Application {
         )
         .await
         .context("starting the training queue")?;
-        // One series per process, so a scrape says which replica answered it.
+        let metrics = metrics_handle();
+        // One series per process, so a scrape says which replica answered it (after the
+        // recorder is installed: before it, the gauge would go nowhere).
         metrics::gauge!(
             "cpmem_replica_info",
             "replica" => settings.replica_id.clone(),
@@ -163,7 +165,7 @@ impl Application {
             limits: Arc::new(Limits::new(&settings.limits)),
             store,
             settings: Arc::new(settings),
-            metrics: metrics_handle(),
+            metrics,
         };
         let router = api::router(state.clone());
         Ok(Self {

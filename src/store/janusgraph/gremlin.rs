@@ -259,6 +259,8 @@ fn classify(e: GremlinError) -> Failure {
                 "LockConflict",
                 "LockTimeout",
                 "Lock timeout",
+                // Two transactions in this JanusGraph took one locked key (a lease) at once.
+                "Local lock contention",
                 "TemporaryLockingException",
                 "PermanentLockingException",
                 "Could not commit transaction due to exception during persistence",

@@ -276,8 +276,6 @@ impl PatternStore for JanusGraphStore {
         if contents.is_empty() {
             return Ok(ImportReport::default());
         }
-        // One script for the batch: one transaction, one round trip (as the embedded
-        // store does); each CP is then trivially all-or-nothing.
         let entries = contents
             .into_iter()
             .map(|c| {
@@ -285,14 +283,20 @@ impl PatternStore for JanusGraphStore {
                     .map(|(entry, _)| entry)
             })
             .collect::<StoreResult<Vec<_>>>()?;
-        let results: Vec<CreateResult> = self
-            .write(scripts::CP_CREATE, json!({ "cps": entries }))
-            .await?;
-        let already_present = results.iter().filter(|r| r.conflict.is_some()).count();
-        Ok(ImportReport {
-            created: results.len() - already_present,
-            already_present,
-        })
+        // One script, so one transaction, per batch: each CP is all-or-nothing, and a
+        // failed import re-run adds only what is missing (cp_num is unique). Batches keep
+        // each transaction short: the study in one took over 15 s on a 3-node Cassandra at
+        // QUORUM, and this replica's other writes wait behind it.
+        let mut report = ImportReport::default();
+        for batch in entries.chunks(IMPORT_BATCH) {
+            let results: Vec<CreateResult> = self
+                .write(scripts::CP_CREATE, json!({ "cps": batch }))
+                .await?;
+            let already_present = results.iter().filter(|r| r.conflict.is_some()).count();
+            report.created += results.len() - already_present;
+            report.already_present += already_present;
+        }
+        Ok(report)
     }
 
     async fn get_pattern(&self, id: Uuid) -> StoreResult<Option<Pattern>> {
@@ -571,6 +575,9 @@ impl KeyStore for JanusGraphStore {
         }
     }
 }
+
+/// CPs per import transaction (see `import_patterns`).
+const IMPORT_BATCH: usize = 25;
 
 #[async_trait]
 impl Store for JanusGraphStore {
