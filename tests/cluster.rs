@@ -366,13 +366,15 @@ async fn one_replica_trains_at_a_time_and_a_dead_trainers_run_is_interrupted_by_
     )
     .await;
     assert_eq!(next["replica"], survivor.id.as_str(), "{next}");
-    survivor
-        .admin(
-            Method::POST,
-            &format!("/v1/training-runs/{waiting_id}/cancel"),
-            Some(&json!({})),
-        )
-        .await;
+    // Cancelled through the restarted replica, which does not execute it: the executing
+    // one sees the request at its next lease renewal.
+    dead.restart().await;
+    dead.admin(
+        Method::POST,
+        &format!("/v1/training-runs/{waiting_id}/cancel"),
+        Some(&json!({})),
+    )
+    .await;
     let cancelled = wait_run(survivor, &waiting_id, finished, Duration::from_secs(60)).await;
     assert_eq!(cancelled["status"], "cancelled", "{cancelled}");
     let fresh = start_run(survivor, json!({"epochs": 20, "runs": 1})).await;
