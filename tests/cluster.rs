@@ -243,6 +243,32 @@ async fn replicas_share_cps_disables_and_the_selection() {
     // The service polls its store every 250 ms: 1 s is the promise, with room for a busy CI.
     assert!(took < Duration::from_secs(2), "took {took:?}");
 
+    // One cp_num written through A and B at the same instant: one of them gets it.
+    for attempt in 0..5 {
+        let cp_num = 9000 + attempt;
+        let body = json!({
+            "cp_num": cp_num,
+            "name": format!("raced {cp_num}"),
+            "situation": [{"object": "Large rock", "location": "Top of rock pile"}],
+            "steps": [{"robot": {"action": "Wait"}}]
+        });
+        let (on_a, on_b) = tokio::join!(
+            a.send(Method::POST, "/v1/cps", ADMIN_KEY, Some(&body)),
+            b.send(Method::POST, "/v1/cps", ADMIN_KEY, Some(&body))
+        );
+        let mut statuses = [on_a.status().as_u16(), on_b.status().as_u16()];
+        statuses.sort();
+        assert_eq!(
+            statuses,
+            [201, 409],
+            "cp_num {cp_num} through two replicas at once"
+        );
+        let page = b
+            .admin(Method::GET, &format!("/v1/cps?cp_num={cp_num}"), None)
+            .await;
+        assert_eq!(page["items"].as_array().unwrap().len(), 1, "{page}");
+    }
+
     // Activated on A: an episode opened on B preloads its pick.
     let active = train_and_activate(&a).await;
     let episode = b

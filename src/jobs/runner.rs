@@ -1,7 +1,8 @@
 //! The queue and its one worker thread.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tokio::runtime::Handle;
@@ -43,7 +44,8 @@ struct Inner {
     /// This process's name on the leases it takes and the runs it executes.
     replica: String,
     state: Mutex<QueueState>,
-    wake: Condvar,
+    /// A run was filed here: look now, not at the next poll.
+    filed: tokio::sync::Notify,
     /// Serialises submissions so the busy check and the insert are one step (on this
     /// replica; see `when_busy` in the README for what replicas racing each other do).
     submit: tokio::sync::Mutex<()>,
@@ -52,10 +54,11 @@ struct Inner {
 
 #[derive(Default)]
 struct QueueState {
-    /// A run was filed here since the worker last looked: look now, not at the next poll.
-    filed: bool,
     running: Option<Running>,
 }
+
+/// A run for the training thread to execute, and where to say it is done.
+type Assignment = (Uuid, tokio::sync::oneshot::Sender<()>);
 
 struct Running {
     id: Uuid,
@@ -88,18 +91,32 @@ impl Jobs {
             settings,
             replica,
             state: Mutex::new(QueueState::default()),
-            wake: Condvar::new(),
+            filed: tokio::sync::Notify::new(),
             submit: tokio::sync::Mutex::new(()),
             runtime: Handle::current(),
         });
+        // The queue is looked after on the runtime (it stops with it); the training thread
+        // only computes the runs it is handed, and ends when the queue task has gone.
+        let (assign, assignments) = mpsc::channel::<Assignment>();
         let worker = inner.clone();
         std::thread::Builder::new()
             .name("cpmem-training".into())
             .spawn(move || {
                 yield_cpu_to_requests();
-                worker.work()
+                for (id, done) in assignments {
+                    let executed =
+                        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                            worker.execute_leased(id)
+                        }));
+                    if executed.is_err() {
+                        tracing::error!(run = %id, "training run panicked outside training; see the log above");
+                        worker.lock().running = None;
+                    }
+                    let _ = done.send(());
+                }
             })
             .expect("the training thread starts");
+        tokio::spawn(inner.clone().look_after_the_queue(assign));
         Ok(Self { inner })
     }
 
@@ -136,8 +153,7 @@ impl Jobs {
         }
         let run = TrainingRun::queued(trigger, &actor.name, overrides, store::now());
         self.inner.store.create_run(&run, actor).await?;
-        self.inner.lock().filed = true;
-        self.inner.wake.notify_one();
+        self.inner.filed.notify_one();
         tracing::info!(run = %run.id, ?trigger, "training run queued");
         Ok(run)
     }
@@ -219,19 +235,22 @@ impl Inner {
         chrono::Duration::seconds(self.settings.lease_secs as i64)
     }
 
-    fn work(self: Arc<Self>) {
+    async fn look_after_the_queue(self: Arc<Self>, assign: mpsc::Sender<Assignment>) {
+        // Only a shared store can get runs from elsewhere, or a replica that died; a store of
+        // this process alone needs no polling (its runs wake the queue).
+        let poll = if self.store.shared() {
+            POLL
+        } else {
+            Duration::from_secs(3600)
+        };
         loop {
-            {
-                let state = self.lock();
-                let (mut state, _) = self
-                    .wake
-                    .wait_timeout_while(state, POLL, |s| !s.filed)
-                    .expect("queue lock");
-                state.filed = false;
+            tokio::select! {
+                _ = self.filed.notified() => {}
+                _ = tokio::time::sleep(poll) => {}
             }
             // Run every run there is before waiting again.
             loop {
-                match self.next_round() {
+                match self.next_round(&assign).await {
                     Ok(true) => continue,
                     Ok(false) => break,
                     Err(e) => {
@@ -243,49 +262,54 @@ impl Inner {
         }
     }
 
-    /// Marks the runs whose replica died `interrupted`, then executes the oldest queued
-    /// run if this replica gets the training lease. True when it executed one.
-    fn next_round(&self) -> Result<bool, StoreError> {
-        let rt = &self.runtime;
+    /// Marks the runs whose replica died `interrupted`, then has the training thread execute
+    /// the oldest queued run if this replica gets the training lease. True when it did.
+    async fn next_round(&self, assign: &mpsc::Sender<Assignment>) -> Result<bool, StoreError> {
         let store = self.store.as_ref();
-        let unfinished = rt.block_on(store.unfinished_runs())?;
+        let unfinished = store.unfinished_runs().await?;
         if unfinished.is_empty() {
             return Ok(false);
         }
         let now = store::now();
-        let lease = rt.block_on(store.lease(lease_names::TRAINING))?;
+        let lease = store.lease(lease_names::TRAINING).await?;
         for run in unfinished.iter().filter(|r| r.status == RunStatus::Running) {
-            // This worker is not executing anything now, so a run under its own name is
+            // This replica is not executing anything now, so a run under its own name is
             // one it lost; another replica's is alive while that replica has the lease.
             let alive = run.replica.as_deref().is_some_and(|replica| {
                 replica != self.replica && lease.as_ref().is_some_and(|l| l.held_by(replica, now))
             });
             if !alive {
-                self.interrupt(run)?;
+                self.interrupt(run).await?;
             }
         }
         let Some(next) = unfinished.iter().find(|r| r.status == RunStatus::Queued) else {
             return Ok(false);
         };
         let until = now + self.lease_ttl();
-        if !rt.block_on(store.acquire_lease(lease_names::TRAINING, &self.replica, now, until))? {
+        if !store
+            .acquire_lease(lease_names::TRAINING, &self.replica, now, until)
+            .await?
+        {
             return Ok(false); // another replica trains; this one looks again at the next poll
         }
-        let executed = self.execute_leased(next.id);
-        if let Err(e) = rt.block_on(store.release_lease(lease_names::TRAINING, &self.replica)) {
+        let (done, executed) = tokio::sync::oneshot::channel();
+        if assign.send((next.id, done)).is_ok() {
+            let _ = executed.await;
+        }
+        if let Err(e) = store
+            .release_lease(lease_names::TRAINING, &self.replica)
+            .await
+        {
             tracing::warn!(error = %e.with_causes(), "training lease not released; it runs out by itself");
         }
-        executed.map(|()| true)
+        Ok(true)
     }
 
-    fn interrupt(&self, run: &TrainingRun) -> Result<(), StoreError> {
+    async fn interrupt(&self, run: &TrainingRun) -> Result<(), StoreError> {
         let mut dead = run.clone();
         dead.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
         dead.progress.phase = "failed".into();
-        if self
-            .runtime
-            .block_on(self.store.save_run_if(&dead, RunStatus::Running))?
-        {
+        if self.store.save_run_if(&dead, RunStatus::Running).await? {
             tracing::warn!(run = %run.id, replica = ?run.replica, "training run marked interrupted: its replica stopped renewing its lease");
         }
         Ok(())
@@ -301,16 +325,15 @@ impl Inner {
             cancel: cancel.clone(),
             progress: progress.clone(),
         });
-        let renewer = self.runtime.spawn(renew(
+        let _renewer = AbortOnDrop(self.runtime.spawn(renew(
             self.store.clone(),
             self.replica.clone(),
             self.lease_ttl(),
             id,
             cancel.clone(),
             lost.clone(),
-        ));
+        )));
         let executed = self.execute(id, &cancel, &lost, &progress);
-        renewer.abort();
         self.lock().running = None;
         if let Err(e) = &executed {
             tracing::error!(run = %id, error = %e.with_causes(), "training run could not be recorded");
@@ -450,6 +473,15 @@ impl Inner {
             }
         }
         Ok(())
+    }
+}
+
+/// Stops the lease renewal when the run ends, however it ends (a panic included).
+struct AbortOnDrop(tokio::task::JoinHandle<()>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
     }
 }
 
