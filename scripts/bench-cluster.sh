@@ -23,7 +23,7 @@ admin="cpmem_$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')"
 
 free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
 
-serve() { # url namespace replica -> prints the base URL
+serve() { # url namespace replica: starts it, sets $base (not in a subshell: the pid must reach the trap)
   local port; port="$(free_port)"
   CPMEM_BIND="127.0.0.1:$port" CPMEM_DATA_DIR="$work/data-$3" CPMEM_STORE=janusgraph \
     CPMEM_JANUSGRAPH_URL="$1" CPMEM_JANUSGRAPH_NAMESPACE="$2" CPMEM_REPLICA_ID="$3" \
@@ -31,7 +31,7 @@ serve() { # url namespace replica -> prints the base URL
     CPMEM_LIMITS_ROBOT_RATE=0 CPMEM_LIMITS_KEY_RATE=0 "$bin" serve >/dev/null 2>&1 &
   pids+=($!)
   for _ in $(seq 600); do curl -fs "http://127.0.0.1:$port/ready" >/dev/null && break; sleep 0.1; done
-  echo "http://127.0.0.1:$port"
+  base="http://127.0.0.1:$port"
 }
 
 percentiles() { # label: reads seconds, one per line
@@ -45,7 +45,7 @@ print(f"{sys.argv[1]}: n {len(xs)}, p50 {pick(0.5):.2f} ms, p99 {pick(0.99):.2f}
 bench() { # name url replicas...
   local name="$1" url="$2"; shift 2
   local ns="bench-$(date +%s)-$RANDOM" bases=() r
-  for r in "$@"; do bases+=("$(serve "$url" "$ns" "$r")"); done
+  for r in "$@"; do serve "$url" "$ns" "$r"; bases+=("$base"); done
   local a="${bases[0]}"
   local t0; t0="$(date +%s.%N)"
   curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
