@@ -913,59 +913,34 @@ async fn pins_rewards_and_imported_rounds_persist(store: Backend) {
 async fn a_lease_has_one_holder_until_it_runs_out(store: Backend) {
     let t0 = cpmem::store::now();
     let secs = chrono::Duration::seconds;
+    // Asks for `name` for `holder` at t0 + `at` s, until t0 + `until` s.
+    let take = |name: &'static str, holder: &'static str, at: i64, until: i64| {
+        let store = store.clone();
+        async move {
+            store
+                .acquire_lease(name, holder, t0 + secs(at), t0 + secs(until))
+                .await
+                .unwrap()
+        }
+    };
     assert_eq!(store.lease("training").await.unwrap(), None);
-    assert!(
-        store
-            .acquire_lease("training", "a", t0, t0 + secs(30))
-            .await
-            .unwrap()
-    );
+    assert!(take("training", "a", 0, 30).await);
     // Held: another holder is refused, the holder renews.
-    assert!(
-        !store
-            .acquire_lease("training", "b", t0 + secs(1), t0 + secs(31))
-            .await
-            .unwrap()
-    );
-    assert!(
-        store
-            .acquire_lease("training", "a", t0 + secs(10), t0 + secs(40))
-            .await
-            .unwrap()
-    );
+    assert!(!take("training", "b", 1, 31).await);
+    assert!(take("training", "a", 10, 40).await);
     let lease = store.lease("training").await.unwrap().unwrap();
     assert_eq!((lease.holder.as_str(), lease.until), ("a", t0 + secs(40)));
     // Another name is another lease.
-    assert!(
-        store
-            .acquire_lease("schedule", "b", t0, t0 + secs(5))
-            .await
-            .unwrap()
-    );
+    assert!(take("schedule", "b", 0, 5).await);
     // Run out: anyone may take it.
-    assert!(
-        store
-            .acquire_lease("training", "b", t0 + secs(40), t0 + secs(70))
-            .await
-            .unwrap()
-    );
-    assert!(
-        !store
-            .acquire_lease("training", "a", t0 + secs(41), t0 + secs(71))
-            .await
-            .unwrap()
-    );
+    assert!(take("training", "b", 40, 70).await);
+    assert!(!take("training", "a", 41, 71).await);
     // Releasing needs the holder's name.
     store.release_lease("training", "a").await.unwrap();
     assert_eq!(store.lease("training").await.unwrap().unwrap().holder, "b");
     store.release_lease("training", "b").await.unwrap();
     assert_eq!(store.lease("training").await.unwrap(), None);
-    assert!(
-        store
-            .acquire_lease("training", "a", t0 + secs(42), t0 + secs(72))
-            .await
-            .unwrap()
-    );
+    assert!(take("training", "a", 42, 72).await);
 }
 
 async fn concurrent_takers_of_one_lease_let_one_win(store: Backend) {
