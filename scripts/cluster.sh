@@ -61,32 +61,9 @@ node_jmx() { echo $((JMX_BASE + $1)); }
 # ---------------------------------------------------------------------------------------------
 # Jars: mvn dependency:copy-dependencies into $C_LIB, once per pom content (as janusgraph.sh).
 
-pom_stamp() { sha256sum "$TEMPLATES/pom.xml" | cut -d' ' -f1; }
-
-fetch_cassandra() {
-  local stamp
-  stamp="$(pom_stamp)"
-  if [[ -f "$C_LIB/.complete" && "$(cat "$C_LIB/.complete")" == "$stamp" ]]; then
-    return 0
-  fi
-  command -v mvn >/dev/null || die "mvn not found: install Maven (apt-get install maven)"
-  mkdir -p "$C_HOME"
-  local build
-  build="$(mktemp -d "$C_HOME/fetch.XXXXXX")"
-  cp "$TEMPLATES/pom.xml" "$build/pom.xml"
-  log "fetching Cassandra $C_VERSION jars from Maven Central into $C_LIB (once)"
-  local t0=$SECONDS
-  if ! (cd "$build" && mvn -q -B dependency:copy-dependencies \
-          -DincludeScope=runtime -DoutputDirectory="$build/lib" >"$build/mvn.log" 2>&1); then
-    tail -n 40 "$build/mvn.log" >&2 || true
-    die "mvn dependency:copy-dependencies failed (full log: $build/mvn.log)"
-  fi
-  echo "$stamp" >"$build/lib/.complete"
-  rm -rf "$C_LIB"
-  mv "$build/lib" "$C_LIB"
-  rm -rf "$build"
-  log "fetched $(find "$C_LIB" -name '*.jar' | wc -l) jars in $((SECONDS - t0)) s"
-}
+# shellcheck source=lib/maven-fetch.sh
+source "$SCRIPT_DIR/lib/maven-fetch.sh"
+fetch_cassandra() { maven_fetch "$TEMPLATES/pom.xml" "$C_LIB" "Cassandra $C_VERSION"; }
 
 # JanusGraph through its own script: one server yaml, one init script, one jar cache.
 jg() {

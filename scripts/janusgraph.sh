@@ -47,32 +47,9 @@ die() { log "error: $*"; exit 1; }
 # ---------------------------------------------------------------------------------------------
 # Jars: mvn dependency:copy-dependencies into $LIB_DIR, once per pom content.
 
-pom_stamp() { sha256sum "$TEMPLATES/pom.xml" | cut -d' ' -f1; }
-
-fetch() {
-  local stamp
-  stamp="$(pom_stamp)"
-  if [[ -f "$LIB_DIR/.complete" && "$(cat "$LIB_DIR/.complete")" == "$stamp" ]]; then
-    return 0
-  fi
-  command -v mvn >/dev/null || die "mvn not found: install Maven (apt-get install maven)"
-  mkdir -p "$HOME_DIR"
-  local build
-  build="$(mktemp -d "$HOME_DIR/fetch.XXXXXX")"
-  cp "$TEMPLATES/pom.xml" "$build/pom.xml"
-  log "fetching JanusGraph $JG_VERSION server jars from Maven Central into $LIB_DIR (once)"
-  local t0=$SECONDS
-  if ! (cd "$build" && mvn -q -B dependency:copy-dependencies \
-          -DincludeScope=runtime -DoutputDirectory="$build/lib" >"$build/mvn.log" 2>&1); then
-    tail -n 40 "$build/mvn.log" >&2 || true
-    die "mvn dependency:copy-dependencies failed (full log: $build/mvn.log)"
-  fi
-  echo "$stamp" >"$build/lib/.complete"
-  rm -rf "$LIB_DIR"
-  mv "$build/lib" "$LIB_DIR"
-  rm -rf "$build"
-  log "fetched $(find "$LIB_DIR" -name '*.jar' | wc -l) jars in $((SECONDS - t0)) s"
-}
+# shellcheck source=lib/maven-fetch.sh
+source "$SCRIPT_DIR/lib/maven-fetch.sh"
+fetch() { maven_fetch "$TEMPLATES/pom.xml" "$LIB_DIR" "JanusGraph $JG_VERSION server"; }
 
 # ---------------------------------------------------------------------------------------------
 # Java: Gremlin Server 3.7 runs on 11 and 17; prefer 17, never a newer one when 17 exists.
