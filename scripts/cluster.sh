@@ -61,7 +61,7 @@ node_jmx() { echo $((JMX_BASE + $1)); }
 # ---------------------------------------------------------------------------------------------
 # Jars: mvn dependency:copy-dependencies into $C_LIB, once per pom content (as janusgraph.sh).
 
-# shellcheck source=lib/maven-fetch.sh
+# shellcheck source=SCRIPTDIR/lib/maven-fetch.sh
 source "$SCRIPT_DIR/lib/maven-fetch.sh"
 fetch_cassandra() { maven_fetch "$TEMPLATES/pom.xml" "$C_LIB" "Cassandra $C_VERSION"; }
 

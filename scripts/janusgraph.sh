@@ -47,7 +47,7 @@ die() { log "error: $*"; exit 1; }
 # ---------------------------------------------------------------------------------------------
 # Jars: mvn dependency:copy-dependencies into $LIB_DIR, once per pom content.
 
-# shellcheck source=lib/maven-fetch.sh
+# shellcheck source=SCRIPTDIR/lib/maven-fetch.sh
 source "$SCRIPT_DIR/lib/maven-fetch.sh"
 fetch() { maven_fetch "$TEMPLATES/pom.xml" "$LIB_DIR" "JanusGraph $JG_VERSION server"; }
 
