@@ -987,6 +987,11 @@ async fn concurrent_takers_of_one_lease_let_one_win(store: Backend) {
     }
 }
 
+async fn unfinished_ids(store: &Backend) -> Vec<Uuid> {
+    let runs = store.unfinished_runs().await.unwrap();
+    runs.iter().map(|r| r.id).collect()
+}
+
 async fn a_run_is_saved_conditionally_and_unfinished_runs_come_oldest_first(store: Backend) {
     use cpmem::domain::{RunOverrides, RunStatus, TrainingRun, Trigger};
     let t0 = cpmem::store::now();
@@ -999,14 +1004,7 @@ async fn a_run_is_saved_conditionally_and_unfinished_runs_come_oldest_first(stor
     );
     store.create_run(&second, &operator()).await.unwrap();
     store.create_run(&first, &operator()).await.unwrap();
-    let ids: Vec<_> = store
-        .unfinished_runs()
-        .await
-        .unwrap()
-        .iter()
-        .map(|r| r.id)
-        .collect();
-    assert_eq!(ids, [first.id, second.id]);
+    assert_eq!(unfinished_ids(&store).await, [first.id, second.id]);
 
     let mut running = first.clone();
     running.status = RunStatus::Running;
@@ -1037,12 +1035,5 @@ async fn a_run_is_saved_conditionally_and_unfinished_runs_come_oldest_first(stor
         store.get_run(first.id).await.unwrap().status,
         RunStatus::Succeeded
     );
-    let ids: Vec<_> = store
-        .unfinished_runs()
-        .await
-        .unwrap()
-        .iter()
-        .map(|r| r.id)
-        .collect();
-    assert_eq!(ids, [second.id]);
+    assert_eq!(unfinished_ids(&store).await, [second.id]);
 }
