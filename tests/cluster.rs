@@ -406,7 +406,12 @@ async fn one_replica_trains_at_a_time_and_a_dead_trainers_run_is_interrupted_by_
     let fresh = start_run(survivor, json!({"epochs": 20, "runs": 1})).await;
     let fresh = wait_run(survivor, &fresh, finished, Duration::from_secs(600)).await;
     assert_eq!(fresh["status"], "succeeded", "{fresh}");
-    assert_eq!(fresh["replica"], survivor.id.as_str());
+    // Either live replica may take it: the restarted one competes for the lease again.
+    let executed_by = fresh["replica"].as_str().unwrap();
+    assert!(
+        [survivor.id.as_str(), dead.id.as_str()].contains(&executed_by),
+        "{fresh}"
+    );
 
     // The active selection never changed.
     let selection = survivor.admin(Method::GET, "/v1/selection", None).await;

@@ -261,6 +261,9 @@ fn classify(e: GremlinError) -> Failure {
                 "Lock timeout",
                 // Two transactions in this JanusGraph took one locked key (a lease) at once.
                 "Local lock contention",
+                // The same on Cassandra: another replica's transaction took the locked key
+                // (a lease) between this one's lock claim and its check.
+                "Expected value mismatch",
                 "TemporaryLockingException",
                 "PermanentLockingException",
                 "Could not commit transaction due to exception during persistence",
@@ -358,6 +361,13 @@ mod tests {
         // BerkeleyJE's lock time-out under load, with the cause left out of the message.
         assert!(matches!(
             classify(req("Could not execute operation due to backend exception")),
+            Failure::Contention(_)
+        ));
+        // A lost lock race on Cassandra (three replicas taking the schedule lease at once).
+        assert!(matches!(
+            classify(req(
+                "Expected value mismatch for KeyColumn [k=0x0x0352, c=0x0x00]: expected=[] vs actual=[0x5C6088] (store=graphindex)"
+            )),
             Failure::Contention(_)
         ));
         assert!(matches!(
