@@ -11,7 +11,7 @@ use cpmem::domain::Outcome;
 use cpmem::domain::{Actor, PatternContent, Role, Status, parse_pattern_json};
 use cpmem::domain::{AuditAction, AuditEntry, EpisodeOutcome, NewEpisode, PreloadSource};
 use cpmem::store::episodes::ImportedRound;
-use cpmem::store::{AuditFilter, Cursor, PageRequest, PatternFilter, StoreError};
+use cpmem::store::{AuditFilter, ChangeSet, Cursor, PageRequest, PatternFilter, StoreError};
 use serde_json::{Value, json};
 use uuid::Uuid;
 
@@ -80,6 +80,7 @@ contract!(
     status_changes_raise_the_version_and_keep_the_reason,
     deleted_cps_are_gone_and_leave_a_tombstone,
     the_change_feed_counts_every_write,
+    the_change_feed_reads_the_same_a_few_or_many_changes_behind,
     every_write_lands_in_the_audit_log,
     the_audit_log_filters_by_actor_and_time,
     api_keys_are_found_by_hash_until_revoked,
@@ -430,6 +431,46 @@ async fn the_change_feed_counts_every_write(store: Backend) {
             .collect::<Vec<_>>(),
         vec![(2, b.id), (3, a.id)]
     );
+}
+
+/// A reader a few changes behind and one further behind than JanusGraph's counter remembers
+/// (its last 256 changes) get the same feed, deletions included.
+async fn the_change_feed_reads_the_same_a_few_or_many_changes_behind(store: Backend) {
+    let create = |name: &str| store.create_pattern(sample(name, None, "p"), None, &operator());
+    let early = create("early").await.unwrap();
+    let gone = create("gone").await.unwrap();
+    let imported = (1..=300)
+        .map(|n| sample(&format!("cp {n}"), Some(n), "p"))
+        .collect();
+    store.import_patterns(imported, &operator()).await.unwrap();
+    store
+        .set_status(early.id, Status::Disabled, "r", &operator())
+        .await
+        .unwrap();
+    store.delete_pattern(gone.id, &operator()).await.unwrap();
+    let late = create("late").await.unwrap();
+    store.delete_pattern(late.id, &operator()).await.unwrap();
+
+    let seen = |feed: &ChangeSet| {
+        feed.changes
+            .iter()
+            .map(|c| (c.seq, c.id, c.pattern.clone()))
+            .collect::<Vec<_>>()
+    };
+    let everything = store.changes_since(0).await.unwrap();
+    assert_eq!(everything.latest, 306);
+    // One per CP: early (disabled at 303), gone (deleted at 304), the 300, late (306).
+    assert_eq!(everything.changes.len(), 303);
+    // 49 is one change further back than the counter remembers; 50 is just within.
+    for after in [0, 1, 2, 49, 50, 51, 200, 302, 303, 305, 306, 400] {
+        let feed = store.changes_since(after).await.unwrap();
+        assert_eq!(feed.latest, 306, "after {after}");
+        let expected: Vec<_> = seen(&everything)
+            .into_iter()
+            .filter(|(seq, ..)| *seq > after)
+            .collect();
+        assert_eq!(seen(&feed), expected, "after {after}");
+    }
 }
 
 async fn every_write_lands_in_the_audit_log(store: Backend) {

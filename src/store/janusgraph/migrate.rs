@@ -38,6 +38,11 @@ pub const STEPS: &[(u32, &str, &str)] = &[
         "0005_leases",
         include_str!("../../../migrations/janusgraph/0005_leases.groovy"),
     ),
+    (
+        6,
+        "0006_recent_changes",
+        include_str!("../../../migrations/janusgraph/0006_recent_changes.groovy"),
+    ),
 ];
 
 #[derive(Debug, Deserialize)]
