@@ -18,8 +18,9 @@ use serde_json::{Value, json};
 
 use support::replica::{ADMIN_KEY, Cluster, Replica};
 
-/// Short, so a dead trainer is noticed quickly in a test.
-const LEASE_SECS: &str = "6";
+/// Short, so a dead trainer is noticed quickly in a test; long enough for renewals on a
+/// loaded 2-core machine running three Cassandra nodes (6 s ran out under CI's load).
+const LEASE_SECS: &str = "12";
 
 /// One test at a time, whatever `--test-threads` says: they share one cluster, and one of
 /// them kills a node of it.

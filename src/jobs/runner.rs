@@ -497,8 +497,11 @@ async fn renew(
 ) {
     let every = (ttl / 3).to_std().unwrap_or(Duration::from_secs(1));
     let cancel_lease = lease_names::cancel(id);
+    // At a steady rate: a slow renewal or cancel check does not push the next one back.
+    let mut renewals = tokio::time::interval_at(tokio::time::Instant::now() + every, every);
+    renewals.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
-        tokio::time::sleep(every).await;
+        renewals.tick().await;
         let now = store::now();
         match store
             .acquire_lease(lease_names::TRAINING, &replica, now, now + ttl)

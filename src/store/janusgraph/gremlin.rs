@@ -161,6 +161,17 @@ impl Gremlin {
         self.call_as(script, params, true).await
     }
 
+    /// [`Gremlin::call_write`] without the queue, for a small write on a vertex of its own
+    /// that must not wait behind this process's bulk writes (a lease renewal behind an
+    /// import would let the lease run out). It meets the retry loop, like other processes.
+    pub async fn call_write_unqueued<T: DeserializeOwned>(
+        &self,
+        script: &str,
+        params: &serde_json::Value,
+    ) -> StoreResult<T> {
+        self.call_as(script, params, true).await
+    }
+
     /// Has the server compile `scripts` (each starts with the prelude, which returns at once
     /// for `p = "compile-only"`) so the first real requests do not wait for Groovy: a cold
     /// compile takes 0.2 to 1 s each, and many at once on a busy machine can outlast

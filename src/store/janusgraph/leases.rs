@@ -27,13 +27,13 @@ impl LeaseStore for JanusGraphStore {
         let params = json!({
             "name": name, "holder": holder, "now_us": micros(now), "until_us": micros(until),
         });
-        let answer: Answer = self.write(scripts::LEASE_ACQUIRE, params).await?;
+        let answer: Answer = self.write_unqueued(scripts::LEASE_ACQUIRE, params).await?;
         Ok(answer.held)
     }
 
     async fn release_lease(&self, name: &str, holder: &str) -> StoreResult<()> {
         let _: serde_json::Value = self
-            .write(
+            .write_unqueued(
                 scripts::LEASE_RELEASE,
                 json!({ "name": name, "holder": holder }),
             )

@@ -103,6 +103,17 @@ impl JanusGraphStore {
         self.gremlin.call_write(script, &self.with_ns(params)).await
     }
 
+    /// [`Self::write`] past this process's write queue (see [`Gremlin::call_write_unqueued`]).
+    pub async fn write_unqueued<T: serde::de::DeserializeOwned>(
+        &self,
+        script: &str,
+        params: Value,
+    ) -> StoreResult<T> {
+        self.gremlin
+            .call_write_unqueued(script, &self.with_ns(params))
+            .await
+    }
+
     fn with_ns(&self, mut params: Value) -> Value {
         if let Value::Object(map) = &mut params {
             map.insert("ns".into(), Value::String(self.ns.clone()));
