@@ -358,6 +358,7 @@ fn training_on_the_study_cps_reaches_the_reference() {
 
 use cpmem::domain::{Pattern, Status};
 use cpmem::ml::run::{Progress, RunError, TrainConfig, train_and_select};
+use cpmem::ml::run_folder;
 use cpmem::ml::selection::{
     CpFacts, cluster_co_association, co_association, consensus_pick, kmeans, paper_pick, summarize,
 };
@@ -460,17 +461,16 @@ fn a_run_is_recorded_and_can_be_cancelled() {
         .collect();
     let config = TrainConfig {
         epochs: 30,
-        runs: 2,
+        trainings: 2,
         k: 3,
         ..TrainConfig::default()
     };
     let dir = tempfile::tempdir().unwrap();
     let mut epochs_seen = 0;
-    let report = train_and_select(
+    let outcome = train_and_select(
         &patterns,
         &HashEmbedder(16),
         &config,
-        Some(dir.path()),
         &mut |p| {
             if let Progress::Epoch { .. } = p {
                 epochs_seen += 1;
@@ -479,6 +479,7 @@ fn a_run_is_recorded_and_can_be_cancelled() {
         &AtomicBool::new(false),
     )
     .unwrap();
+    let report = &outcome.report;
     assert_eq!(epochs_seen, 60);
     assert_eq!(report.parameters, parameter_count(16));
     assert_eq!(report.seeds.len(), 2);
@@ -486,26 +487,36 @@ fn a_run_is_recorded_and_can_be_cancelled() {
     assert_eq!(report.per_seed_picks.len(), 2);
     assert_eq!(report.selected.rule, "consensus");
     assert!(patterns.iter().any(|p| p.id == report.selected.cp.id));
-    let run_dir = report.dir.clone().unwrap();
+    assert_eq!(outcome.trainings[0].curve.len(), 30);
+    let run_dir = run_folder::write(dir.path(), "run-1", &outcome).unwrap();
+    assert_eq!(run_dir, dir.path().join("run-1"));
     for file in [
         "config.json",
         "report.json",
         "curves.csv",
+        "clusters.csv",
         "loss.svg",
-        "tsne.svg",
+        "clusters.svg",
     ] {
         let bytes = std::fs::read(run_dir.join(file)).unwrap();
         assert!(!bytes.is_empty(), "{file}");
     }
-    let svg = std::fs::read_to_string(run_dir.join("tsne.svg")).unwrap();
+    let svg = std::fs::read_to_string(run_dir.join("clusters.svg")).unwrap();
+    assert_eq!(svg, outcome.plots.clusters);
     assert_eq!(
         svg.matches("<circle").count(),
         12 + 1,
         "every CP and the ring"
     );
+    // The folder's report is the run's document, as the API and `cpmem train --json` show it.
     let saved: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run_dir.join("report.json")).unwrap()).unwrap();
-    assert_eq!(saved["runs"][0]["loss"].as_array().unwrap().len(), 30);
+    assert_eq!(saved, serde_json::to_value(report).unwrap());
+    assert_eq!(saved["trainings"].as_array().unwrap().len(), 2);
+    let curves = std::fs::read_to_string(run_dir.join("curves.csv")).unwrap();
+    assert_eq!(curves.lines().count(), 1 + 2 * 30, "a header and every epoch of both");
+    let clusters = std::fs::read_to_string(run_dir.join("clusters.csv")).unwrap();
+    assert_eq!(clusters.lines().count(), 1 + 12, "a header and every CP");
     // The saved weights are the trained ones.
     let weights = run_dir.join("weights").join("seed-0.bpk");
     let blank = RgcnModule::from_params(&Params::init(16, 99), &cpu_device());
@@ -535,7 +546,6 @@ fn a_run_is_recorded_and_can_be_cancelled() {
         &patterns,
         &HashEmbedder(16),
         &config,
-        Some(dir.path()),
         &mut |p| {
             if let Progress::Epoch { epoch: 5, .. } = p {
                 cancel.store(true, std::sync::atomic::Ordering::Relaxed);
@@ -545,11 +555,6 @@ fn a_run_is_recorded_and_can_be_cancelled() {
     )
     .unwrap_err();
     assert!(matches!(err, RunError::Cancelled));
-    assert_eq!(
-        std::fs::read_dir(dir.path()).unwrap().count(),
-        1,
-        "no second run directory"
-    );
 }
 
 fn is_pick_up_first_robot_only(p: &PatternContent) -> bool {
@@ -600,11 +605,11 @@ fn the_consensus_pick_on_the_study_cps_is_stable() {
             &patterns,
             &encoder,
             &config,
-            None,
             &mut |_| {},
             &AtomicBool::new(false),
         )
-        .unwrap();
+        .unwrap()
+        .report;
         let picked = &report.selected.cp.content;
         eprintln!(
             "base seed {seed}: consensus pick cp_num {:?} (cluster size {}, success {:.3}); per seed: {:?}",

@@ -1,13 +1,13 @@
-//! What `cpmem embed` prints; kept here so the real CLI only has to call it.
+//! `cpmem embed`: sentence vectors on stdout.
 
 use std::io::Write;
 use std::path::Path;
 
-use super::SentenceEncoder;
 use crate::domain::Encoder;
+use crate::ml::encoder::SentenceEncoder;
 
 /// Embeds `sentences` with `encoder` (its model found from `model_dir`, see
-/// [`super::encoder_dir`]) and writes the vectors to stdout, in input
+/// [`crate::ml::encoder::encoder_dir`]) and writes the vectors to stdout, in input
 /// order: one line of space-separated numbers per sentence, or with `json`
 /// `{"model": ..., "dim": ..., "vectors": [[...], ...]}`.
 pub fn run_embed(

@@ -1,19 +1,22 @@
-//! What `cpmem train` prints; the real CLI only loads the CPs and calls [`run_train`].
+//! `cpmem train`: a run over the store's active CPs, with progress bars, recorded in a run
+//! folder, then printed as tables or as the run's JSON document.
 
 use std::io::Write;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use uuid::Uuid;
 
 use crate::domain::Pattern;
 use crate::ml::encoder::{CachedEncoder, SentenceEncoder};
-use crate::ml::run::{Progress, RunReport, TrainConfig, train_and_select};
+use crate::ml::run::{Progress, RunReport, TrainConfig, cp_kind, train_and_select};
+use crate::ml::run_folder;
 use crate::ml::selection::ClusterSummary;
 
 /// Trains on `patterns` with `config.encoder`'s vectors (its model found from `model_dir`),
-/// records the run under `<data_dir>/runs/`, and prints the result: a table, or with `json`
-/// one JSON object.
+/// records the run in `<data_dir>/runs/<id>/`, and prints the result: a table, or with `json`
+/// the run's document.
 pub fn run_train(
     patterns: &[Pattern],
     model_dir: &Path,
@@ -29,10 +32,10 @@ pub fn run_train(
     .expect("the progress template is valid");
     let mut current: Option<ProgressBar> = None;
     let mut progress = |p: Progress| match p {
-        Progress::Preparing => {}
+        Progress::Preparing | Progress::Selecting => {}
         Progress::Epoch {
-            run,
-            runs,
+            training,
+            trainings,
             seed,
             epoch,
             epochs,
@@ -41,7 +44,7 @@ pub fn run_train(
             let bar = current.get_or_insert_with(|| {
                 let b = bars.add(ProgressBar::new(epochs as u64));
                 b.set_style(style.clone());
-                b.set_prefix(format!("run {}/{runs} seed {seed}", run + 1));
+                b.set_prefix(format!("training {}/{trainings} seed {seed}", training + 1));
                 b
             });
             if epoch % 20 == 0 || epoch == epochs {
@@ -49,48 +52,29 @@ pub fn run_train(
                 bar.set_message(format!("loss {:.4} acc {:.4}", eval.loss, eval.accuracy));
             }
         }
-        Progress::RunDone { .. } => {
+        Progress::TrainingDone { .. } => {
             if let Some(b) = current.take() {
                 b.finish();
             }
         }
-        Progress::Selecting => {}
     };
-    let runs_dir = data_dir.join("runs");
-    let report = train_and_select(
+    let outcome = train_and_select(
         patterns,
         &encoder,
         config,
-        Some(&runs_dir),
         &mut progress,
         &AtomicBool::new(false),
     )?;
+    let dir = run_folder::write(&data_dir.join("runs"), &Uuid::new_v4().to_string(), &outcome)?;
     let mut out = std::io::stdout().lock();
     if json {
-        serde_json::to_writer(&mut out, &json_summary(&report))?;
+        serde_json::to_writer(&mut out, &outcome.report)?;
         writeln!(out)?;
     } else {
-        print_report(&mut out, &report)?;
+        print_report(&mut out, &outcome.report)?;
+        writeln!(out, "run recorded in {}", dir.display())?;
     }
     Ok(())
-}
-
-/// The report without per-epoch curves and per-CP lists (those are in the run directory).
-pub fn json_summary(report: &RunReport) -> serde_json::Value {
-    let mut v = serde_json::to_value(report).unwrap_or_default();
-    if let Some(obj) = v.as_object_mut() {
-        obj.remove("cps");
-        if let Some(runs) = obj.get_mut("runs").and_then(|r| r.as_array_mut()) {
-            for r in runs {
-                if let Some(r) = r.as_object_mut() {
-                    r.remove("loss");
-                    r.remove("accuracy");
-                    r.remove("labels");
-                }
-            }
-        }
-    }
-    v
 }
 
 fn print_table(out: &mut dyn Write, clusters: &[ClusterSummary]) -> std::io::Result<()> {
@@ -134,24 +118,24 @@ fn print_report(out: &mut dyn Write, r: &RunReport) -> std::io::Result<()> {
         r.config.encoder.as_str(),
         r.config.wiring.as_str()
     )?;
-    for run in &r.runs {
+    for training in &r.trainings {
         writeln!(
             out,
             "seed {:>6}: loss {:.4} accuracy {:.4} in {:.2} s; paper's rule picks cp_num {} (cluster {})",
-            run.seed,
-            run.final_loss,
-            run.final_accuracy,
-            run.train_seconds,
-            run.pick
+            training.seed,
+            training.final_loss,
+            training.final_accuracy,
+            training.train_seconds,
+            training.pick
                 .cp
                 .cp_num
                 .map_or_else(|| "-".into(), |n| n.to_string()),
-            run.pick.cluster
+            training.pick.cluster
         )?;
     }
     writeln!(out, "\nclusters ({} rule):", r.selected.rule)?;
     print_table(out, &r.clusters)?;
-    if r.runs.len() > 1 {
+    if r.trainings.len() > 1 {
         writeln!(
             out,
             "\nhow often each kind of CP was picked (paper's rule per seed):"
@@ -171,10 +155,7 @@ fn print_report(out: &mut dyn Write, r: &RunReport) -> std::io::Result<()> {
             .cp_num
             .map_or_else(|| "-".into(), |n| n.to_string()),
         cp.id,
-        crate::ml::run::cp_kind(&cp.content)
+        cp_kind(&cp.content)
     )?;
-    if let Some(dir) = &r.dir {
-        writeln!(out, "run recorded in {}", dir.display())?;
-    }
     Ok(())
 }

@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use secrecy::SecretString;
 use serde::Deserialize;
 
+use crate::domain::recipe;
+
 const DEFAULTS: &str = include_str!("default.toml");
 
 /// Environment variables and the setting each one sets (dotted for nested tables).
@@ -136,14 +138,32 @@ pub struct ScheduleSettings {
 pub struct TrainingSettings {
     pub activation: ActivationPolicy,
     pub when_busy: WhenBusy,
+    #[serde(default = "recipe_epochs")]
     pub epochs: u32,
+    #[serde(default = "recipe_seed")]
     pub seed: u64,
+    #[serde(default = "recipe_k")]
     pub k: u32,
+    #[serde(default = "recipe_runs")]
     pub runs: u32,
     pub encoder: crate::domain::Encoder,
     /// Seconds the replica executing a run holds the training lease without renewing it.
     pub lease_secs: u64,
     pub schedule: ScheduleSettings,
+}
+
+// Unset in default.toml: the recipe's own values (domain::recipe) apply.
+fn recipe_epochs() -> u32 {
+    recipe::EPOCHS
+}
+fn recipe_seed() -> u64 {
+    recipe::SEED
+}
+fn recipe_k() -> u32 {
+    recipe::K
+}
+fn recipe_runs() -> u32 {
+    recipe::RUNS
 }
 
 /// Budgets per client. A rate of 0 turns that limit off.

@@ -33,8 +33,8 @@ pub use role::{Actor, Role};
 pub use study::{StudyItem, StudyItemKind, StudyPattern, boxes_to_conditions};
 pub use text::{MAX_TEXT_CHARS, TERM_PATTERN, TEXT_PATTERN, Term, Text, normalize};
 pub use training::{
-    Activation, CpEmbedding, Encoder, RUN_PLOTS, Review, RunOverrides, RunProgress, RunStatus,
-    TrainingRun, Trigger,
+    Activation, CpEmbedding, Encoder, RUN_PLOTS, Review, ReviewDecision, RunOverrides, RunPhase,
+    RunProgress, RunStatus, TrainingRun, Trigger, recipe,
 };
 
 /// A client's mistake in a CP, with the JSON path of the offending field.

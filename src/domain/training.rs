@@ -72,6 +72,19 @@ impl Encoder {
     }
 }
 
+/// The paper's recipe, as a run follows it unless the settings (`training.*`) or the request
+/// say otherwise; spelled here once for the service, the CLI and the learning code.
+pub mod recipe {
+    pub const EPOCHS: u32 = 2000;
+    pub const SEED: u64 = 0;
+    /// Clusters of the graph embeddings.
+    pub const K: u32 = 5;
+    /// Seeded trainings whose picks make the consensus (1 = the paper's single-run rule).
+    pub const RUNS: u32 = 5;
+    /// Adam's learning rate.
+    pub const LEARNING_RATE: f32 = 1e-3;
+}
+
 /// What a request may change about the recipe; the rest is the recipe's (ARCHITECTURE.md, "Learning").
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -133,11 +146,28 @@ impl RunOverrides {
     }
 }
 
+/// The step a run is at. A finished run ends at `done`, `failed` or `cancelled`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RunPhase {
+    #[default]
+    Queued,
+    /// Reading the CPs it trains on.
+    Loading,
+    /// Building the graphs and encoding their sentences.
+    Embedding,
+    Training,
+    /// Clustering the embeddings and picking the CP.
+    Selecting,
+    Done,
+    Failed,
+    Cancelled,
+}
+
 /// Where a run is; updated as it goes.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RunProgress {
-    /// `queued`, `loading`, `embedding`, `training`, `clustering`, `selecting`, `done`.
-    pub phase: String,
+    pub phase: RunPhase,
     /// Which of the consensus trainings is running (from 1).
     pub training: u32,
     pub trainings: u32,
@@ -147,11 +177,17 @@ pub struct RunProgress {
     pub accuracy: Option<f32>,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ReviewDecision {
+    Activated,
+    Rejected,
+}
+
 /// An operator's verdict on a succeeded run's selection.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Review {
-    /// `activated` or `rejected`.
-    pub decision: String,
+    pub decision: ReviewDecision,
     pub by: String,
     pub at: DateTime<Utc>,
     pub reason: Option<String>,
@@ -214,10 +250,7 @@ impl TrainingRun {
             trigger,
             requested_by: requested_by.to_owned(),
             overrides,
-            progress: RunProgress {
-                phase: "queued".into(),
-                ..RunProgress::default()
-            },
+            progress: RunProgress::default(),
             created_at: at,
             started_at: None,
             finished_at: None,

@@ -2,7 +2,7 @@
 
 use uuid::Uuid;
 
-use crate::domain::{Activation, Actor, Review, RunStatus, Status};
+use crate::domain::{Activation, Actor, Review, ReviewDecision, RunStatus, Status};
 use crate::store::{Store, StoreError};
 
 #[derive(Debug, thiserror::Error)]
@@ -42,7 +42,7 @@ pub async fn activate(
     if run
         .review
         .as_ref()
-        .is_some_and(|r| r.decision == "rejected")
+        .is_some_and(|r| r.decision == ReviewDecision::Rejected)
     {
         return Err(ActivationError::Rejected(id));
     }
@@ -67,7 +67,7 @@ pub async fn activate(
         selected: run.result.as_ref().and_then(|r| r.get("selected")).cloned(),
     };
     run.review = Some(Review {
-        decision: "activated".into(),
+        decision: ReviewDecision::Activated,
         by: actor.name.clone(),
         at: now,
         reason: None,
@@ -99,7 +99,7 @@ pub async fn reject(
         return Err(ActivationError::Active(id));
     }
     run.review = Some(Review {
-        decision: "rejected".into(),
+        decision: ReviewDecision::Rejected,
         by: actor.name.clone(),
         at: crate::store::now(),
         reason: Some(reason.to_owned()),

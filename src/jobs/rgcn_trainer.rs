@@ -6,9 +6,10 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use super::trainer::{TrainError, Trainer, TrainingJob, TrainingOutput};
-use crate::domain::{CpEmbedding, Encoder, RunProgress};
+use crate::domain::{CpEmbedding, Encoder, RunPhase, RunProgress};
 use crate::ml::encoder::{CachedEncoder, EncoderError, SentenceEncoder};
 use crate::ml::run::{Progress, RunError, TrainConfig, train_and_select};
+use crate::ml::run_folder;
 
 /// Progress is passed on every this many epochs (and at the last one).
 const EPOCH_STRIDE: usize = 10;
@@ -46,9 +47,9 @@ impl RgcnTrainer {
     }
 }
 
-fn phase(name: &str) -> RunProgress {
+fn phase(phase: RunPhase) -> RunProgress {
     RunProgress {
-        phase: name.to_owned(),
+        phase,
         ..RunProgress::default()
     }
 }
@@ -66,39 +67,38 @@ impl Trainer for RgcnTrainer {
             epochs: job.epochs as usize,
             seed: job.seed,
             k: job.k as usize,
-            runs: job.runs as usize,
+            trainings: job.runs as usize,
             encoder: job.encoder,
             ..TrainConfig::default()
         };
         let report_progress = job.progress;
         let mut on_progress = |p: Progress| match p {
-            Progress::Preparing => report_progress(phase("embedding")),
+            Progress::Preparing => report_progress(phase(RunPhase::Embedding)),
             Progress::Epoch {
-                run,
-                runs,
+                training,
+                trainings,
                 epoch,
                 epochs,
                 eval,
                 ..
             } if epoch % EPOCH_STRIDE == 0 || epoch == epochs || epoch == 1 => {
                 report_progress(RunProgress {
-                    phase: "training".into(),
-                    training: run as u32 + 1,
-                    trainings: runs as u32,
+                    phase: RunPhase::Training,
+                    training: training as u32 + 1,
+                    trainings: trainings as u32,
                     epoch: epoch as u32,
                     epochs: epochs as u32,
                     loss: Some(eval.loss),
                     accuracy: Some(eval.accuracy),
                 })
             }
-            Progress::Epoch { .. } | Progress::RunDone { .. } => {}
-            Progress::Selecting => report_progress(phase("selecting")),
+            Progress::Epoch { .. } | Progress::TrainingDone { .. } => {}
+            Progress::Selecting => report_progress(phase(RunPhase::Selecting)),
         };
-        let report = train_and_select(
+        let outcome = train_and_select(
             job.patterns,
             encoder.as_ref(),
             &config,
-            Some(&self.runs_dir),
             &mut on_progress,
             job.cancel,
         )
@@ -106,26 +106,21 @@ impl Trainer for RgcnTrainer {
             RunError::Cancelled => TrainError::Cancelled,
             other => TrainError::Failed(other.to_string()),
         })?;
+        run_folder::write(&self.runs_dir, &job.run_id.to_string(), &outcome)
+            .map_err(|e| TrainError::Failed(format!("writing the run folder: {e}")))?;
 
-        let mut plots = Vec::new();
-        if let Some(dir) = &report.dir {
-            for (file, name) in [("loss.svg", "loss.svg"), ("tsne.svg", "clusters.svg")] {
-                let svg = std::fs::read_to_string(dir.join(file))
-                    .map_err(|e| TrainError::Failed(format!("reading the run's {file}: {e}")))?;
-                plots.push((name.to_owned(), svg));
-            }
-        }
         let embeddings = job
             .patterns
             .iter()
-            .zip(&report.embeddings)
-            .zip(&report.labels)
+            .zip(outcome.embeddings())
+            .zip(&outcome.labels)
             .map(|((p, vector), &cluster)| CpEmbedding {
                 cp: p.id,
                 cluster: cluster as u32,
-                vector: vector.clone(),
+                vector,
             })
             .collect();
+        let report = &outcome.report;
         let timings = vec![
             ("prepare_seconds".to_owned(), report.prepare_seconds),
             (
@@ -133,27 +128,15 @@ impl Trainer for RgcnTrainer {
                 report.train_seconds,
             ),
         ];
-        let selected_cps = vec![report.selected.cp.id];
-        let mut document = serde_json::to_value(&report)
-            .map_err(|e| TrainError::Failed(format!("serializing the report: {e}")))?;
-        // The per-epoch curves, labels and vectors stay in the run directory and the plots;
-        // the API's run document keeps the numbers a reader compares.
-        if let Some(object) = document.as_object_mut() {
-            object.remove("labels");
-            object.remove("embeddings");
-            if let Some(runs) = object.get_mut("runs").and_then(|r| r.as_array_mut()) {
-                for run in runs.iter_mut().filter_map(|r| r.as_object_mut()) {
-                    for bulky in ["loss", "accuracy", "labels"] {
-                        run.remove(bulky);
-                    }
-                }
-            }
-        }
         Ok(TrainingOutput {
-            report: document,
-            selected_cps,
+            report: serde_json::to_value(report)
+                .map_err(|e| TrainError::Failed(format!("serializing the report: {e}")))?,
+            selected_cps: vec![report.selected.cp.id],
             embeddings,
-            plots,
+            plots: vec![
+                ("loss.svg".to_owned(), outcome.plots.loss.clone()),
+                ("clusters.svg".to_owned(), outcome.plots.clusters.clone()),
+            ],
             timings,
         })
     }

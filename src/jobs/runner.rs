@@ -12,8 +12,8 @@ use super::activation;
 use super::trainer::{TrainError, Trainer, TrainingJob};
 use crate::config::{ActivationPolicy, TrainingSettings, WhenBusy};
 use crate::domain::{
-    Actor, Encoder, Pattern, RunOverrides, RunProgress, RunStatus, Status, TrainingRun, Trigger,
-    lease_names,
+    Actor, Encoder, Pattern, RunOverrides, RunPhase, RunProgress, RunStatus, Status, TrainingRun,
+    Trigger, lease_names,
 };
 use crate::store::{self, PatternFilter, Store, StoreError};
 
@@ -189,7 +189,7 @@ impl Jobs {
                 Some(format!("cancelled by {}", actor.name)),
                 store::now(),
             );
-            cancelled.progress.phase = "cancelled".into();
+            cancelled.progress.phase = RunPhase::Cancelled;
             if store.save_run_if(&cancelled, RunStatus::Queued).await? {
                 tracing::info!(run = %id, by = %actor.name, "queued training run cancelled");
                 return Ok(cancelled);
@@ -308,7 +308,7 @@ impl Inner {
     async fn interrupt(&self, run: &TrainingRun) -> Result<(), StoreError> {
         let mut dead = run.clone();
         dead.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
-        dead.progress.phase = "failed".into();
+        dead.progress.phase = RunPhase::Failed;
         if self.store.save_run_if(&dead, RunStatus::Running).await? {
             tracing::warn!(run = %run.id, replica = ?run.replica, "training run marked interrupted: its replica stopped renewing its lease");
         }
@@ -356,7 +356,7 @@ impl Inner {
         run.started_at = Some(crate::store::now());
         run.replica = Some(self.replica.clone());
         run.progress = RunProgress {
-            phase: "loading".into(),
+            phase: RunPhase::Loading,
             ..RunProgress::default()
         };
         *live.lock().expect("progress lock") = run.progress.clone();
@@ -401,6 +401,7 @@ impl Inner {
         };
         let defaults = &self.settings;
         let job = TrainingJob {
+            run_id: id,
             patterns: &patterns,
             epochs: run.overrides.epochs.unwrap_or(defaults.epochs),
             seed: run.overrides.seed.unwrap_or(defaults.seed),
@@ -421,7 +422,7 @@ impl Inner {
         if lost.load(Ordering::SeqCst) {
             // The lease ran out under it (this process stalled, or the store was away):
             // whoever noticed marks it interrupted; mark it so here if nobody has yet.
-            run.progress.phase = "failed".into();
+            run.progress.phase = RunPhase::Failed;
             run.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
             rt.block_on(store.save_run_if(&run, RunStatus::Running))?;
             return Ok(());
@@ -437,7 +438,7 @@ impl Inner {
                 run.result = Some(output.report);
                 run.selected_cps = output.selected_cps;
                 run.embeddings = output.embeddings;
-                run.progress.phase = "done".into();
+                run.progress.phase = RunPhase::Done;
                 run.finish(RunStatus::Succeeded, None, store::now());
                 if !save(&run)? {
                     return Ok(());
@@ -451,19 +452,19 @@ impl Inner {
                 }
             }
             Ok(Err(TrainError::Cancelled)) => {
-                run.progress.phase = "cancelled".into();
+                run.progress.phase = RunPhase::Cancelled;
                 run.finish(RunStatus::Cancelled, Some("cancelled".into()), store::now());
                 save(&run)?;
             }
             Ok(Err(TrainError::Failed(reason))) => {
                 tracing::warn!(run = %id, %reason, "training run failed");
-                run.progress.phase = "failed".into();
+                run.progress.phase = RunPhase::Failed;
                 run.finish(RunStatus::Failed, Some(reason), store::now());
                 save(&run)?;
             }
             Err(_) => {
                 tracing::error!(run = %id, "training run panicked");
-                run.progress.phase = "failed".into();
+                run.progress.phase = RunPhase::Failed;
                 run.finish(
                     RunStatus::Failed,
                     Some("internal error in training; see the service log".into()),

@@ -8,6 +8,8 @@ use crate::domain::{CpEmbedding, Encoder, Pattern, RunProgress};
 
 /// What one run trains on and how it reports back.
 pub struct TrainingJob<'a> {
+    /// The `TrainingRun` this is; its artifacts are kept under this id.
+    pub run_id: Uuid,
     pub patterns: &'a [Pattern],
     /// The run's overrides, defaults already filled in from the settings.
     pub epochs: u32,
@@ -23,7 +25,7 @@ pub struct TrainingJob<'a> {
 }
 
 pub struct TrainingOutput {
-    /// The document `cpmem train --json` prints.
+    /// The run's document, as `cpmem train --json` prints it.
     pub report: serde_json::Value,
     pub selected_cps: Vec<Uuid>,
     pub embeddings: Vec<CpEmbedding>,

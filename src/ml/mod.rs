@@ -6,8 +6,8 @@ pub mod graph;
 pub mod plot;
 pub mod rgcn;
 pub mod run;
+pub mod run_folder;
 pub mod selection;
-pub mod train_cli;
 
 use burn::tensor::Device;
 

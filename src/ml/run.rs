@@ -1,36 +1,34 @@
-//! One training run end to end: CPs → graphs → N seeded trainings → clusters → selection,
-//! recorded in a run directory. Synchronous; the caller supplies progress and cancellation
-//! (the jobs API runs this on a worker thread).
+//! One training run end to end: CPs → graphs → N seeded trainings → clusters → selection.
+//! Synchronous; the caller supplies progress and cancellation (the service runs this on a
+//! worker thread). Nothing here touches the disk: [`RunOutcome`] holds the document, the
+//! plots and the weights, and [`super::run_folder`] writes them where the caller says.
 //!
-//! A run directory (`<data_dir>/runs/<run-id>/`) holds `config.json`, `report.json` (seeds,
-//! CP ids, per-run curves, tables, picks, selection, timings), `curves.csv`, `loss.svg`,
-//! `tsne.svg` and `weights/seed-<s>.bpk` (burn's `save_file` of the RGCN module).
+//! Words: a *run* is one call (a `TrainingRun` in the service); it does one *training* per
+//! *seed*, and the consensus rule combines the trainings' clusterings.
 
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use burn::module::Module;
 use serde::Serialize;
 use uuid::Uuid;
 
-use crate::domain::{Encoder, Pattern, PatternContent};
+use crate::domain::{Encoder, Pattern, PatternContent, recipe};
 use crate::ml::encoder::EncoderError;
 use crate::ml::graph::{GraphBatch, TextEmbedder, Wiring, action_sentence, situation_sentence};
-use crate::ml::rgcn::{Eval, RgcnModule, TrainOptions, Trained, parameter_count, train};
+use crate::ml::plot;
+use crate::ml::rgcn::{Eval, TrainOptions, Trained, parameter_count, train};
 use crate::ml::selection::{
     ClusterSummary, CpFacts, consensus_pick, kmeans, paper_pick, summarize, tsne,
 };
-use crate::ml::{cpu_device, plot};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TrainConfig {
     pub epochs: usize,
-    /// Base seed; run i trains with [`run_seed`]`(seed, i)`.
+    /// Base seed; training i trains with [`training_seed`]`(seed, i)`.
     pub seed: u64,
     pub k: usize,
-    /// Trainings for the consensus; 1 means the paper's rule on one run.
-    pub runs: usize,
+    /// Trainings for the consensus; 1 means the paper's rule on one training.
+    pub trainings: usize,
     pub wiring: Wiring,
     /// Which encoder's vectors the run is given (recorded in its report).
     pub encoder: Encoder,
@@ -40,20 +38,20 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
-            epochs: 2000,
-            seed: 0,
-            k: 5,
-            runs: 5,
+            epochs: recipe::EPOCHS as usize,
+            seed: recipe::SEED,
+            k: recipe::K as usize,
+            trainings: recipe::RUNS as usize,
             wiring: Wiring::Correct,
             encoder: Encoder::Minilm,
-            lr: 1e-3,
+            lr: recipe::LEARNING_RATE,
         }
     }
 }
 
-/// Run 0 uses the base seed itself (so one run equals a plain `--seed S` training); later
-/// runs a SplitMix64 mix of (base, i), so different base seeds share no runs.
-pub fn run_seed(base: u64, i: usize) -> u64 {
+/// Training 0 uses the base seed itself (so a one-training run equals a plain `--seed S`
+/// training); later ones a SplitMix64 mix of (base, i), so different base seeds share none.
+pub fn training_seed(base: u64, i: usize) -> u64 {
     if i == 0 {
         return base;
     }
@@ -68,16 +66,16 @@ pub enum Progress {
     /// Building graphs and embedding their sentences.
     Preparing,
     Epoch {
-        run: usize,
-        runs: usize,
+        /// From 0.
+        training: usize,
+        trainings: usize,
         seed: u64,
         epoch: usize,
         epochs: usize,
         eval: Eval,
     },
-    /// A training finished.
-    RunDone {
-        run: usize,
+    TrainingDone {
+        training: usize,
         seed: u64,
         eval: Eval,
         seconds: f64,
@@ -93,10 +91,6 @@ pub enum RunError {
     Encoder(#[from] EncoderError),
     #[error("cancelled")]
     Cancelled,
-    #[error("writing the run directory: {0}")]
-    Io(#[from] std::io::Error),
-    #[error("saving artifacts: {0}")]
-    Artifact(String),
 }
 
 /// A CP as the report names it.
@@ -121,15 +115,13 @@ pub struct PickFrequency {
     pub count: usize,
 }
 
+/// One training's numbers and its pick under the paper's rule.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct RunSummary {
+pub struct TrainingSummary {
     pub seed: u64,
     pub final_loss: f32,
     pub final_accuracy: f32,
     pub train_seconds: f64,
-    pub loss: Vec<f32>,
-    pub accuracy: Vec<f32>,
-    pub labels: Vec<usize>,
     pub clusters: Vec<ClusterSummary>,
     pub pick: SeedPick,
 }
@@ -142,9 +134,10 @@ pub struct Selected {
     pub rule: &'static str,
 }
 
+/// A run's document: what the API's run `result` and `cpmem train --json` show, and the
+/// run folder's `report.json`. Per-epoch curves, labels and vectors are in [`RunOutcome`].
 #[derive(Debug, Clone, Serialize)]
 pub struct RunReport {
-    pub run_id: String,
     pub config: TrainConfig,
     pub seeds: Vec<u64>,
     pub parameters: usize,
@@ -154,25 +147,52 @@ pub struct RunReport {
     pub labelled_edges: usize,
     pub messages: usize,
     pub epochs: usize,
-    /// Of the first run.
+    /// Of the first training.
     pub final_loss: f32,
     pub final_accuracy: f32,
     /// Mean wall time of one training (epochs only, no encoding).
     pub train_seconds: f64,
     pub prepare_seconds: f64,
-    /// The tables of the rule that selected: the consensus clusters, or run 0's.
+    /// The tables of the rule that selected: the consensus clusters, or training 0's.
     pub clusters: Vec<ClusterSummary>,
     pub per_seed_picks: Vec<SeedPick>,
     pub pick_frequencies: Vec<PickFrequency>,
     pub selected: Selected,
-    pub runs: Vec<RunSummary>,
+    pub trainings: Vec<TrainingSummary>,
     pub cps: Vec<CpRef>,
+}
+
+/// The run's two plots, as SVG text.
+#[derive(Debug, Clone)]
+pub struct RunPlots {
+    /// The first training's loss and accuracy per epoch.
+    pub loss: String,
+    /// t-SNE of the first training's embeddings by cluster, the selected CP ringed.
+    pub clusters: String,
+}
+
+/// Everything a run found.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    pub report: RunReport,
+    /// Each training in seed order: curves, weights and per-CP embeddings.
+    pub trainings: Vec<Trained>,
+    /// Per training, per CP (input order): its cluster under that training's k-means.
+    pub training_labels: Vec<Vec<usize>>,
     /// Per CP (input order): its cluster under the selecting rule.
     pub labels: Vec<usize>,
+    pub plots: RunPlots,
+}
+
+impl RunOutcome {
     /// Per CP (input order): the first training's graph embedding.
-    pub embeddings: Vec<Vec<f32>>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub dir: Option<PathBuf>,
+    pub fn embeddings(&self) -> Vec<Vec<f32>> {
+        self.trainings[0]
+            .embeddings
+            .iter()
+            .map(|e| e.to_vec())
+            .collect()
+    }
 }
 
 /// The text that identifies a CP's kind.
@@ -199,17 +219,16 @@ fn facts(p: &PatternContent, batch: &GraphBatch, g: usize) -> CpFacts {
     }
 }
 
-/// Trains `config.runs` models on `patterns`, clusters and selects; writes the run directory
-/// under `runs_dir` when given. `progress` is called from this thread; setting `cancel` stops
-/// the run at the next epoch with [`RunError::Cancelled`] and leaves no run directory.
+/// Trains `config.trainings` models on `patterns`, clusters and selects. `progress` is called
+/// from this thread; setting `cancel` stops the run at the next epoch with
+/// [`RunError::Cancelled`].
 pub fn train_and_select(
     patterns: &[Pattern],
     embedder: &dyn TextEmbedder,
     config: &TrainConfig,
-    runs_dir: Option<&Path>,
     progress: &mut dyn FnMut(Progress),
     cancel: &AtomicBool,
-) -> Result<RunReport, RunError> {
+) -> Result<RunOutcome, RunError> {
     if patterns.is_empty() {
         return Err(RunError::NoPatterns);
     }
@@ -232,10 +251,12 @@ pub fn train_and_select(
         })
         .collect();
 
-    let runs = config.runs.max(1);
-    let seeds: Vec<u64> = (0..runs).map(|i| run_seed(config.seed, i)).collect();
-    let mut trained: Vec<Trained> = Vec::with_capacity(runs);
-    for (run, &seed) in seeds.iter().enumerate() {
+    let trainings = config.trainings.max(1);
+    let seeds: Vec<u64> = (0..trainings)
+        .map(|i| training_seed(config.seed, i))
+        .collect();
+    let mut trained: Vec<Trained> = Vec::with_capacity(trainings);
+    for (training, &seed) in seeds.iter().enumerate() {
         let options = TrainOptions {
             epochs: config.epochs,
             lr: config.lr,
@@ -244,8 +265,8 @@ pub fn train_and_select(
         let epochs = config.epochs;
         let result = train(&batch, &options, &mut |epoch, eval| {
             progress(Progress::Epoch {
-                run,
-                runs,
+                training,
+                trainings,
                 seed,
                 epoch,
                 epochs,
@@ -258,8 +279,8 @@ pub fn train_and_select(
             }
         });
         let t = result.ok_or(RunError::Cancelled)?;
-        progress(Progress::RunDone {
-            run,
+        progress(Progress::TrainingDone {
+            training,
             seed,
             eval: t.last(),
             seconds: t.seconds,
@@ -268,21 +289,19 @@ pub fn train_and_select(
     }
 
     progress(Progress::Selecting);
-    let mut summaries = Vec::with_capacity(runs);
+    let mut summaries = Vec::with_capacity(trainings);
+    let mut training_labels = Vec::with_capacity(trainings);
     for t in &trained {
         let points: Vec<Vec<f32>> = t.embeddings.iter().map(|e| e.to_vec()).collect();
         let (labels, centroids) = kmeans(&points, config.k, t.seed);
         let table = summarize(&labels, centroids.len(), &facts);
         let (pick, cluster) =
             paper_pick(&points, &table, &centroids).expect("a non-empty cluster exists");
-        summaries.push(RunSummary {
+        summaries.push(TrainingSummary {
             seed: t.seed,
             final_loss: t.last().loss,
             final_accuracy: t.last().accuracy,
             train_seconds: t.seconds,
-            loss: t.curve.iter().map(|e| e.loss).collect(),
-            accuracy: t.curve.iter().map(|e| e.accuracy).collect(),
-            labels,
             clusters: table,
             pick: SeedPick {
                 seed: t.seed,
@@ -290,8 +309,9 @@ pub fn train_and_select(
                 cluster,
             },
         });
+        training_labels.push(labels);
     }
-    let (clusters, pick, cluster, rule, labels) = if runs == 1 {
+    let (clusters, pick, cluster, rule, labels) = if trainings == 1 {
         let s = &summaries[0];
         let pick = cps.iter().position(|c| c.id == s.pick.cp.id).unwrap_or(0);
         (
@@ -299,12 +319,11 @@ pub fn train_and_select(
             pick,
             s.pick.cluster,
             "paper",
-            s.labels.clone(),
+            training_labels[0].clone(),
         )
     } else {
-        let all: Vec<Vec<usize>> = summaries.iter().map(|s| s.labels.clone()).collect();
         let (labels, table, pick, cluster) =
-            consensus_pick(&all, config.k, &facts).expect("a non-empty cluster exists");
+            consensus_pick(&training_labels, config.k, &facts).expect("a non-empty cluster exists");
         (table, pick, cluster, "consensus", labels)
     };
     let per_seed_picks: Vec<SeedPick> = summaries.iter().map(|s| s.pick.clone()).collect();
@@ -320,13 +339,7 @@ pub fn train_and_select(
     }
     pick_frequencies.sort_by(|a, b| b.count.cmp(&a.count).then(a.kind.cmp(&b.kind)));
 
-    let run_id = format!(
-        "{}-{}",
-        chrono::Utc::now().format("%Y%m%dT%H%M%SZ"),
-        &Uuid::new_v4().simple().to_string()[..8]
-    );
-    let mut report = RunReport {
-        run_id: run_id.clone(),
+    let report = RunReport {
         config: config.clone(),
         seeds,
         parameters: parameter_count(batch.dim),
@@ -338,7 +351,7 @@ pub fn train_and_select(
         epochs: config.epochs,
         final_loss: summaries[0].final_loss,
         final_accuracy: summaries[0].final_accuracy,
-        train_seconds: summaries.iter().map(|s| s.train_seconds).sum::<f64>() / runs as f64,
+        train_seconds: summaries.iter().map(|s| s.train_seconds).sum::<f64>() / trainings as f64,
         prepare_seconds,
         selected: Selected {
             cp: patterns[pick].clone(),
@@ -348,58 +361,35 @@ pub fn train_and_select(
         clusters,
         per_seed_picks,
         pick_frequencies,
-        runs: summaries,
+        trainings: summaries,
         cps,
-        labels: labels.clone(),
-        embeddings: trained[0].embeddings.iter().map(|e| e.to_vec()).collect(),
-        dir: None,
     };
-    if let Some(root) = runs_dir {
-        let dir = root.join(&run_id);
-        write_run(&dir, &report, &trained, &labels, pick)?;
-        report.dir = Some(dir);
-    }
-    Ok(report)
+    let plots = draw_plots(&report, &trained[0], &labels, pick);
+    Ok(RunOutcome {
+        report,
+        trainings: trained,
+        training_labels,
+        labels,
+        plots,
+    })
 }
 
-fn write_run(
-    dir: &Path,
-    report: &RunReport,
-    trained: &[Trained],
-    labels: &[usize],
-    pick: usize,
-) -> Result<(), RunError> {
-    // Written to a temporary name and renamed, so a run directory is complete or absent.
-    let tmp = dir.with_extension("partial");
-    std::fs::create_dir_all(tmp.join("weights"))?;
-    let json = |v: &dyn erased::Json| v.to_pretty();
-    std::fs::write(tmp.join("config.json"), json(&report.config))?;
-    std::fs::write(tmp.join("report.json"), json(report))?;
-    let mut csv = String::from("seed,epoch,loss,accuracy\n");
-    for r in &report.runs {
-        for (e, (l, a)) in r.loss.iter().zip(&r.accuracy).enumerate() {
-            csv.push_str(&format!("{},{},{l},{a}\n", r.seed, e + 1));
-        }
-    }
-    std::fs::write(tmp.join("curves.csv"), csv)?;
-    let first = &report.runs[0];
+fn draw_plots(report: &RunReport, first: &Trained, labels: &[usize], pick: usize) -> RunPlots {
+    let curve = |f: fn(&Eval) -> f32| first.curve.iter().map(f).collect::<Vec<f32>>();
     let title = format!(
         "RGCN training, seed {}, {} wiring, {} epochs",
         first.seed,
         report.config.wiring.as_str(),
         report.epochs
     );
-    let svg = plot::curve_svg(&first.loss, &first.accuracy, &title);
-    std::fs::write(tmp.join("loss.svg"), svg)?;
-    let points: Vec<Vec<f32>> = trained[0].embeddings.iter().map(|e| e.to_vec()).collect();
-    let layout = tsne(&points, trained[0].seed);
-    let title = format!(
-        "t-SNE of the graph embeddings (seed {}), {} clusters, {} rule",
-        trained[0].seed,
-        labels.iter().max().map_or(0, |m| m + 1),
-        report.selected.rule
-    );
+    let loss = plot::curve_svg(&curve(|e| e.loss), &curve(|e| e.accuracy), &title);
+    let points: Vec<Vec<f32>> = first.embeddings.iter().map(|e| e.to_vec()).collect();
+    let layout = tsne(&points, first.seed);
     let k = labels.iter().max().map_or(0, |m| m + 1);
+    let title = format!(
+        "t-SNE of the graph embeddings (seed {}), {k} clusters, {} rule",
+        first.seed, report.selected.rule
+    );
     let legend: Vec<plot::ClusterLegend> = (0..k)
         .map(|c| {
             let summary = report.clusters.iter().find(|s| s.cluster == c);
@@ -414,25 +404,6 @@ fn write_run(
         Some(n) => format!("CP {n}: {}", chosen.content.name.as_str()),
         None => chosen.content.name.as_str().to_owned(),
     };
-    let svg = plot::tsne_svg(&layout, labels, &legend, Some((pick, &name)), &title);
-    std::fs::write(tmp.join("tsne.svg"), svg)?;
-    let device = cpu_device();
-    for t in trained {
-        RgcnModule::from_params(&t.params, &device)
-            .save_file(tmp.join("weights").join(format!("seed-{}.bpk", t.seed)))
-            .map_err(|e| RunError::Artifact(format!("{e:?}")))?;
-    }
-    std::fs::rename(&tmp, dir)?;
-    Ok(())
-}
-
-mod erased {
-    pub trait Json {
-        fn to_pretty(&self) -> String;
-    }
-    impl<T: serde::Serialize> Json for T {
-        fn to_pretty(&self) -> String {
-            serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
-        }
-    }
+    let clusters = plot::tsne_svg(&layout, labels, &legend, Some((pick, &name)), &title);
+    RunPlots { loss, clusters }
 }

@@ -18,6 +18,7 @@ pub use fast::{Adam, Eval, FastRgcn};
 pub use params::{HIDDEN, Params, ROOT, SLABS, parameter_count};
 pub use reference::{BatchTensors, RelationTensors, RgcnModule};
 
+use crate::domain::recipe;
 use crate::ml::graph::GraphBatch;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -30,9 +31,9 @@ pub struct TrainOptions {
 impl Default for TrainOptions {
     fn default() -> Self {
         Self {
-            epochs: 2000,
-            lr: 1e-3,
-            seed: 0,
+            epochs: recipe::EPOCHS as usize,
+            lr: recipe::LEARNING_RATE,
+            seed: recipe::SEED,
         }
     }
 }
