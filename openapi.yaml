@@ -3327,12 +3327,16 @@ components:
         by:
           type: string
         decision:
-          type: string
-          description: '`activated` or `rejected`.'
+          $ref: '#/components/schemas/ReviewDecision'
         reason:
           type:
           - string
           - 'null'
+    ReviewDecision:
+      type: string
+      enum:
+      - activated
+      - rejected
     RewardReport:
       type: object
       required:
@@ -3470,6 +3474,18 @@ components:
           type:
           - string
           - 'null'
+    RunPhase:
+      type: string
+      description: The step a run is at. A finished run ends at `done`, `failed` or `cancelled`.
+      enum:
+      - queued
+      - loading
+      - embedding
+      - training
+      - selecting
+      - done
+      - failed
+      - cancelled
     RunProgress:
       type: object
       description: Where a run is; updated as it goes.
@@ -3499,8 +3515,7 @@ components:
           - 'null'
           format: float
         phase:
-          type: string
-          description: '`queued`, `loading`, `embedding`, `training`, `clustering`, `selecting`, `done`.'
+          $ref: '#/components/schemas/RunPhase'
         training:
           type: integer
           format: int32

@@ -509,12 +509,14 @@ fn a_run_is_recorded_and_can_be_cancelled() {
         "every CP and the ring"
     );
     // The folder's report is the run's document, as the API and `cpmem train --json` show it.
-    let saved: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(run_dir.join("report.json")).unwrap()).unwrap();
-    assert_eq!(saved, serde_json::to_value(report).unwrap());
-    assert_eq!(saved["trainings"].as_array().unwrap().len(), 2);
+    let saved = std::fs::read_to_string(run_dir.join("report.json")).unwrap();
+    assert_eq!(saved, serde_json::to_string_pretty(report).unwrap());
     let curves = std::fs::read_to_string(run_dir.join("curves.csv")).unwrap();
-    assert_eq!(curves.lines().count(), 1 + 2 * 30, "a header and every epoch of both");
+    assert_eq!(
+        curves.lines().count(),
+        1 + 2 * 30,
+        "a header and every epoch of both"
+    );
     let clusters = std::fs::read_to_string(run_dir.join("clusters.csv")).unwrap();
     assert_eq!(clusters.lines().count(), 1 + 12, "a header and every CP");
     // The saved weights are the trained ones.

@@ -65,7 +65,11 @@ pub fn run_train(
         &mut progress,
         &AtomicBool::new(false),
     )?;
-    let dir = run_folder::write(&data_dir.join("runs"), &Uuid::new_v4().to_string(), &outcome)?;
+    let dir = run_folder::write(
+        &data_dir.join("runs"),
+        &Uuid::new_v4().to_string(),
+        &outcome,
+    )?;
     let mut out = std::io::stdout().lock();
     if json {
         serde_json::to_writer(&mut out, &outcome.report)?;
@@ -126,7 +130,8 @@ fn print_report(out: &mut dyn Write, r: &RunReport) -> std::io::Result<()> {
             training.final_loss,
             training.final_accuracy,
             training.train_seconds,
-            training.pick
+            training
+                .pick
                 .cp
                 .cp_num
                 .map_or_else(|| "-".into(), |n| n.to_string()),

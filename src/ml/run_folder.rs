@@ -34,7 +34,9 @@ pub fn write(runs_dir: &Path, name: &str, outcome: &RunOutcome) -> std::io::Resu
     for t in &outcome.trainings {
         RgcnModule::from_params(&t.params, &device)
             .save_file(tmp.join("weights").join(format!("seed-{}.bpk", t.seed)))
-            .map_err(|e| std::io::Error::other(format!("saving the weights of seed {}: {e:?}", t.seed)))?;
+            .map_err(|e| {
+                std::io::Error::other(format!("saving the weights of seed {}: {e:?}", t.seed))
+            })?;
     }
     std::fs::rename(&tmp, &dir)?;
     Ok(dir)

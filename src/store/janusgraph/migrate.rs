@@ -40,8 +40,8 @@ pub const STEPS: &[(u32, &str, &str)] = &[
     ),
     (
         6,
-        "0006_recent_changes",
-        include_str!("../../../migrations/janusgraph/0006_recent_changes.groovy"),
+        "0006_unique_cp_num",
+        include_str!("../../../migrations/janusgraph/0006_unique_cp_num.groovy"),
     ),
 ];
 

@@ -7,7 +7,7 @@ for (c in d.cps) {
     def taken = g.V().has('cp', 'ns', ns).has('cp_num', c.props.cp_num as int).values('cp_id').tryNext().orElse(null)
     if (taken != null) { results << [conflict: taken]; continue }
   }
-  def seq = bump(c.props.cp_id as String)
+  def seq = bump()
   c.props.change_seq = seq
   def v = setAll(graph.addVertex(T.label, 'cp', 'ns', ns), c.props)
   robot.addEdge('has_cp', v)

@@ -8,7 +8,7 @@ stored = v.property('cp_num').isPresent() ? v.value('cp_num') : null
 if (cur != (d.expected as long) || stored != d.cp_num) {
   return answer([error: 'moved', current: cur, cp_num: stored])
 }
-d.props.change_seq = bump(d.id as String)
+d.props.change_seq = bump()
 setAll(v, d.props)
 dropGraph(v)
 writeGraph(v, d.graph)

@@ -12,7 +12,7 @@ for (c in d.cps) {
   if (cp == null) { continue }
   def cur = cp.value('version') as long
   if (cur != (c.version as long)) { return answer([error: 'moved']) }
-  setAll(cp, [version: c.next_version as long, updated_us: d.updated_us as long, change_seq: bump(c.id as String),
+  setAll(cp, [version: c.next_version as long, updated_us: d.updated_us as long, change_seq: bump(),
               content: c.content, time_elapsed: c.outcome.time_elapsed,
               ticks_lasted: c.outcome.ticks_lasted, remaining_rocks: c.outcome.remaining_rocks,
               victim_harm: c.outcome.victim_harm, success: c.outcome.success])

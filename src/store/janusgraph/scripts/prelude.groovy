@@ -13,19 +13,12 @@ setAll = { v, Map props ->
   }
   v
 }
-// The namespace's change counter, raised by every CP write (the change feed's sequence). It
-// also remembers the last RECENT changes as [seq, cp_id, deleted], consecutive, so a poller a
-// few changes behind reads only those CPs (cp_changes.groovy).
-RECENT = 256
-slurp = { String text -> new groovy.json.JsonSlurper().parseText(text) }
-bump = { String cpId, boolean deleted = false ->
+// The namespace's change counter, raised by every CP write (the change feed's sequence).
+bump = {
   def c = g.V().has('counter', 'ns', ns).tryNext().orElse(null)
   if (c == null) { c = graph.addVertex(T.label, 'counter', 'ns', ns, 'seq', 0L) }
   def s = (c.value('seq') as long) + 1L
   c.property('seq', s)
-  def recent = c.property('recent_changes').isPresent() ? slurp(c.value('recent_changes')) : []
-  recent << [s, cpId, deleted]
-  c.property('recent_changes', groovy.json.JsonOutput.toJson(recent.takeRight(RECENT)))
   s
 }
 audit = { Map a -> setAll(graph.addVertex(T.label, 'audit', 'ns', ns), a) }

@@ -10,7 +10,5 @@ if (!d.replace) {
 }
 if (c == null) { c = graph.addVertex(T.label, 'counter', 'ns', ns) }
 c.property('seq', 0L)
-// The restored CPs keep their own sequence numbers, which the counter's memory never saw.
-c.properties('recent_changes').each { it.remove() }
 c.property('status', 'restoring')
 answer([ok: true])
