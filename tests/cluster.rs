@@ -425,29 +425,33 @@ async fn a_restarting_replica_leaves_the_other_replicas_run_running_to_success()
     let Some(cluster) = cluster(&[]).await else {
         return;
     };
-    let a = cluster.start("a").await;
+    let mut a = cluster.start("a").await;
     let mut b = cluster.start("b").await;
     import_study(&a).await;
-    // Long enough to outlive B's restart and a whole lease, short enough to finish.
+    // Long enough to outlive the peer's restart and a whole lease, short enough to finish.
     let id = start_run(&a, json!({"epochs": 6000, "runs": 1})).await;
-    wait_run(
+    let running = wait_run(
         &a,
         &id,
         |r| r["status"] == "running",
         Duration::from_secs(120),
     )
     .await;
-    b.restart().await;
+    // Either replica may have taken the lease (both watch the queue): restart the other.
+    let executor = running["replica"].as_str().unwrap().to_owned();
+    let peer = if executor == a.id { &mut b } else { &mut a };
+    peer.restart().await;
     let lease = Duration::from_secs(LEASE_SECS.parse().unwrap());
     tokio::time::sleep(lease + Duration::from_secs(2)).await;
-    let meanwhile = run_of(&b, &id).await;
+    let meanwhile = run_of(peer, &id).await;
     assert!(
         ["running", "succeeded"].contains(&meanwhile["status"].as_str().unwrap()),
-        "B's restart must not interrupt A's run: {meanwhile}"
+        "{}'s restart must not interrupt {executor}'s run: {meanwhile}",
+        peer.id
     );
-    let run = wait_run(&b, &id, finished, Duration::from_secs(900)).await;
+    let run = wait_run(peer, &id, finished, Duration::from_secs(900)).await;
     assert_eq!(run["status"], "succeeded", "{run}");
-    assert_eq!(run["replica"], "a");
+    assert_eq!(run["replica"], executor.as_str());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
