@@ -255,6 +255,8 @@ const SHUTTING_DOWN: &[&str] = &[
     "has been shut down",
     "Database was closed",
     "Environment is invalid",
+    // The graph closed under a running script: its transaction went with it, uncommitted.
+    "the enclosing transaction is closed",
 ];
 
 /// Script errors all arrive as code 597 (598 is the server's own time-out): tell them
@@ -396,6 +398,14 @@ mod tests {
         // What a stopping JanusGraph answered in issue 11: an outage, not a bug.
         assert!(matches!(
             classify(GremlinError::Request((597, "Graph has been closed".into()))),
+            Failure::Store(StoreError::Unavailable(_))
+        ));
+        // Seen in CI, a script running as the graph closed.
+        assert!(matches!(
+            classify(GremlinError::Request((
+                597,
+                "Operation cannot be executed because the enclosing transaction is closed".into()
+            ))),
             Failure::Store(StoreError::Unavailable(_))
         ));
         // Seen in CI, the instant the graph closed under a running write: re-run, and the
