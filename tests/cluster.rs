@@ -63,21 +63,37 @@ async fn cluster(env: &[(&str, &str)]) -> Option<Cluster> {
     Some(Cluster::new(&url, &all))
 }
 
+/// The study's CPs imported through `replica`. The first write to a fresh keyspace can take
+/// longer than the call limit (JanusGraph claims its id blocks then), which the API answers
+/// 503 `outcome_unknown`; an import is idempotent by cp_num, so it is sent again, as the
+/// answer tells a client to.
 async fn import_study(replica: &Replica) {
     let path = std::env::var("CPMEM_STUDY_DATA").unwrap_or_else(|_| {
         concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/co-learning").into()
     });
     let study = std::fs::read(format!("{path}/raw-data.json")).expect("the study's CP export");
     let started = Instant::now();
-    let response = replica
-        .request(Method::POST, "/v1/import", ADMIN_KEY)
-        .header("content-type", "application/json")
-        .body(study)
-        .timeout(Duration::from_secs(600))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(response.status(), 200, "{}", response.text().await.unwrap());
+    for attempt in 1.. {
+        let response = replica
+            .request(Method::POST, "/v1/import", ADMIN_KEY)
+            .header("content-type", "application/json")
+            .body(study.clone())
+            .timeout(Duration::from_secs(600))
+            .send()
+            .await
+            .unwrap();
+        let status = response.status();
+        let body = response.text().await.unwrap();
+        if status == 503 && body.contains("outcome_unknown") && attempt < 3 {
+            eprintln!(
+                "import through {} answered 503 outcome_unknown; again",
+                replica.id
+            );
+            continue;
+        }
+        assert_eq!(status, 200, "{body}");
+        break;
+    }
     eprintln!(
         "import of the study through {}: {:.1} s",
         replica.id,
