@@ -5,6 +5,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# A failure's message, not twenty frames of tokio, is what a CI log excerpt must show; re-run
+# one test with RUST_BACKTRACE=1 for its trace.
+export RUST_BACKTRACE=0
+
 step() { printf '\n== %s\n' "$*"; }
 
 step "study data (CPMEM_STUDY_DATA)"

@@ -10,7 +10,7 @@ mod support {
 }
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use reqwest::Method;
@@ -582,11 +582,17 @@ async fn a_cassandra_node_killed_under_writes_loses_nothing_acknowledged() {
         node_down: bool,
     }
     let node_down = Arc::new(AtomicBool::new(false));
+    let acked_while_down = Arc::new(AtomicUsize::new(0));
     let writers: Vec<_> = [a.clone(), b.clone()]
         .into_iter()
         .enumerate()
         .map(|(w, replica)| {
-            let (stop, robot, node_down) = (stop.clone(), robot.clone(), node_down.clone());
+            let (stop, robot, node_down, acked_while_down) = (
+                stop.clone(),
+                robot.clone(),
+                node_down.clone(),
+                acked_while_down.clone(),
+            );
             tokio::spawn(async move {
                 let (mut acked, mut refused) = (Vec::new(), Vec::new());
                 let mut i = 0u64;
@@ -655,6 +661,9 @@ async fn a_cassandra_node_killed_under_writes_loses_nothing_acknowledged() {
                         200 => record.outcome = Some(elapsed),
                         other => refused.push(other),
                     }
+                    if record.node_down {
+                        acked_while_down.fetch_add(1, Ordering::Relaxed);
+                    }
                     acked.push(record);
                 }
                 (acked, refused)
@@ -666,7 +675,15 @@ async fn a_cassandra_node_killed_under_writes_loses_nothing_acknowledged() {
     cluster_script(&["kill-node", "2"]);
     node_down.store(true, Ordering::Relaxed);
     let killed = Instant::now();
-    tokio::time::sleep(Duration::from_secs(15)).await;
+    // Writes go on for at least 15 s with the node down, and until a few CPs have landed then:
+    // on a loaded machine one CP's four writes can take seconds on the cluster. The bound
+    // keeps a cluster that stopped taking writes a failure, not a hang.
+    while killed.elapsed() < Duration::from_secs(15)
+        || (acked_while_down.load(Ordering::Relaxed) < 3
+            && killed.elapsed() < Duration::from_secs(120))
+    {
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
     stop.store(true, Ordering::Relaxed);
     let mut acked = Vec::new();
     let mut refused = Vec::new();
