@@ -269,7 +269,18 @@ async fn populate(store: &dyn Store) -> String {
         cpmem::store::now(),
     );
     store.create_run(&unfinished, &Actor::cli()).await.unwrap();
-    store.interrupt_unfinished().await.unwrap();
+    let mut interrupted = unfinished.clone();
+    interrupted.finish(
+        RunStatus::Failed,
+        Some("interrupted".into()),
+        cpmem::store::now(),
+    );
+    assert!(
+        store
+            .save_run_if(&interrupted, RunStatus::Queued)
+            .await
+            .unwrap()
+    );
     store
         .append_audit(
             AuditEntry::new(

@@ -230,12 +230,14 @@ async fn replicas_share_cps_disables_and_the_selection() {
     let cp = cp_by_num(&b, 40).await;
     let id = cp["id"].as_str().unwrap().to_owned();
     let facts = cp["situation"].clone();
+    // Each replica's index follows the change feed on its own poll, A's included.
     let deadline = Instant::now() + Duration::from_secs(10);
-    while !matched(&b, &robot, &facts).await.contains(&id) {
-        assert!(Instant::now() < deadline, "B never indexed CP 40");
-        tokio::time::sleep(Duration::from_millis(100)).await;
+    for (name, replica) in [("B", &b), ("A", &a)] {
+        while !matched(replica, &robot, &facts).await.contains(&id) {
+            assert!(Instant::now() < deadline, "{name} never indexed CP 40");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
     }
-    assert!(matched(&a, &robot, &facts).await.contains(&id));
 
     // Disabled on B: A stops matching it.
     b.admin(

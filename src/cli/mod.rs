@@ -107,17 +107,17 @@ pub enum Command {
 pub struct TrainArgs {
     /// Epochs per training; default the `training.epochs` setting (the recipe's 2000).
     #[arg(long)]
-    pub epochs: Option<usize>,
+    pub epochs: Option<u32>,
     /// Base seed, from which the consensus runs derive theirs; default `training.seed`.
     #[arg(long)]
     pub seed: Option<u64>,
     /// Clusters; default `training.k`.
     #[arg(long)]
-    pub k: Option<usize>,
+    pub k: Option<u32>,
     /// Trainings for the consensus rule (1 applies the paper's rule to one run); default
     /// `training.runs`.
     #[arg(long)]
-    pub runs: Option<usize>,
+    pub runs: Option<u32>,
     /// `correct`, or `notebook` to reproduce the published notebook's edge wiring.
     #[arg(long, default_value = "correct", value_parser = parse_wiring)]
     pub wiring: crate::ml::graph::Wiring,
@@ -439,35 +439,26 @@ async fn migrate(settings: &Settings) -> anyhow::Result<()> {
 
 async fn train(settings: &Settings, args: &TrainArgs) -> anyhow::Result<()> {
     let recipe = &settings.training;
-    let config = crate::ml::run::TrainConfig {
-        epochs: args.epochs.unwrap_or(recipe.epochs as usize),
-        seed: args.seed.unwrap_or(recipe.seed),
-        k: args.k.unwrap_or(recipe.k as usize),
-        trainings: args.runs.unwrap_or(recipe.runs as usize),
-        wiring: args.wiring,
-        encoder: args.encoder.unwrap_or(recipe.encoder),
-        ..Default::default()
-    };
-    anyhow::ensure!(config.epochs > 0, "--epochs must be at least 1");
-    anyhow::ensure!(config.k > 0, "--k must be at least 1");
-    anyhow::ensure!(config.trainings > 0, "--runs must be at least 1");
+    // The API's limits, so a CLI run is one the service could have run.
+    let overrides = crate::domain::RunOverrides {
+        epochs: Some(args.epochs.unwrap_or(recipe.epochs)),
+        seed: Some(args.seed.unwrap_or(recipe.seed)),
+        k: Some(args.k.unwrap_or(recipe.k)),
+        runs: Some(args.runs.unwrap_or(recipe.runs)),
+        encoder: Some(args.encoder.unwrap_or(recipe.encoder)),
+    }
+    .validated()
+    .map_err(|e| anyhow::anyhow!("--{}: must be {}", e.field, e.reason))?;
     let store = open_store(settings).await?;
-    let filter = crate::store::PatternFilter {
+    let active = crate::store::PatternFilter {
         status: Some(crate::domain::Status::Active),
         ..Default::default()
     };
-    let patterns = crate::store::all_patterns(store.as_ref(), &filter).await?;
     anyhow::ensure!(
-        !patterns.is_empty(),
+        store.count_patterns(&active).await? > 0,
         "no active CPs in the store; import some first (cpmem import FILE)"
     );
-    let model_dir = settings.model_dir.clone();
-    let data_dir = settings.data_dir.clone();
-    let json = args.json;
-    tokio::task::spawn_blocking(move || {
-        train::run_train(&patterns, &model_dir, &data_dir, &config, json)
-    })
-    .await?
+    train::run_train(settings, store, overrides, args.wiring, args.json).await
 }
 
 async fn keys(settings: &Settings, command: &KeysCommand) -> anyhow::Result<()> {

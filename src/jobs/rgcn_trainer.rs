@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use super::trainer::{TrainError, Trainer, TrainingJob, TrainingOutput};
 use crate::domain::{CpEmbedding, Encoder, RunPhase, RunProgress};
 use crate::ml::encoder::{CachedEncoder, EncoderError, SentenceEncoder};
-use crate::ml::run::{Progress, RunError, TrainConfig, train_and_select};
+use crate::ml::run::{Progress, RunError, RunOutcome, TrainConfig, train_and_select};
 use crate::ml::run_folder;
 
 /// Progress is passed on every this many epochs (and at the last one).
@@ -69,6 +69,7 @@ impl Trainer for RgcnTrainer {
             k: job.k as usize,
             trainings: job.runs as usize,
             encoder: job.encoder,
+            wiring: job.wiring,
             ..TrainConfig::default()
         };
         let report_progress = job.progress;
@@ -120,7 +121,7 @@ impl Trainer for RgcnTrainer {
                 vector,
             })
             .collect();
-        let report = &outcome.report;
+        let RunOutcome { report, plots, .. } = outcome;
         let timings = vec![
             ("prepare_seconds".to_owned(), report.prepare_seconds),
             (
@@ -129,13 +130,12 @@ impl Trainer for RgcnTrainer {
             ),
         ];
         Ok(TrainingOutput {
-            report: serde_json::to_value(report)
-                .map_err(|e| TrainError::Failed(format!("serializing the report: {e}")))?,
             selected_cps: vec![report.selected.cp.id],
+            report,
             embeddings,
             plots: vec![
-                ("loss.svg".to_owned(), outcome.plots.loss.clone()),
-                ("clusters.svg".to_owned(), outcome.plots.clusters.clone()),
+                ("loss.svg".to_owned(), plots.loss),
+                ("clusters.svg".to_owned(), plots.clusters),
             ],
             timings,
         })

@@ -1,20 +1,21 @@
-//! The queue and its one worker thread.
+//! The queue, run on the runtime, and the one thread that trains.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use tokio::runtime::Handle;
 use uuid::Uuid;
 
 use super::activation;
-use super::trainer::{TrainError, Trainer, TrainingJob};
+use super::trainer::{TrainError, Trainer, TrainingJob, TrainingOutput};
 use crate::config::{ActivationPolicy, TrainingSettings, WhenBusy};
 use crate::domain::{
     Actor, Encoder, Pattern, RunOverrides, RunPhase, RunProgress, RunStatus, Status, TrainingRun,
     Trigger, lease_names,
 };
+use crate::ml::graph::Wiring;
+use crate::ml::run::RunReport;
 use crate::store::{self, PatternFilter, Store, StoreError};
 
 /// How often a running run's progress is written to the store (readers on this replica
@@ -49,7 +50,8 @@ struct Inner {
     /// Serialises submissions so the busy check and the insert are one step (on this
     /// replica; see `when_busy` in the README for what replicas racing each other do).
     submit: tokio::sync::Mutex<()>,
-    runtime: Handle,
+    /// The training thread; it takes one job at a time.
+    training: mpsc::Sender<Assignment>,
 }
 
 #[derive(Default)]
@@ -57,8 +59,22 @@ struct QueueState {
     running: Option<Running>,
 }
 
-/// A run for the training thread to execute, and where to say it is done.
-type Assignment = (Uuid, tokio::sync::oneshot::Sender<()>);
+/// What a training thread computes: one run's training, with its inputs owned.
+pub(super) struct Assignment {
+    run_id: Uuid,
+    patterns: Vec<Pattern>,
+    epochs: u32,
+    seed: u64,
+    k: u32,
+    runs: u32,
+    encoder: Encoder,
+    wiring: Wiring,
+    /// Written by the trainer, read by the queue task (and `live_progress`).
+    progress: Arc<Mutex<RunProgress>>,
+    cancel: Arc<AtomicBool>,
+    /// The trainer's result, or the panic it raised.
+    done: tokio::sync::oneshot::Sender<Trained>,
+}
 
 struct Running {
     id: Uuid,
@@ -68,8 +84,8 @@ struct Running {
 
 impl Jobs {
     /// Marks runs an earlier process left unfinished as `interrupted` (at once on a store
-    /// only this process uses; on a shared one, once their lease has run out), then starts
-    /// the worker thread. Must be called inside the tokio runtime.
+    /// only this service uses; on a shared one, once their lease has run out), then starts
+    /// the queue and the training thread. Must be called inside the tokio runtime.
     pub async fn start(
         store: Arc<dyn Store>,
         trainer: Arc<dyn Trainer>,
@@ -77,14 +93,22 @@ impl Jobs {
         replica: String,
     ) -> Result<Self, StoreError> {
         if !store.shared() {
-            let interrupted = store.interrupt_unfinished().await?;
-            if interrupted > 0 {
-                tracing::warn!(
-                    interrupted,
-                    "training runs of an earlier process marked failed (interrupted)"
-                );
-            }
+            interrupt_left_over(store.as_ref()).await?;
         }
+        // The training thread only computes what it is handed, at idle CPU priority; the
+        // queue, the leases and the run records are looked after on the runtime. The thread
+        // ends when the queue (the sender's only owner) has gone.
+        let (training, assignments) = mpsc::channel::<Assignment>();
+        let computing = trainer.clone();
+        std::thread::Builder::new()
+            .name("cpmem-training".into())
+            .spawn(move || {
+                yield_cpu_to_requests();
+                for assignment in assignments {
+                    train_one(computing.as_ref(), assignment);
+                }
+            })
+            .expect("the training thread starts");
         let inner = Arc::new(Inner {
             store,
             trainer,
@@ -93,30 +117,9 @@ impl Jobs {
             state: Mutex::new(QueueState::default()),
             filed: tokio::sync::Notify::new(),
             submit: tokio::sync::Mutex::new(()),
-            runtime: Handle::current(),
+            training,
         });
-        // The queue is looked after on the runtime (it stops with it); the training thread
-        // only computes the runs it is handed, and ends when the queue task has gone.
-        let (assign, assignments) = mpsc::channel::<Assignment>();
-        let worker = inner.clone();
-        std::thread::Builder::new()
-            .name("cpmem-training".into())
-            .spawn(move || {
-                yield_cpu_to_requests();
-                for (id, done) in assignments {
-                    let executed =
-                        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                            worker.execute_leased(id)
-                        }));
-                    if executed.is_err() {
-                        tracing::error!(run = %id, "training run panicked outside training; see the log above");
-                        worker.lock().running = None;
-                    }
-                    let _ = done.send(());
-                }
-            })
-            .expect("the training thread starts");
-        tokio::spawn(inner.clone().look_after_the_queue(assign));
+        tokio::spawn(inner.clone().look_after_the_queue());
         Ok(Self { inner })
     }
 
@@ -222,6 +225,15 @@ impl Jobs {
     }
 }
 
+/// What one look at the queue did.
+enum Round {
+    Executed,
+    /// Nothing queued.
+    Idle,
+    /// Another process trains (a replica, or `cpmem train`): look again soon.
+    Waiting,
+}
+
 /// How often the worker looks for runs filed on other replicas and for runs whose replica
 /// died.
 const POLL: Duration = Duration::from_secs(1);
@@ -235,66 +247,80 @@ impl Inner {
         chrono::Duration::seconds(self.settings.lease_secs as i64)
     }
 
-    async fn look_after_the_queue(self: Arc<Self>, assign: mpsc::Sender<Assignment>) {
+    async fn look_after_the_queue(self: Arc<Self>) {
         // Only a shared store can get runs from elsewhere, or a replica that died; a store of
-        // this process alone needs no polling (its runs wake the queue).
-        let poll = if self.store.shared() {
-            POLL
-        } else {
-            Duration::from_secs(3600)
-        };
+        // this process alone needs polling only while a run waits for the lease (held by a
+        // `cpmem train`): otherwise its own runs wake the queue.
+        let mut poll = POLL;
         loop {
             tokio::select! {
                 _ = self.filed.notified() => {}
                 _ = tokio::time::sleep(poll) => {}
             }
             // Run every run there is before waiting again.
-            loop {
-                match self.next_round(&assign).await {
-                    Ok(true) => continue,
-                    Ok(false) => break,
+            let waiting = loop {
+                match self.clone().next_round().await {
+                    Ok(Round::Executed) => continue,
+                    Ok(Round::Idle) => break false,
+                    Ok(Round::Waiting) => break true,
                     Err(e) => {
                         tracing::warn!(error = %e.with_causes(), "training queue not read");
-                        break;
+                        break true;
                     }
                 }
-            }
+            };
+            poll = if waiting || self.store.shared() {
+                POLL
+            } else {
+                Duration::from_secs(3600)
+            };
         }
     }
 
-    /// Marks the runs whose replica died `interrupted`, then has the training thread execute
-    /// the oldest queued run if this replica gets the training lease. True when it did.
-    async fn next_round(&self, assign: &mpsc::Sender<Assignment>) -> Result<bool, StoreError> {
+    /// Marks the runs whose replica died `interrupted`, then executes the oldest queued run
+    /// if this replica gets the training lease.
+    async fn next_round(self: Arc<Self>) -> Result<Round, StoreError> {
         let store = self.store.as_ref();
         let unfinished = store.unfinished_runs().await?;
         if unfinished.is_empty() {
-            return Ok(false);
+            return Ok(Round::Idle);
         }
         let now = store::now();
         let lease = store.lease(lease_names::TRAINING).await?;
+        let mut running_elsewhere = false;
         for run in unfinished.iter().filter(|r| r.status == RunStatus::Running) {
             // This replica is not executing anything now, so a run under its own name is
             // one it lost; another replica's is alive while that replica has the lease.
             let alive = run.replica.as_deref().is_some_and(|replica| {
                 replica != self.replica && lease.as_ref().is_some_and(|l| l.held_by(replica, now))
             });
-            if !alive {
+            if alive {
+                running_elsewhere = true;
+            } else {
                 self.interrupt(run).await?;
             }
         }
         let Some(next) = unfinished.iter().find(|r| r.status == RunStatus::Queued) else {
-            return Ok(false);
+            // A run going on elsewhere is watched, to mark it interrupted if its lease lapses.
+            return Ok(if running_elsewhere {
+                Round::Waiting
+            } else {
+                Round::Idle
+            });
         };
         let until = now + self.lease_ttl();
         if !store
             .acquire_lease(lease_names::TRAINING, &self.replica, now, until)
             .await?
         {
-            return Ok(false); // another replica trains; this one looks again at the next poll
+            return Ok(Round::Waiting); // another replica (or `cpmem train`) trains
         }
-        let (done, executed) = tokio::sync::oneshot::channel();
-        if assign.send((next.id, done)).is_ok() {
-            let _ = executed.await;
+        // A task of its own, so a panic in the bookkeeping ends this run, not the queue.
+        let id = next.id;
+        let executing = self.clone();
+        if let Err(e) = tokio::spawn(async move { executing.execute_leased(id).await }).await {
+            tracing::error!(run = %id, error = %e, "training run panicked outside training; see the log above");
+            self.lock().running = None;
         }
         if let Err(e) = store
             .release_lease(lease_names::TRAINING, &self.replica)
@@ -302,7 +328,7 @@ impl Inner {
         {
             tracing::warn!(error = %e.with_causes(), "training lease not released; it runs out by itself");
         }
-        Ok(true)
+        Ok(Round::Executed)
     }
 
     async fn interrupt(&self, run: &TrainingRun) -> Result<(), StoreError> {
@@ -316,7 +342,7 @@ impl Inner {
     }
 
     /// Executes run `id` while holding the training lease, renewing it on the side.
-    fn execute_leased(&self, id: Uuid) -> Result<(), StoreError> {
+    async fn execute_leased(&self, id: Uuid) -> Result<(), StoreError> {
         let cancel = Arc::new(AtomicBool::new(false));
         let lost = Arc::new(AtomicBool::new(false));
         let progress = Arc::new(Mutex::new(RunProgress::default()));
@@ -325,7 +351,7 @@ impl Inner {
             cancel: cancel.clone(),
             progress: progress.clone(),
         });
-        let _renewer = AbortOnDrop(self.runtime.spawn(renew(
+        let _renewer = AbortOnDrop(tokio::spawn(renew(
             self.store.clone(),
             self.replica.clone(),
             self.lease_ttl(),
@@ -333,7 +359,7 @@ impl Inner {
             cancel.clone(),
             lost.clone(),
         )));
-        let executed = self.execute(id, &cancel, &lost, &progress);
+        let executed = self.execute(id, &cancel, &lost, &progress).await;
         self.lock().running = None;
         if let Err(e) = &executed {
             tracing::error!(run = %id, error = %e.with_causes(), "training run could not be recorded");
@@ -341,16 +367,15 @@ impl Inner {
         executed
     }
 
-    fn execute(
+    async fn execute(
         &self,
         id: Uuid,
-        cancel: &AtomicBool,
+        cancel: &Arc<AtomicBool>,
         lost: &AtomicBool,
-        live: &Mutex<RunProgress>,
+        live: &Arc<Mutex<RunProgress>>,
     ) -> Result<(), StoreError> {
         let store = self.store.as_ref();
-        let rt = &self.runtime;
-        let mut run = rt.block_on(store.get_run(id))?;
+        let mut run = store.get_run(id).await?;
         let started = Instant::now();
         run.status = RunStatus::Running;
         run.started_at = Some(crate::store::now());
@@ -360,125 +385,273 @@ impl Inner {
             ..RunProgress::default()
         };
         *live.lock().expect("progress lock") = run.progress.clone();
-        if !rt.block_on(store.save_run_if(&run, RunStatus::Queued))? {
+        if !store.save_run_if(&run, RunStatus::Queued).await? {
             return Ok(()); // cancelled since it was listed
         }
-        // Every later write of this run holds only while it is still running: a replica
-        // that found the lease run out may have marked it interrupted meanwhile.
-        let save = |run: &TrainingRun| -> Result<bool, StoreError> {
-            let saved = rt.block_on(store.save_run_if(run, RunStatus::Running))?;
-            if !saved {
-                lost.store(true, Ordering::SeqCst);
-                tracing::warn!(run = %id, "training run was marked interrupted by another replica; this replica's result is dropped");
-            }
-            Ok(saved)
+        let training = self.training.clone();
+        let dispatch = move |assignment| {
+            training
+                .send(assignment)
+                .expect("the training thread lives as long as the queue");
         };
-
-        let (patterns, change_seq) = rt.block_on(load_active(store))?;
-        run.change_seq = Some(change_seq);
-        run.cps = Some(patterns.len() as u32);
-        run.timings.insert(
-            "load_seconds".into(),
-            started.elapsed().as_secs_f64().into(),
-        );
-
-        // Progress goes to memory every call and to the store at most once per PERSIST_EVERY.
-        let persisted = Mutex::new((Instant::now(), run.clone()));
-        let report = |p: RunProgress| {
-            *live.lock().expect("progress lock") = p.clone();
-            let mut guard = persisted.lock().expect("persist lock");
-            if guard.0.elapsed() >= PERSIST_EVERY {
-                guard.0 = Instant::now();
-                guard.1.progress = p;
-                match save(&guard.1) {
-                    Ok(true) => {}
-                    Ok(false) => cancel.store(true, Ordering::SeqCst),
-                    Err(e) => {
-                        tracing::warn!(run = %id, error = %e.with_causes(), "progress not saved")
-                    }
-                }
-            }
-        };
-        let defaults = &self.settings;
-        let job = TrainingJob {
-            run_id: id,
-            patterns: &patterns,
-            epochs: run.overrides.epochs.unwrap_or(defaults.epochs),
-            seed: run.overrides.seed.unwrap_or(defaults.seed),
-            k: run.overrides.k.unwrap_or(defaults.k),
-            runs: run.overrides.runs.unwrap_or(defaults.runs),
-            encoder: run.overrides.encoder.unwrap_or(defaults.encoder),
-            progress: &report,
+        train_to_the_end(
+            store,
+            &self.settings,
+            run,
+            started,
+            dispatch,
+            Wiring::default(),
             cancel,
-        };
-        let outcome =
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.trainer.train(job)));
-        run.progress = live.lock().expect("progress lock").clone();
-        run.timings.insert(
-            "total_seconds".into(),
-            started.elapsed().as_secs_f64().into(),
-        );
-
-        if lost.load(Ordering::SeqCst) {
-            // The lease ran out under it (this process stalled, or the store was away):
-            // whoever noticed marks it interrupted; mark it so here if nobody has yet.
-            run.progress.phase = RunPhase::Failed;
-            run.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
-            rt.block_on(store.save_run_if(&run, RunStatus::Running))?;
-            return Ok(());
-        }
-        match outcome {
-            Ok(Ok(output)) => {
-                for (name, svg) in &output.plots {
-                    rt.block_on(store.save_plot(id, name, svg))?;
-                }
-                for (phase, seconds) in output.timings {
-                    run.timings.insert(phase, seconds.into());
-                }
-                run.result = Some(output.report);
-                run.selected_cps = output.selected_cps;
-                run.embeddings = output.embeddings;
-                run.progress.phase = RunPhase::Done;
-                run.finish(RunStatus::Succeeded, None, store::now());
-                if !save(&run)? {
-                    return Ok(());
-                }
-                tracing::info!(run = %id, seconds = started.elapsed().as_secs_f64(), "training run succeeded");
-                if self.settings.activation == ActivationPolicy::Auto {
-                    let actor = Actor::system("auto");
-                    if let Err(e) = rt.block_on(activation::activate(store, id, &actor)) {
-                        tracing::warn!(run = %id, error = %e, "automatic activation refused");
-                    }
-                }
-            }
-            Ok(Err(TrainError::Cancelled)) => {
-                run.progress.phase = RunPhase::Cancelled;
-                run.finish(RunStatus::Cancelled, Some("cancelled".into()), store::now());
-                save(&run)?;
-            }
-            Ok(Err(TrainError::Failed(reason))) => {
-                tracing::warn!(run = %id, %reason, "training run failed");
-                run.progress.phase = RunPhase::Failed;
-                run.finish(RunStatus::Failed, Some(reason), store::now());
-                save(&run)?;
-            }
-            Err(_) => {
-                tracing::error!(run = %id, "training run panicked");
-                run.progress.phase = RunPhase::Failed;
-                run.finish(
-                    RunStatus::Failed,
-                    Some("internal error in training; see the service log".into()),
-                    store::now(),
-                );
-                save(&run)?;
-            }
-        }
-        Ok(())
+            lost,
+            live,
+        )
+        .await
+        .map(|_| ())
     }
 }
 
+/// Runs `run` (saved as running, by this executor) from reading its CPs to its recorded end:
+/// `dispatch` hands the training to a thread; meanwhile the progress in `live` is saved at
+/// most once per [`PERSIST_EVERY`]. A save refused because another replica marked the run
+/// interrupted sets `lost` and `cancel`.
+#[allow(clippy::too_many_arguments)]
+pub(super) async fn train_to_the_end(
+    store: &dyn Store,
+    settings: &TrainingSettings,
+    mut run: TrainingRun,
+    started: Instant,
+    dispatch: impl FnOnce(Assignment),
+    wiring: Wiring,
+    cancel: &Arc<AtomicBool>,
+    lost: &AtomicBool,
+    live: &Arc<Mutex<RunProgress>>,
+) -> Result<Option<RunReport>, StoreError> {
+    let (patterns, change_seq) = load_active(store).await?;
+    run.change_seq = Some(change_seq);
+    run.cps = Some(patterns.len() as u32);
+    run.timings.insert(
+        "load_seconds".into(),
+        started.elapsed().as_secs_f64().into(),
+    );
+
+    let (done, trained) = tokio::sync::oneshot::channel();
+    dispatch(Assignment {
+        run_id: run.id,
+        patterns,
+        epochs: run.overrides.epochs.unwrap_or(settings.epochs),
+        seed: run.overrides.seed.unwrap_or(settings.seed),
+        k: run.overrides.k.unwrap_or(settings.k),
+        runs: run.overrides.runs.unwrap_or(settings.runs),
+        encoder: run.overrides.encoder.unwrap_or(settings.encoder),
+        wiring,
+        progress: live.clone(),
+        cancel: cancel.clone(),
+        done,
+    });
+    let mut persist =
+        tokio::time::interval_at(tokio::time::Instant::now() + PERSIST_EVERY, PERSIST_EVERY);
+    persist.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tokio::pin!(trained);
+    let trained = loop {
+        tokio::select! {
+            trained = &mut trained => break trained,
+            _ = persist.tick() => {
+                let mut snapshot = run.clone();
+                snapshot.progress = live.lock().expect("progress lock").clone();
+                match store.save_run_if(&snapshot, RunStatus::Running).await {
+                    Ok(true) => {}
+                    Ok(false) => {
+                        tracing::warn!(run = %run.id, "training run was marked interrupted by another replica; this replica's result is dropped");
+                        lost.store(true, Ordering::SeqCst);
+                        cancel.store(true, Ordering::SeqCst);
+                    }
+                    Err(e) => {
+                        tracing::warn!(run = %run.id, error = %e.with_causes(), "progress not saved")
+                    }
+                }
+            }
+        }
+    };
+    run.progress = live.lock().expect("progress lock").clone();
+    record_outcome(
+        store,
+        settings,
+        run,
+        started,
+        lost.load(Ordering::SeqCst),
+        // A closed channel means the training thread died mid-run: a panic all the same.
+        trained.unwrap_or_else(|_| Err(Box::new("the training thread ended"))),
+    )
+    .await
+}
+
+/// What a run's training gave: its result, its failure, or the panic it raised.
+pub(super) type Trained = std::thread::Result<Result<TrainingOutput, TrainError>>;
+
+/// Records how run `run` (status running) ended, and activates its selection when
+/// `activation = "auto"`; gives back the report of a run recorded as succeeded. Each write holds only while the run is still running: a replica
+/// that found its lease run out may have marked it interrupted meanwhile, and then this
+/// result is dropped. `lost` says this executor already knows it lost the lease.
+pub(super) async fn record_outcome(
+    store: &dyn Store,
+    settings: &TrainingSettings,
+    mut run: TrainingRun,
+    started: Instant,
+    lost: bool,
+    trained: Trained,
+) -> Result<Option<RunReport>, StoreError> {
+    let id = run.id;
+    run.timings.insert(
+        "total_seconds".into(),
+        started.elapsed().as_secs_f64().into(),
+    );
+    if lost {
+        // Whoever noticed marks it interrupted; mark it so here if nobody has yet.
+        run.progress.phase = RunPhase::Failed;
+        run.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
+        store.save_run_if(&run, RunStatus::Running).await?;
+        return Ok(None);
+    }
+    let save = |run: TrainingRun| async move {
+        let saved = store.save_run_if(&run, RunStatus::Running).await?;
+        if !saved {
+            tracing::warn!(run = %id, "training run was marked interrupted by another replica; this replica's result is dropped");
+        }
+        Ok::<_, StoreError>(saved)
+    };
+    match trained {
+        Ok(Ok(output)) => {
+            for (name, svg) in &output.plots {
+                store.save_plot(id, name, svg).await?;
+            }
+            for (phase, seconds) in output.timings {
+                run.timings.insert(phase, seconds.into());
+            }
+            let report = output.report;
+            run.result = match serde_json::to_value(&report) {
+                Ok(document) => Some(document),
+                Err(e) => {
+                    run.progress.phase = RunPhase::Failed;
+                    run.finish(
+                        RunStatus::Failed,
+                        Some(format!("the run's report did not serialize: {e}")),
+                        store::now(),
+                    );
+                    save(run).await?;
+                    return Ok(None);
+                }
+            };
+            run.selected_cps = output.selected_cps;
+            run.embeddings = output.embeddings;
+            run.progress.phase = RunPhase::Done;
+            run.finish(RunStatus::Succeeded, None, store::now());
+            if !save(run).await? {
+                return Ok(None);
+            }
+            tracing::info!(run = %id, seconds = started.elapsed().as_secs_f64(), "training run succeeded");
+            if settings.activation == ActivationPolicy::Auto {
+                let actor = Actor::system("auto");
+                if let Err(e) = activation::activate(store, id, &actor).await {
+                    tracing::warn!(run = %id, error = %e, "automatic activation refused");
+                }
+            }
+            return Ok(Some(report));
+        }
+        Ok(Err(TrainError::Cancelled)) => {
+            run.progress.phase = RunPhase::Cancelled;
+            run.finish(RunStatus::Cancelled, Some("cancelled".into()), store::now());
+            save(run).await?;
+        }
+        Ok(Err(TrainError::Failed(reason))) => {
+            tracing::warn!(run = %id, %reason, "training run failed");
+            run.progress.phase = RunPhase::Failed;
+            run.finish(RunStatus::Failed, Some(reason), store::now());
+            save(run).await?;
+        }
+        Err(_) => {
+            tracing::error!(run = %id, "training run panicked");
+            run.progress.phase = RunPhase::Failed;
+            run.finish(
+                RunStatus::Failed,
+                Some("internal error in training; see the service log".into()),
+                store::now(),
+            );
+            save(run).await?;
+        }
+    }
+    Ok(None)
+}
+
+/// On a store only this service uses, every unfinished run at start was left by an earlier
+/// process of it, except a `cpmem train` run whose process holds the training lease now:
+/// one running beside the service. (A service's own lease outlives its crash, so only
+/// `trigger: cli` runs are asked about theirs.)
+async fn interrupt_left_over(store: &dyn Store) -> Result<(), StoreError> {
+    let now = store::now();
+    let lease = store.lease(lease_names::TRAINING).await?;
+    let mut interrupted = 0;
+    for run in store.unfinished_runs().await? {
+        let alive = run.status == RunStatus::Running
+            && run.trigger == Trigger::Cli
+            && run
+                .replica
+                .as_deref()
+                .is_some_and(|replica| lease.as_ref().is_some_and(|l| l.held_by(replica, now)));
+        if alive {
+            continue;
+        }
+        let mut dead = run.clone();
+        dead.finish(RunStatus::Failed, Some("interrupted".into()), now);
+        dead.progress.phase = RunPhase::Failed;
+        if store.save_run_if(&dead, run.status).await? {
+            interrupted += 1;
+        }
+    }
+    if interrupted > 0 {
+        tracing::warn!(
+            interrupted,
+            "training runs of an earlier process marked failed (interrupted)"
+        );
+    }
+    Ok(())
+}
+
+/// Runs one assignment's training on the calling (training) thread and sends back its
+/// result; a panic is caught and sent back too, so the thread lives on.
+pub(super) fn train_one(trainer: &dyn Trainer, assignment: Assignment) {
+    let Assignment {
+        run_id,
+        patterns,
+        epochs,
+        seed,
+        k,
+        runs,
+        encoder,
+        wiring,
+        progress,
+        cancel,
+        done,
+    } = assignment;
+    let report = move |p: RunProgress| *progress.lock().expect("progress lock") = p;
+    let job = TrainingJob {
+        run_id,
+        patterns: &patterns,
+        epochs,
+        seed,
+        k,
+        runs,
+        encoder,
+        wiring,
+        progress: &report,
+        cancel: &cancel,
+    };
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| trainer.train(job)));
+    // Nobody waits any more when the queue task has gone; the result has nowhere to go.
+    let _ = done.send(outcome);
+}
+
 /// Stops the lease renewal when the run ends, however it ends (a panic included).
-struct AbortOnDrop(tokio::task::JoinHandle<()>);
+pub(super) struct AbortOnDrop(pub(super) tokio::task::JoinHandle<()>);
 
 impl Drop for AbortOnDrop {
     fn drop(&mut self) {
@@ -488,7 +661,7 @@ impl Drop for AbortOnDrop {
 
 /// Renews the training lease every third of its length while run `id` executes, and
 /// watches for a cancel asked on another replica. Losing the lease stops the run.
-async fn renew(
+pub(super) async fn renew(
     store: Arc<dyn Store>,
     replica: String,
     ttl: chrono::Duration,
@@ -530,7 +703,7 @@ async fn renew(
 }
 
 /// Every active CP, and the change counter as of reading them.
-async fn load_active(store: &dyn Store) -> Result<(Vec<Pattern>, u64), StoreError> {
+pub(super) async fn load_active(store: &dyn Store) -> Result<(Vec<Pattern>, u64), StoreError> {
     // Read the counter first: a change racing the listing is then counted as new next time.
     let latest = store.changes_since(i64::MAX as u64).await?.latest;
     let filter = PatternFilter {

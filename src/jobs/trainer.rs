@@ -5,6 +5,8 @@ use std::sync::atomic::AtomicBool;
 use uuid::Uuid;
 
 use crate::domain::{CpEmbedding, Encoder, Pattern, RunProgress};
+use crate::ml::graph::Wiring;
+use crate::ml::run::RunReport;
 
 /// What one run trains on and how it reports back.
 pub struct TrainingJob<'a> {
@@ -18,6 +20,9 @@ pub struct TrainingJob<'a> {
     /// Seeds the consensus selection trains.
     pub runs: u32,
     pub encoder: Encoder,
+    /// How node text feeds the graph; the service always uses the default, `cpmem train
+    /// --wiring notebook` the published notebook's.
+    pub wiring: Wiring,
     /// Called often (every few epochs); cheap.
     pub progress: &'a (dyn Fn(RunProgress) + Sync),
     /// Set when the run is cancelled; the trainer stops soon after and returns `Cancelled`.
@@ -25,8 +30,8 @@ pub struct TrainingJob<'a> {
 }
 
 pub struct TrainingOutput {
-    /// The run's document, as `cpmem train --json` prints it.
-    pub report: serde_json::Value,
+    /// The run's document, as the API and `cpmem train --json` show it.
+    pub report: RunReport,
     pub selected_cps: Vec<Uuid>,
     pub embeddings: Vec<CpEmbedding>,
     /// `(file name, SVG text)`, e.g. `loss.svg`, `clusters.svg`.

@@ -30,10 +30,6 @@ pub trait RunStore: Send + Sync {
     /// The newest succeeded run, if any.
     async fn latest_succeeded_run(&self) -> StoreResult<Option<TrainingRun>>;
 
-    /// Marks every queued or running run failed with reason `interrupted`: on start, no
-    /// run of an earlier process can still be going. Returns how many.
-    async fn interrupt_unfinished(&self) -> StoreResult<u64>;
-
     async fn save_plot(&self, run: Uuid, name: &str, svg: &str) -> StoreResult<()>;
 
     async fn get_plot(&self, run: Uuid, name: &str) -> StoreResult<String>;

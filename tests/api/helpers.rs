@@ -53,6 +53,8 @@ pub struct TestApp {
     pub client: reqwest::Client,
     pub keys: Keys,
     pub store: Arc<dyn cpmem::store::Store>,
+    /// What the service started with, so a `cpmem` command can use the same store.
+    pub settings: Settings,
     _dir: tempfile::TempDir,
 }
 
@@ -94,7 +96,7 @@ pub async fn spawn_app_with(extra: &[(&str, &str)]) -> TestApp {
         cpmem::telemetry::init(&settings.log, settings.log_format);
     }
     let store = open_store(&settings).await.expect("store opens");
-    let app = Application::with_store(settings, store.clone())
+    let app = Application::with_store(settings.clone(), store.clone())
         .await
         .expect("app builds");
     let port = app.port();
@@ -117,6 +119,7 @@ pub async fn spawn_app_with(extra: &[(&str, &str)]) -> TestApp {
             admin,
         },
         store,
+        settings,
         _dir: dir,
     }
 }
@@ -126,7 +129,7 @@ pub async fn spawn_app_with(extra: &[(&str, &str)]) -> TestApp {
 pub async fn spawn_replica(of: &TestApp, extra: &[(&str, &str)]) -> anyhow::Result<TestApp> {
     let dir = tempfile::tempdir().expect("temp dir");
     let settings = test_settings_with(dir.path(), extra);
-    let app = Application::with_store(settings, of.store.clone()).await?;
+    let app = Application::with_store(settings.clone(), of.store.clone()).await?;
     let port = app.port();
     tokio::spawn(app.run_until_stopped());
     Ok(TestApp {
@@ -138,11 +141,32 @@ pub async fn spawn_replica(of: &TestApp, extra: &[(&str, &str)]) -> anyhow::Resu
             admin: of.keys.admin.clone(),
         },
         store: of.store.clone(),
+        settings,
         _dir: dir,
     })
 }
 
 impl TestApp {
+    /// The `cpmem` binary on this service's store (its data directory, or its JanusGraph
+    /// namespace).
+    pub fn cli(&self) -> std::process::Command {
+        let store = match self.settings.store {
+            cpmem::config::StoreKind::Embedded => "embedded",
+            cpmem::config::StoreKind::Janusgraph => "janusgraph",
+        };
+        let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_cpmem"));
+        command
+            .env("CPMEM_STORE", store)
+            .env("CPMEM_DATA_DIR", &self.settings.data_dir)
+            .env("CPMEM_JANUSGRAPH_URL", &self.settings.janusgraph.url)
+            .env(
+                "CPMEM_JANUSGRAPH_NAMESPACE",
+                &self.settings.janusgraph.namespace,
+            )
+            .env("CPMEM_LOG", "warn");
+        command
+    }
+
     pub fn request(&self, method: Method, path: &str, role: Option<Role>) -> RequestBuilder {
         let builder = self.client.request(method, format!("{}{path}", self.base));
         match role {

@@ -584,3 +584,90 @@ async fn without_the_model_the_service_runs_and_training_answers_503_naming_the_
     );
     assert_eq!(runs(&app).await.len(), 0, "nothing was queued");
 }
+
+/// Polls the run list until `found` picks a run out of it (or 60 s pass).
+async fn wait_for_listed(app: &TestApp, what: &str, found: impl Fn(&Value) -> bool) -> Value {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        if let Some(run) = runs(app).await.into_iter().find(&found) {
+            return run;
+        }
+        assert!(Instant::now() < deadline, "no {what} within 60 s");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+#[tokio::test]
+async fn cpmem_train_records_its_run_and_trains_only_when_no_service_run_does() {
+    let app = spawn_app().await;
+    app.import_study().await;
+    let served = start_run(&app, &json!({"epochs": 300, "runs": 1})).await;
+    let served_id = served["id"].as_str().unwrap().to_owned();
+    wait_for_listed(&app, "running service run", |r| {
+        r["id"] == served_id.as_str() && r["status"] == "running"
+    })
+    .await;
+
+    let cli = app
+        .cli()
+        .args([
+            "train", "--epochs", "200", "--runs", "1", "--seed", "11", "--json",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("cpmem train starts");
+    // The CLI waits for the service's run; a run the service files meanwhile waits for it.
+    let recorded = wait_for_listed(&app, "cli run", |r| r["trigger"] == "cli").await;
+    let cli_id = recorded["id"].as_str().unwrap().to_owned();
+    let queued_behind = start_run(&app, &json!({"epochs": 20, "runs": 1})).await;
+
+    let cli = tokio::task::spawn_blocking(move || cli.wait_with_output())
+        .await
+        .unwrap()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&cli.stderr);
+    assert!(cli.status.success(), "{stderr}");
+    assert!(stderr.contains("waiting for"), "{stderr}");
+    let printed: Value = serde_json::from_slice(&cli.stdout).expect("the run's JSON document");
+
+    let served = wait_for_run(&app, &served_id, Duration::from_secs(120)).await;
+    assert_eq!(served["status"], "succeeded", "{served}");
+    let recorded = wait_for_run(&app, &cli_id, Duration::from_secs(5)).await;
+    assert_eq!(recorded["status"], "succeeded", "{recorded}");
+    assert_eq!(recorded["requested_by"], "cli");
+    assert_eq!(recorded["overrides"]["epochs"], 200);
+    assert_eq!(recorded["overrides"]["seed"], 11);
+    assert_eq!(
+        recorded["result"], printed,
+        "the API shows what the CLI printed"
+    );
+    assert_eq!(recorded["progress"]["phase"], "done");
+    // One trainer at a time: the CLI trained after the service's run, before the next one.
+    let (served_end, cli_start, cli_end) = (
+        served["finished_at"].as_str().unwrap(),
+        recorded["started_at"].as_str().unwrap(),
+        recorded["finished_at"].as_str().unwrap(),
+    );
+    let at = |t: &str| chrono::DateTime::parse_from_rfc3339(t).unwrap();
+    assert!(
+        at(served_end) <= at(cli_start),
+        "{served_end} / {cli_start}"
+    );
+    let behind = wait_for_run(
+        &app,
+        queued_behind["id"].as_str().unwrap(),
+        Duration::from_secs(120),
+    )
+    .await;
+    assert_eq!(behind["status"], "succeeded", "{behind}");
+    assert!(at(cli_end) <= at(behind["started_at"].as_str().unwrap()));
+    // Its plots are served like a service run's.
+    let plots = recorded["plots"].as_object().unwrap();
+    assert_eq!(plots.len(), 2, "{recorded}");
+    for url in plots.values() {
+        let plot = app.get(url.as_str().unwrap(), Role::Operator).await;
+        assert_eq!(plot.status(), 200, "{url}");
+        assert!(svg_shapes(&plot.text().await.unwrap()) > 0);
+    }
+}

@@ -146,26 +146,6 @@ impl RunStore for EmbeddedStore {
         .await
     }
 
-    async fn interrupt_unfinished(&self) -> StoreResult<u64> {
-        self.write(move |tx| {
-            let docs: Vec<String> = {
-                let mut stmt = tx.prepare(
-                    "SELECT doc FROM training_runs WHERE status IN ('queued', 'running')",
-                )?;
-                stmt.query_map([], |row| row.get(0))?
-                    .collect::<Result<_, _>>()?
-            };
-            let now = crate::store::now();
-            for doc in &docs {
-                let mut run: TrainingRun = decode(doc)?;
-                run.finish(RunStatus::Failed, Some("interrupted".into()), now);
-                update_run(tx, &run)?;
-            }
-            Ok(docs.len() as u64)
-        })
-        .await
-    }
-
     async fn save_plot(&self, run: Uuid, name: &str, svg: &str) -> StoreResult<()> {
         let (name, svg) = (name.to_owned(), svg.to_owned());
         self.write(move |tx| {

@@ -43,6 +43,11 @@ pub const STEPS: &[(u32, &str, &str)] = &[
         "0006_unique_cp_num",
         include_str!("../../../migrations/janusgraph/0006_unique_cp_num.groovy"),
     ),
+    (
+        7,
+        "0007_read_modify_write_locks",
+        include_str!("../../../migrations/janusgraph/0007_read_modify_write_locks.groovy"),
+    ),
 ];
 
 #[derive(Debug, Deserialize)]

@@ -128,17 +128,6 @@ impl RunStore for JanusGraphStore {
         rows.first().map(|row| decode(&row.doc)).transpose()
     }
 
-    async fn interrupt_unfinished(&self) -> StoreResult<u64> {
-        let rows = self.runs(json!({ "unfinished": true })).await?;
-        let now = crate::store::now();
-        for row in &rows {
-            let mut run: TrainingRun = decode(&row.doc)?;
-            run.finish(RunStatus::Failed, Some("interrupted".into()), now);
-            self.save_run(&run).await?;
-        }
-        Ok(rows.len() as u64)
-    }
-
     async fn save_plot(&self, run: Uuid, name: &str, svg: &str) -> StoreResult<()> {
         let _: Value = self
             .write(
