@@ -114,8 +114,8 @@ pub struct TrainArgs {
     /// Clusters; default `training.k`.
     #[arg(long)]
     pub k: Option<u32>,
-    /// Trainings for the consensus rule (1 applies the paper's rule to one run); default
-    /// `training.runs`.
+    /// Seeded trainings for the consensus rule (1 applies the paper's rule to one
+    /// training); default `training.runs`.
     #[arg(long)]
     pub runs: Option<u32>,
     /// `correct`, or `notebook` to reproduce the published notebook's edge wiring.

@@ -55,8 +55,18 @@ fn phase(phase: RunPhase) -> RunProgress {
 }
 
 impl Trainer for RgcnTrainer {
+    /// The model's files, not the model: this runs in a request, and loading takes a
+    /// second or more (the first run loads it on the training thread).
     fn check(&self, encoder: Encoder) -> Result<(), String> {
-        self.encoder(encoder).map(|_| ()).map_err(|e| e.to_string())
+        if self
+            .encoders
+            .lock()
+            .expect("encoder lock")
+            .contains_key(&encoder)
+        {
+            return Ok(());
+        }
+        SentenceEncoder::check_encoder(&self.model_dir, encoder).map_err(|e| e.to_string())
     }
 
     fn train(&self, job: TrainingJob<'_>) -> Result<TrainingOutput, TrainError> {

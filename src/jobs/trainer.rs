@@ -51,8 +51,8 @@ pub enum TrainError {
 
 /// Trains, clusters and selects; synchronous, run on the jobs thread.
 pub trait Trainer: Send + Sync {
-    /// Whether training can run at all (e.g. the encoder model is in place); the message
-    /// says how to fix it. Checked before a run with `encoder` is accepted.
+    /// Whether training can run at all (e.g. the encoder model's files are in place); the
+    /// message says how to fix it. Checked, cheaply, before a run with `encoder` is accepted.
     fn check(&self, _encoder: Encoder) -> Result<(), String> {
         Ok(())
     }

@@ -3,18 +3,48 @@
 use std::time::{Duration, Instant};
 
 use cpmem::domain::Role;
-use reqwest::Method;
+use reqwest::{Method, Response};
 use serde_json::{Value, json};
 
 use crate::helpers::{TestApp, error_of, spawn_app, spawn_app_with};
+
+/// `GET /v1/training-runs/{id}`, as an operator.
+async fn get_run(app: &TestApp, id: &str) -> Value {
+    app.get_json(&format!("/v1/training-runs/{id}"), Role::Operator)
+        .await
+}
+
+/// The `id` of an API object (a run, a CP) from its JSON.
+fn id_of(object: &Value) -> &str {
+    object["id"].as_str().expect("the object has an id")
+}
+
+/// What an operator does to a run: `POST /v1/training-runs/{id}/{action}`.
+enum RunAction<'a> {
+    Activate,
+    Reject(&'a str),
+    Cancel,
+}
+
+async fn act(app: &TestApp, id: &str, action: RunAction<'_>) -> Response {
+    let (path, body) = match action {
+        RunAction::Activate => ("activate", json!({})),
+        RunAction::Reject(reason) => ("reject", json!({ "reason": reason })),
+        RunAction::Cancel => ("cancel", json!({})),
+    };
+    app.post_json(
+        &format!("/v1/training-runs/{id}/{path}"),
+        Role::Operator,
+        &body,
+    )
+    .await
+}
 
 /// Polls a run until it is finished (or `timeout` passes) and returns it.
 pub async fn wait_for_run(app: &TestApp, id: &str, timeout: Duration) -> Value {
     let deadline = Instant::now() + timeout;
     loop {
-        let run: Value = app
-            .get_json(&format!("/v1/training-runs/{id}"), Role::Operator)
-            .await;
+        let run = get_run(app, id).await;
         if ["succeeded", "failed", "cancelled"].contains(&run["status"].as_str().unwrap()) {
             return run;
         }
@@ -57,7 +87,7 @@ async fn a_run_trains_clusters_and_its_activated_selection_is_served() {
     let run = start_run(&app, &json!({"epochs": 50, "seed": 3})).await;
     assert_eq!(run["status"], "queued");
     assert_eq!(run["trigger"], "manual");
-    let id = run["id"].as_str().unwrap();
+    let id = id_of(&run);
 
     let run = wait_for_run(&app, id, Duration::from_secs(600)).await;
     assert_eq!(run["status"], "succeeded", "{run}");
@@ -96,13 +126,7 @@ async fn a_run_trains_clusters_and_its_activated_selection_is_served() {
     // approval is the default: nothing is active until an operator says so
     let selection: Value = app.get_json("/v1/selection", Role::Operator).await;
     assert_eq!(selection["active"], Value::Null);
-    let response = app
-        .post_json(
-            &format!("/v1/training-runs/{id}/activate"),
-            Role::Operator,
-            &json!({}),
-        )
-        .await;
+    let response = act(&app, id, RunAction::Activate).await;
     assert_eq!(response.status(), 200);
     let selection: Value = app.get_json("/v1/selection", Role::Operator).await;
     assert_eq!(selection["active"]["run_id"], id);
@@ -161,7 +185,7 @@ async fn a_run_asked_for_two_trainings_trains_two_seeds() {
     app.import_study().await;
     let run = start_run(&app, &json!({"epochs": 5, "runs": 2})).await;
     assert_eq!(run["overrides"]["runs"], 2);
-    let run = wait_for_run(&app, run["id"].as_str().unwrap(), Duration::from_secs(600)).await;
+    let run = wait_for_run(&app, id_of(&run), Duration::from_secs(600)).await;
     assert_eq!(run["status"], "succeeded", "{run}");
     let seeds: Vec<&Value> = run["result"]["per_seed_picks"]
         .as_array()
@@ -183,18 +207,8 @@ async fn a_selection_whose_cp_was_disabled_is_refused_and_a_rejected_run_stays_i
     app.import_study().await;
     let first = start_run(&app, &json!({"epochs": 30})).await;
     let second = start_run(&app, &json!({"epochs": 30, "seed": 1})).await;
-    let first = wait_for_run(
-        &app,
-        first["id"].as_str().unwrap(),
-        Duration::from_secs(600),
-    )
-    .await;
-    let second = wait_for_run(
-        &app,
-        second["id"].as_str().unwrap(),
-        Duration::from_secs(600),
-    )
-    .await;
+    let first = wait_for_run(&app, id_of(&first), Duration::from_secs(600)).await;
+    let second = wait_for_run(&app, id_of(&second), Duration::from_secs(600)).await;
     assert_eq!(
         (first["status"].as_str(), second["status"].as_str()),
         (Some("succeeded"), Some("succeeded"))
@@ -209,38 +223,17 @@ async fn a_selection_whose_cp_was_disabled_is_refused_and_a_rejected_run_stays_i
         )
         .await;
     assert_eq!(disabled.status(), 200);
-    let refused = app
-        .post_json(
-            &format!(
-                "/v1/training-runs/{}/activate",
-                first["id"].as_str().unwrap()
-            ),
-            Role::Operator,
-            &json!({}),
-        )
-        .await;
+    let refused = act(&app, id_of(&first), RunAction::Activate).await;
     let (status, code, _) = error_of(refused).await;
     assert_eq!((status, code.as_str()), (409, "conflict"));
 
-    let second_id = second["id"].as_str().unwrap();
-    let rejected = app
-        .post_json(
-            &format!("/v1/training-runs/{second_id}/reject"),
-            Role::Operator,
-            &json!({"reason": "pick looks odd"}),
-        )
-        .await;
+    let second_id = id_of(&second);
+    let rejected = act(&app, second_id, RunAction::Reject("pick looks odd")).await;
     assert_eq!(rejected.status(), 200);
     let rejected: Value = rejected.json().await.unwrap();
     assert_eq!(rejected["review"]["decision"], "rejected");
     assert_eq!(rejected["review"]["reason"], "pick looks odd");
-    let again = app
-        .post_json(
-            &format!("/v1/training-runs/{second_id}/activate"),
-            Role::Operator,
-            &json!({}),
-        )
-        .await;
+    let again = act(&app, second_id, RunAction::Activate).await;
     assert_eq!(again.status(), 409);
     let selection: Value = app.get_json("/v1/selection", Role::Operator).await;
     assert_eq!(selection["active"], Value::Null);
@@ -251,13 +244,11 @@ async fn a_cancelled_run_stops_within_a_second_and_activates_nothing() {
     let app = spawn_app_with(&[("training.activation", "auto")]).await;
     app.import_study().await;
     let run = start_run(&app, &json!({"epochs": 100000})).await;
-    let id = run["id"].as_str().unwrap();
+    let id = id_of(&run);
     // wait until it is really training
     let deadline = Instant::now() + Duration::from_secs(300);
     loop {
-        let run: Value = app
-            .get_json(&format!("/v1/training-runs/{id}"), Role::Operator)
-            .await;
+        let run = get_run(&app, id).await;
         if run["progress"]["phase"] == "training"
             && run["progress"]["epoch"].as_u64().unwrap_or(0) > 0
         {
@@ -267,13 +258,7 @@ async fn a_cancelled_run_stops_within_a_second_and_activates_nothing() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     let asked = Instant::now();
-    let response = app
-        .post_json(
-            &format!("/v1/training-runs/{id}/cancel"),
-            Role::Operator,
-            &json!({}),
-        )
-        .await;
+    let response = act(&app, id, RunAction::Cancel).await;
     assert_eq!(response.status(), 202);
     let run = wait_for_run(&app, id, Duration::from_secs(1)).await;
     let stopped_after = asked.elapsed();
@@ -288,13 +273,7 @@ async fn a_cancelled_run_stops_within_a_second_and_activates_nothing() {
         Value::Null,
         "a cancelled run activates nothing, even with auto activation"
     );
-    let again = app
-        .post_json(
-            &format!("/v1/training-runs/{id}/cancel"),
-            Role::Operator,
-            &json!({}),
-        )
-        .await;
+    let again = act(&app, id, RunAction::Cancel).await;
     assert_eq!(again.status(), 409);
 }
 
@@ -309,23 +288,9 @@ async fn a_queued_run_can_be_cancelled_and_busy_requests_can_be_refused() {
     )
     .await;
     assert_eq!((status, code.as_str()), (409, "conflict"));
-    let cancel = app
-        .post_json(
-            &format!(
-                "/v1/training-runs/{}/cancel",
-                running["id"].as_str().unwrap()
-            ),
-            Role::Operator,
-            &json!({}),
-        )
-        .await;
+    let cancel = act(&app, id_of(&running), RunAction::Cancel).await;
     assert_eq!(cancel.status(), 202);
-    wait_for_run(
-        &app,
-        running["id"].as_str().unwrap(),
-        Duration::from_secs(60),
-    )
-    .await;
+    wait_for_run(&app, id_of(&running), Duration::from_secs(60)).await;
 
     let app = spawn_app().await;
     app.import_study().await;
@@ -333,16 +298,7 @@ async fn a_queued_run_can_be_cancelled_and_busy_requests_can_be_refused() {
     let queued = start_run(&app, &json!({"epochs": 10})).await;
     let listed: Value = app.get_json("/v1/training-runs", Role::Operator).await;
     assert_eq!(listed["items"][0]["id"], queued["id"], "newest first");
-    let response = app
-        .post_json(
-            &format!(
-                "/v1/training-runs/{}/cancel",
-                queued["id"].as_str().unwrap()
-            ),
-            Role::Operator,
-            &json!({}),
-        )
-        .await;
+    let response = act(&app, id_of(&queued), RunAction::Cancel).await;
     let cancelled: Value = response.json().await.unwrap();
     assert_eq!(
         cancelled["status"], "cancelled",
@@ -356,21 +312,8 @@ async fn a_queued_run_can_be_cancelled_and_busy_requests_can_be_refused() {
         overrides.values().all(Value::is_null),
         "null asks for no overrides: {with_defaults}"
     );
-    app.post_json(
-        &format!(
-            "/v1/training-runs/{}/cancel",
-            with_defaults["id"].as_str().unwrap()
-        ),
-        Role::Operator,
-        &json!({}),
-    )
-    .await;
-    app.post_json(
-        &format!("/v1/training-runs/{}/cancel", first["id"].as_str().unwrap()),
-        Role::Operator,
-        &json!({}),
-    )
-    .await;
+    act(&app, id_of(&with_defaults), RunAction::Cancel).await;
+    act(&app, id_of(&first), RunAction::Cancel).await;
 }
 
 #[tokio::test]
@@ -483,12 +426,7 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
         tokio::time::sleep(Duration::from_millis(200)).await;
     };
     assert_eq!(first["trigger"], "schedule");
-    let first = wait_for_run(
-        &app,
-        first["id"].as_str().unwrap(),
-        Duration::from_secs(900),
-    )
-    .await;
+    let first = wait_for_run(&app, id_of(&first), Duration::from_secs(900)).await;
     assert_eq!(first["status"], "succeeded", "{first}");
     // On a slow store the import may still have been running when that run read its CPs;
     // the CPs imported after it rightly file one more run. Let those settle first.
@@ -521,7 +459,7 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|cp| cp["id"].as_str().unwrap())
+        .map(id_of)
         .collect();
     for id in &ids[..2] {
         app.post_json(
@@ -550,12 +488,7 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
     }
     let newest = runs(&app).await[0].clone();
     assert_eq!(newest["trigger"], "schedule");
-    wait_for_run(
-        &app,
-        newest["id"].as_str().unwrap(),
-        Duration::from_secs(900),
-    )
-    .await;
+    wait_for_run(&app, id_of(&newest), Duration::from_secs(900)).await;
 }
 
 #[tokio::test]
@@ -602,7 +535,7 @@ async fn cpmem_train_records_its_run_and_trains_only_when_no_service_run_does() 
     let app = spawn_app().await;
     app.import_study().await;
     let served = start_run(&app, &json!({"epochs": 300, "runs": 1})).await;
-    let served_id = served["id"].as_str().unwrap().to_owned();
+    let served_id = id_of(&served).to_owned();
     wait_for_listed(&app, "running service run", |r| {
         r["id"] == served_id.as_str() && r["status"] == "running"
     })
@@ -619,7 +552,7 @@ async fn cpmem_train_records_its_run_and_trains_only_when_no_service_run_does() 
         .expect("cpmem train starts");
     // The CLI waits for the service's run; a run the service files meanwhile waits for it.
     let recorded = wait_for_listed(&app, "cli run", |r| r["trigger"] == "cli").await;
-    let cli_id = recorded["id"].as_str().unwrap().to_owned();
+    let cli_id = id_of(&recorded).to_owned();
     let queued_behind = start_run(&app, &json!({"epochs": 20, "runs": 1})).await;
 
     let cli = tokio::task::spawn_blocking(move || cli.wait_with_output())
@@ -654,12 +587,7 @@ async fn cpmem_train_records_its_run_and_trains_only_when_no_service_run_does() 
         at(served_end) <= at(cli_start),
         "{served_end} / {cli_start}"
     );
-    let behind = wait_for_run(
-        &app,
-        queued_behind["id"].as_str().unwrap(),
-        Duration::from_secs(120),
-    )
-    .await;
+    let behind = wait_for_run(&app, id_of(&queued_behind), Duration::from_secs(120)).await;
     assert_eq!(behind["status"], "succeeded", "{behind}");
     assert!(at(cli_end) <= at(behind["started_at"].as_str().unwrap()));
     // Its plots are served like a service run's.

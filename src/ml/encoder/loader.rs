@@ -122,7 +122,8 @@ fn check_pipeline(dir: &Path) -> Result<(), EncoderError> {
     Ok(())
 }
 
-pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderError> {
+/// Whether `dir` holds the files a model is loaded from, without reading them.
+pub(crate) fn check_files(dir: &Path) -> Result<(), EncoderError> {
     if !dir.is_dir() {
         return Err(EncoderError::unavailable(dir, "no such directory"));
     }
@@ -131,6 +132,11 @@ pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderEr
             return Err(EncoderError::unavailable(dir, format!("{name} is missing")));
         }
     }
+    Ok(())
+}
+
+pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderError> {
+    check_files(dir)?;
     let invalid = |e: String| EncoderError::unavailable(dir, format!("{CONFIG}: {e}"));
     // (model, hidden size, longest input the position table allows)
     let (mut model, dim, max_positions, remaps) =

@@ -125,6 +125,13 @@ impl SentenceEncoder {
 
     /// `encoder`'s model, found through [`encoder_dir`]; a missing one names its own fetch
     /// command.
+    /// Whether `encoder`'s model files are in place under `model_dir` (cheap: nothing is
+    /// read); the error names the command that fetches them.
+    pub fn check_encoder(model_dir: &Path, encoder: Encoder) -> Result<(), EncoderError> {
+        loader::check_files(&encoder_dir(model_dir, encoder))
+            .map_err(|e| e.fetched_by(fetch_command(encoder)))
+    }
+
     pub fn load_encoder(model_dir: &Path, encoder: Encoder) -> Result<Self, EncoderError> {
         Self::load(&encoder_dir(model_dir, encoder))
             .map_err(|e| e.fetched_by(fetch_command(encoder)))

@@ -272,10 +272,11 @@ fn classify(e: GremlinError) -> Failure {
                 "LockConflict",
                 "LockTimeout",
                 "Lock timeout",
-                // Two transactions in this JanusGraph took one locked key (a lease) at once.
+                // Two transactions in this JanusGraph took one locked key at once (a lease,
+                // a cp_num, the change counter: migrations 0005 to 0007).
                 "Local lock contention",
                 // The same on Cassandra: another replica's transaction took the locked key
-                // (a lease) between this one's lock claim and its check.
+                // between this one's lock claim and its check.
                 "Expected value mismatch",
                 "TemporaryLockingException",
                 "PermanentLockingException",
