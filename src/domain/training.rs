@@ -271,6 +271,23 @@ impl TrainingRun {
         self.reason = reason;
         self.finished_at = Some(at);
     }
+
+    /// Running on `replica` from `at`, reading its CPs first.
+    pub fn start(&mut self, replica: &str, at: DateTime<Utc>) {
+        self.status = RunStatus::Running;
+        self.started_at = Some(at);
+        self.replica = Some(replica.to_owned());
+        self.progress = RunProgress {
+            phase: RunPhase::Loading,
+            ..RunProgress::default()
+        };
+    }
+
+    /// Failed with reason `interrupted`: its executor died or lost its lease.
+    pub fn interrupt(&mut self, at: DateTime<Utc>) {
+        self.finish(RunStatus::Failed, Some("interrupted".into()), at);
+        self.progress.phase = RunPhase::Failed;
+    }
 }
 
 /// The selection robots get: which run it came from and who made it active.

@@ -12,9 +12,7 @@ use uuid::Uuid;
 use super::runner::{AbortOnDrop, renew, train_one, train_to_the_end};
 use super::trainer::Trainer;
 use crate::config::TrainingSettings;
-use crate::domain::{
-    Actor, Lease, RunOverrides, RunPhase, RunProgress, RunStatus, TrainingRun, Trigger, lease_names,
-};
+use crate::domain::{Actor, Lease, RunOverrides, RunProgress, TrainingRun, Trigger, lease_names};
 use crate::ml::graph::Wiring;
 use crate::ml::run::RunReport;
 use crate::store::{self, Store, StoreError};
@@ -82,10 +80,7 @@ impl ForegroundRun<'_> {
         let store = self.store.as_ref();
         let now = store::now();
         let mut run = TrainingRun::queued(Trigger::Cli, "cli", self.overrides, now);
-        run.status = RunStatus::Running;
-        run.started_at = Some(now);
-        run.replica = Some(self.holder.clone());
-        run.progress.phase = RunPhase::Loading;
+        run.start(&self.holder, now);
         store.create_run(&run, &Actor::cli()).await?;
         let id = run.id;
         let lost = Arc::new(AtomicBool::new(false));

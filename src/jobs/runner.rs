@@ -333,8 +333,7 @@ impl Inner {
 
     async fn interrupt(&self, run: &TrainingRun) -> Result<(), StoreError> {
         let mut dead = run.clone();
-        dead.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
-        dead.progress.phase = RunPhase::Failed;
+        dead.interrupt(store::now());
         if self.store.save_run_if(&dead, RunStatus::Running).await? {
             tracing::warn!(run = %run.id, replica = ?run.replica, "training run marked interrupted: its replica stopped renewing its lease");
         }
@@ -377,13 +376,7 @@ impl Inner {
         let store = self.store.as_ref();
         let mut run = store.get_run(id).await?;
         let started = Instant::now();
-        run.status = RunStatus::Running;
-        run.started_at = Some(crate::store::now());
-        run.replica = Some(self.replica.clone());
-        run.progress = RunProgress {
-            phase: RunPhase::Loading,
-            ..RunProgress::default()
-        };
+        run.start(&self.replica, store::now());
         *live.lock().expect("progress lock") = run.progress.clone();
         if !store.save_run_if(&run, RunStatus::Queued).await? {
             return Ok(()); // cancelled since it was listed
@@ -507,8 +500,7 @@ pub(super) async fn record_outcome(
     );
     if lost {
         // Whoever noticed marks it interrupted; mark it so here if nobody has yet.
-        run.progress.phase = RunPhase::Failed;
-        run.finish(RunStatus::Failed, Some("interrupted".into()), store::now());
+        run.interrupt(store::now());
         store.save_run_if(&run, RunStatus::Running).await?;
         return Ok(None);
     }
@@ -601,8 +593,7 @@ async fn interrupt_left_over(store: &dyn Store) -> Result<(), StoreError> {
             continue;
         }
         let mut dead = run.clone();
-        dead.finish(RunStatus::Failed, Some("interrupted".into()), now);
-        dead.progress.phase = RunPhase::Failed;
+        dead.interrupt(now);
         if store.save_run_if(&dead, run.status).await? {
             interrupted += 1;
         }
