@@ -55,8 +55,9 @@ impl ForegroundRun<'_> {
             {
                 break;
             }
-            if let (Some(tell), Some(lease)) =
-                (waiting.take(), store.lease(lease_names::TRAINING).await?)
+            if waiting.is_some()
+                && let Some(lease) = store.lease(lease_names::TRAINING).await?
+                && let Some(tell) = waiting.take()
             {
                 tell(&lease);
             }
