@@ -27,6 +27,8 @@ services:
       janusgraph.schema.default: none
       # keeps the unique indexes unique under concurrent writes on BerkeleyJE
       janusgraph.storage.berkeleyje.isolation-level: SERIALIZABLE
+      # a write waits up to 5 s (not 500 ms) for a reader's range lock before it is retried
+      janusgraph.storage.berkeleyje.ext.je.lock.timeout: "5 s"
       # used by the cql template only: as scripts/cluster/janusgraph-cql.properties.in
       janusgraph.storage.hostname: cassandra-1,cassandra-2,cassandra-3
       janusgraph.storage.cql.replication-strategy-class: SimpleStrategy

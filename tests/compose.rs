@@ -54,18 +54,37 @@ fn janusgraph_is_pinned_and_health_checked_and_cpmem_waits_for_it() {
     }
 }
 
-/// `key=value` lines of the dev cluster's JanusGraph properties (scripts/cluster.sh).
-fn cluster_properties() -> std::collections::HashMap<String, String> {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/scripts/cluster/janusgraph-cql.properties.in"
-    ))
-    .expect("the dev cluster's JanusGraph properties");
+/// `key=value` lines of a JanusGraph properties template under `scripts/`.
+fn properties(path: &str) -> std::collections::HashMap<String, String> {
+    let path = format!("{}/scripts/{path}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     text.lines()
         .filter(|line| !line.starts_with('#'))
         .filter_map(|line| line.split_once('='))
         .map(|(k, v)| (k.trim().to_owned(), v.trim().to_owned()))
         .collect()
+}
+
+/// The dev cluster's JanusGraph properties (scripts/cluster.sh).
+fn cluster_properties() -> std::collections::HashMap<String, String> {
+    properties("cluster/janusgraph-cql.properties.in")
+}
+
+#[test]
+fn the_compose_berkeleyje_locks_as_scripts_janusgraph_sh_does() {
+    let c = compose();
+    let environment = &c["services"]["janusgraph"]["environment"];
+    let single = properties("janusgraph/janusgraph.properties.in");
+    for key in [
+        "storage.berkeleyje.isolation-level",
+        "storage.berkeleyje.ext.je.lock.timeout",
+    ] {
+        assert_eq!(
+            environment[format!("janusgraph.{key}")].as_str(),
+            Some(single[key].as_str()),
+            "{key}"
+        );
+    }
 }
 
 #[test]

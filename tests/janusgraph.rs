@@ -190,3 +190,34 @@ graph.addVertex(T.label, 'cpp', 'ns', d.ns)
         "nothing of the refused scripts stayed"
     );
 }
+
+/// A reader takes the namespace's tombstone index range (a SERIALIZABLE range lock) and
+/// lets it go after `ms` milliseconds; meanwhile a writer inserts into that range and
+/// commits. Answers `"committed"` or why the commit failed.
+const WRITE_BEHIND_A_READER: &str = r#"
+d = new groovy.json.JsonSlurper().parseText(p)
+reader = graph.newTransaction()
+reader.traversal().V().has('tombstone', 'ns', d.ns).count().next()
+release = Thread.start { Thread.sleep(d.ms); reader.rollback() }
+writer = graph.newTransaction()
+writer.addVertex(T.label, 'tombstone', 'ns', d.ns)
+outcome = 'committed'
+try { writer.commit() } catch (e) { root = e; while (root.cause) { root = root.cause }; outcome = root.toString().take(300) }
+release.join()
+groovy.json.JsonOutput.toJson(outcome)
+"#;
+
+/// A write behind a slow reader of its index range waits for it instead of failing: on a
+/// loaded machine a listing can hold its range past BerkeleyJE's default lock timeout
+/// (500 ms), which failed writes once cpmem's retries ran out. The server waits up to 5 s.
+#[tokio::test]
+async fn a_write_waits_for_a_slow_reader_of_its_range() {
+    let Some(store) = janusgraph_store().await else {
+        return;
+    };
+    let outcome: Value = store
+        .call(WRITE_BEHIND_A_READER, json!({"ms": 2_000}))
+        .await
+        .unwrap();
+    assert_eq!(outcome, json!("committed"));
+}
