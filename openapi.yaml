@@ -131,7 +131,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/AuditPage'
+                $ref: '#/components/schemas/AuditEntryPage'
         '401':
           description: No valid API key
           content:
@@ -2502,9 +2502,9 @@ components:
         target:
           type: string
           description: What it was done to (a CP id, a key id, ...).
-    AuditPage:
+    AuditEntryPage:
       type: object
-      description: '`Page<AuditEntry>` as OpenAPI sees it.'
+      description: A page of `AuditEntry`, in cursor order.
       required:
       - items
       properties:
@@ -2516,6 +2516,7 @@ components:
           type:
           - string
           - 'null'
+          description: Pass as `cursor` to get the next page; `null` on the last page.
     Condition:
       type: object
       description: |-
@@ -3231,7 +3232,7 @@ components:
         sent as it is (told apart by each format's own keys).
     PatternPage:
       type: object
-      description: '`Page<Pattern>` as OpenAPI sees it.'
+      description: A page of `Pattern`, in cursor order.
       required:
       - items
       properties:
@@ -3243,6 +3244,7 @@ components:
           type:
           - string
           - 'null'
+          description: Pass as `cursor` to get the next page; `null` on the last page.
     PatternPatch:
       type: object
       description: |-

@@ -9,7 +9,8 @@ cd "$(dirname "$0")/.."
 # one test with RUST_BACKTRACE=1 for its trace.
 export RUST_BACKTRACE=0
 
-step() { printf '\n== %s\n' "$*"; }
+# Each step says when it began, so a CI log shows where the time went.
+step() { printf '\n== %s  [+%dm%02ds]\n' "$*" $((SECONDS / 60)) $((SECONDS % 60)); }
 
 step "study data (CPMEM_STUDY_DATA)"
 study="${CPMEM_STUDY_DATA:-../shared/data/co-learning}"

@@ -36,25 +36,20 @@ pub struct AuditQuery {
     pub limit: Option<usize>,
 }
 
-/// `Page<AuditEntry>` as OpenAPI sees it.
-#[derive(ToSchema)]
-#[allow(dead_code)]
-pub struct AuditPage {
-    items: Vec<AuditEntry>,
-    next_cursor: Option<String>,
-}
+/// The audit listing's answer, by the name the OpenAPI document gives it.
+type AuditEntryPage = Page<AuditEntry>;
 
 /// Who changed what and when, newest first.
 #[utoipa::path(get, path = "/v1/audit", tag = "admin", params(AuditQuery),
     responses(
-        (status = 200, description = "A page of audit entries", body = AuditPage),
+        (status = 200, description = "A page of audit entries", body = AuditEntryPage),
         (status = 422, description = "Bad cursor, limit or time; `field` names it", body = ErrorBody),
     ),
     security(("api_key" = ["operator"])))]
 pub async fn list_audit(
     State(state): State<AppState>,
     QueryParams(query): QueryParams<AuditQuery>,
-) -> ApiResult<Json<Page<AuditEntry>>> {
+) -> ApiResult<Json<AuditEntryPage>> {
     let page = page_request(query.cursor.as_deref(), query.limit)?;
     if let (Some(from), Some(to)) = (query.from, query.to)
         && from >= to

@@ -11,22 +11,8 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{IfMatch, JsonBody, PathId, PatternBody, QueryParams};
 use super::state::AppState;
 use crate::auth::Principal;
-use crate::domain::{
-    EditorMessage, Pattern, PatternInput, PatternPatch, Role, Status, StudyPattern, Text,
-    check_integer,
-};
+use crate::domain::{Pattern, PatternInputShape, PatternPatch, Role, Status, Text, check_integer};
 use crate::store::{Cursor, Page, PageRequest, PatternFilter, StoreError, page};
-
-/// A CP in the service's model, the study's box format, or the MATRX editor's message,
-/// sent as it is (told apart by each format's own keys).
-#[derive(ToSchema)]
-#[serde(untagged)]
-#[allow(dead_code)]
-pub enum PatternInputShape {
-    Model(PatternInput),
-    Study(StudyPattern),
-    Editor(EditorMessage),
-}
 
 #[derive(Debug, Deserialize, IntoParams)]
 #[serde(deny_unknown_fields)]
@@ -131,7 +117,7 @@ pub async fn create_cp(
 pub async fn list_cps(
     State(state): State<AppState>,
     QueryParams(query): QueryParams<ListQuery>,
-) -> ApiResult<Json<Page<Pattern>>> {
+) -> ApiResult<Json<PatternPage>> {
     let page = page_request(query.cursor.as_deref(), query.limit)?;
     let filter = pattern_filter(
         query.status,
@@ -163,13 +149,8 @@ pub fn pattern_filter(
     })
 }
 
-/// `Page<Pattern>` as OpenAPI sees it.
-#[derive(ToSchema)]
-#[allow(dead_code)]
-pub struct PatternPage {
-    items: Vec<Pattern>,
-    next_cursor: Option<String>,
-}
+/// The listing's answer, by the name the OpenAPI document gives it.
+type PatternPage = Page<Pattern>;
 
 /// Read one CP; `ETag` carries its version. Robots read the CPs they can match (the
 /// active ones): a match answer names CPs, and the robot fetches the bodies it lacks.

@@ -207,7 +207,7 @@ pub async fn catch_up(state: &AppState) {
 /// editor's message too); it is linked to the episode, its participant and round,
 /// and matches in this episode from the next tick on.
 #[utoipa::path(post, path = "/v1/episodes/{id}/cps", tag = "robot", params(("id" = Uuid, Path)),
-    request_body(content = super::cps::PatternInputShape, content_type = "application/json"),
+    request_body(content = crate::domain::PatternInputShape, content_type = "application/json"),
     responses(
         (status = 201, description = "Stored", body = Pattern),
         (status = 404, description = "No such episode", body = ErrorBody),

@@ -186,21 +186,47 @@ pub fn field_error(path: &str, reason: String) -> ValidationError {
     ValidationError::new(field, reason)
 }
 
-/// Reads a CP in any accepted shape. The MATRX editor's message is recognised by its
-/// own keys (`actionA`, `actionB`, `postsitu`), the study's box format by its own
-/// (`cp_name`, `HumanAction`, `RobotAction`).
-pub fn parse_pattern_json(value: serde_json::Value) -> Result<PatternContent, ValidationError> {
-    let Some(object) = value.as_object() else {
-        return Err(ValidationError::new("", "a CP must be a JSON object"));
-    };
-    let has_any = |keys: &[&str]| keys.iter().any(|key| object.contains_key(*key));
-    if has_any(&["actionA", "actionB", "postsitu"]) {
-        from_json_value::<EditorMessage>(value)?.into_content()
-    } else if has_any(&["cp_name", "HumanAction", "RobotAction"]) {
-        from_json_value::<StudyPattern>(value)?.into_content()
-    } else {
-        from_json_value::<PatternInput>(value)?.try_into()
+/// A CP in the service's model, the study's box format, or the MATRX editor's message,
+/// sent as it is (told apart by each format's own keys).
+#[derive(Debug, ToSchema)]
+#[serde(untagged)]
+pub enum PatternInputShape {
+    Model(PatternInput),
+    Study(StudyPattern),
+    Editor(EditorMessage),
+}
+
+impl PatternInputShape {
+    /// The MATRX editor's message is recognised by its own keys (`actionA`, `actionB`,
+    /// `postsitu`), the study's box format by its own (`cp_name`, `HumanAction`,
+    /// `RobotAction`). Keys, not serde's untagged trial and error, so that an error names
+    /// the field of the shape the client meant.
+    pub fn from_json(value: serde_json::Value) -> Result<Self, ValidationError> {
+        let Some(object) = value.as_object() else {
+            return Err(ValidationError::new("", "a CP must be a JSON object"));
+        };
+        let has_any = |keys: &[&str]| keys.iter().any(|key| object.contains_key(*key));
+        Ok(if has_any(&["actionA", "actionB", "postsitu"]) {
+            Self::Editor(from_json_value(value)?)
+        } else if has_any(&["cp_name", "HumanAction", "RobotAction"]) {
+            Self::Study(from_json_value(value)?)
+        } else {
+            Self::Model(from_json_value(value)?)
+        })
     }
+
+    pub fn into_content(self) -> Result<PatternContent, ValidationError> {
+        match self {
+            Self::Model(input) => input.try_into(),
+            Self::Study(study) => study.into_content(),
+            Self::Editor(message) => message.into_content(),
+        }
+    }
+}
+
+/// Reads a CP in any accepted shape ([`PatternInputShape`]).
+pub fn parse_pattern_json(value: serde_json::Value) -> Result<PatternContent, ValidationError> {
+    PatternInputShape::from_json(value)?.into_content()
 }
 
 #[cfg(test)]

@@ -21,7 +21,9 @@ pub use audit::{AuditAction, AuditEntry};
 pub use cp_ref::CpRef;
 pub use editor::EditorMessage;
 pub use episode::{Episode, EpisodeOutcome, NewEpisode, PreloadSource};
-pub use input::{PatternInput, PatternPatch, field_error, from_json_value, parse_pattern_json};
+pub use input::{
+    PatternInput, PatternInputShape, PatternPatch, field_error, from_json_value, parse_pattern_json,
+};
 pub use key::ApiKey;
 pub use lease::{Lease, lease_names};
 pub use pattern::{
