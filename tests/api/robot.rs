@@ -833,7 +833,10 @@ async fn study_rounds_after_importing_the_outcomes_equal_the_csv() {
             .await
             .unwrap()
     };
-    let first: Value = post().await.json().await.unwrap();
+    let first = post().await;
+    let status = first.status();
+    let first: Value = first.json().await.unwrap();
+    assert_eq!(status, 200, "{first}");
     // From the CSV itself: (condition, round) → wins, known, rows, time values.
     let mut reader = csv::Reader::from_path(outcomes_csv()).unwrap();
     let headers = reader.headers().unwrap().clone();

@@ -2,7 +2,7 @@
 //! (migration `0002_episodes`).
 
 use async_trait::async_trait;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use uuid::Uuid;
 
@@ -12,6 +12,9 @@ use crate::store::episodes::{EpisodeStore, ImportedRound, RoundImportReport};
 use crate::store::shared::codec::{micros, to_json};
 use crate::store::shared::rows::{EpisodeRow, PatternRow};
 use crate::store::shared::{audit, rules};
+
+/// Rounds per transaction in an import of earlier-study outcomes.
+const ROUND_IMPORT_BATCH: usize = 100;
 use crate::store::{StoreError, StoreResult};
 
 /// A CP of the episode changed between our read and the write: read and try again.
@@ -224,22 +227,38 @@ impl EpisodeStore for JanusGraphStore {
                 })
             })
             .collect();
-        // The script fills in what it stored.
-        let audit = audit::rounds_imported(actor, None);
-        #[derive(Deserialize)]
-        struct Row {
+        // One transaction per batch, as for CPs: the 480 rounds of the study in one took
+        // 10-25 s on a loaded machine, past the call's time limit, while every other write
+        // waited behind it. Each round is all-or-nothing, and a failed import re-run adds
+        // only what is missing (the import key is unique); the last batch writes the audit
+        // entry, with the totals, which the script fills in.
+        #[derive(Default, Serialize, Deserialize)]
+        struct Counts {
             created: usize,
             already_present: usize,
         }
-        let row: Row = self
-            .write(
-                scripts::ROUNDS_IMPORT,
-                json!({ "rounds": rounds, "audit": audit_props(&audit) }),
-            )
-            .await?;
+        let audit = audit::rounds_imported(actor, None);
+        let mut batches: Vec<&[Value]> = rounds.chunks(ROUND_IMPORT_BATCH).collect();
+        if batches.is_empty() {
+            batches.push(&[]); // an empty import is audited too
+        }
+        let mut counts = Counts::default();
+        for (i, batch) in batches.iter().enumerate() {
+            let last = i + 1 == batches.len();
+            counts = self
+                .write(
+                    scripts::ROUNDS_IMPORT,
+                    json!({
+                        "rounds": batch,
+                        "before": counts,
+                        "audit": last.then(|| audit_props(&audit)),
+                    }),
+                )
+                .await?;
+        }
         Ok(RoundImportReport {
-            created: row.created,
-            already_present: row.already_present,
+            created: counts.created,
+            already_present: counts.already_present,
         })
     }
 
