@@ -227,9 +227,9 @@ impl EpisodeStore for JanusGraphStore {
                 })
             })
             .collect();
-        // One transaction per batch, as for CPs: the 480 rounds of the study in one took
-        // 10-25 s on a loaded machine, past the call's time limit, while every other write
-        // waited behind it. Each round is all-or-nothing, and a failed import re-run adds
+        // One transaction per batch, as for CPs: the study's 480 rounds in one transaction
+        // took up to ~25 s here (the first import after a server start), past the 15 s call
+        // limit, while every other write waited behind it. Each round is all-or-nothing, and a failed import re-run adds
         // only what is missing (the import key is unique); the last batch writes the audit
         // entry, with the totals, which the script fills in.
         #[derive(Default, Serialize, Deserialize)]
