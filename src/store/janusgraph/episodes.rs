@@ -229,9 +229,9 @@ impl EpisodeStore for JanusGraphStore {
             .collect();
         // One transaction per batch, as for CPs: the study's 480 rounds in one transaction
         // took up to ~25 s here (the first import after a server start), past the 15 s call
-        // limit, while every other write waited behind it. Each round is all-or-nothing, and a failed import re-run adds
-        // only what is missing (the import key is unique); the last batch writes the audit
-        // entry, with the totals, which the script fills in.
+        // limit, while every other write waited behind it. Each round is all-or-nothing, and
+        // a failed import re-run adds only what is missing (the import key is unique); the
+        // last batch writes the audit entry, with the totals, which the script fills in.
         #[derive(Default, Serialize, Deserialize)]
         struct Counts {
             created: usize,
