@@ -70,21 +70,33 @@ fn cluster_properties() -> std::collections::HashMap<String, String> {
     properties("cluster/janusgraph-cql.properties.in")
 }
 
+/// Each of `keys` is set in the compose JanusGraph's `environment` (as `janusgraph.KEY`)
+/// to what `properties` has.
+fn assert_compose_sets_as(
+    environment: &Value,
+    properties: &std::collections::HashMap<String, String>,
+    keys: &[&str],
+) {
+    for key in keys {
+        assert_eq!(
+            environment[format!("janusgraph.{key}")].as_str(),
+            Some(properties[*key].as_str()),
+            "{key}: compose and scripts/ agree"
+        );
+    }
+}
+
 #[test]
 fn the_compose_berkeleyje_locks_as_scripts_janusgraph_sh_does() {
     let c = compose();
-    let environment = &c["services"]["janusgraph"]["environment"];
-    let single = properties("janusgraph/janusgraph.properties.in");
-    for key in [
-        "storage.berkeleyje.isolation-level",
-        "storage.berkeleyje.ext.je.lock.timeout",
-    ] {
-        assert_eq!(
-            environment[format!("janusgraph.{key}")].as_str(),
-            Some(single[key].as_str()),
-            "{key}"
-        );
-    }
+    assert_compose_sets_as(
+        &c["services"]["janusgraph"]["environment"],
+        &properties("janusgraph/janusgraph.properties.in"),
+        &[
+            "storage.berkeleyje.isolation-level",
+            "storage.berkeleyje.ext.je.lock.timeout",
+        ],
+    );
 }
 
 #[test]
@@ -132,20 +144,18 @@ fn the_cluster_profile_runs_what_scripts_cluster_sh_runs() {
     );
     let properties = cluster_properties();
     assert_eq!(properties["storage.backend"], "cql");
-    for key in [
-        "storage.cql.replication-strategy-class",
-        "storage.cql.replication-factor",
-        "storage.cql.read-consistency-level",
-        "storage.cql.write-consistency-level",
-        "storage.cql.local-datacenter",
-        "schema.default",
-    ] {
-        assert_eq!(
-            jg[format!("janusgraph.{key}")].as_str(),
-            Some(properties[key].as_str()),
-            "{key}: compose and scripts/cluster agree"
-        );
-    }
+    assert_compose_sets_as(
+        jg,
+        &properties,
+        &[
+            "storage.cql.replication-strategy-class",
+            "storage.cql.replication-factor",
+            "storage.cql.read-consistency-level",
+            "storage.cql.write-consistency-level",
+            "storage.cql.local-datacenter",
+            "schema.default",
+        ],
+    );
     assert_eq!(
         jg["janusgraph.storage.hostname"]
             .as_str()
