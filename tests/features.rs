@@ -34,7 +34,11 @@ fn resolved(edges: &str) -> BTreeMap<String, String> {
 fn the_service_and_its_tests_resolve_shared_dependencies_alike() {
     let build = resolved("normal,build");
     let test = resolved("normal,build,dev");
-    assert!(build.len() > 100, "cargo tree listed {} packages", build.len());
+    assert!(
+        build.len() > 100,
+        "cargo tree listed {} packages",
+        build.len()
+    );
     let differing: Vec<String> = build
         .iter()
         .filter_map(|(package, features)| {
