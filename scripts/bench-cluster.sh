@@ -94,9 +94,10 @@ import sys
 total = 0.0
 for line in sys.stdin:
     rss, args = line.strip().split(" ", 1)
-    if "CassandraDaemon" in args:
+    java = args.split()[0].rsplit("/", 1)[-1] == "java"  # not a wrapper naming the class
+    if java and "CassandraDaemon" in args:
         what = "cassandra node"
-    elif "JanusGraphServer" in args:
+    elif java and "JanusGraphServer" in args:
         what = "janusgraph (cluster)" if "/cluster/" in args else "janusgraph (BerkeleyJE)"
     elif args.split()[0].endswith("/cpmem") and " serve" in args:
         what = "cpmem replica"
