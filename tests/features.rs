@@ -2,14 +2,15 @@
 //! (Cargo.toml, "tests'"): where they differ, each builds its own copy of that crate and of
 //! everything above it, cpmem included, which costs a cold CI run minutes.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
 
-/// `package version` → its features, as `cargo tree` resolves them with these edges.
-fn resolved(edges: &str) -> BTreeMap<String, String> {
+/// `package version` → its feature lists, as `cargo tree` resolves them with these edges (a
+/// package built for the host and for the target can have one of each).
+fn resolved(edges: &str) -> BTreeMap<String, BTreeSet<String>> {
     let out = Command::new(env!("CARGO"))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["tree", "--locked", "--offline", "--prefix", "none"])
+        .args(["tree", "--locked", "--prefix", "none"])
         .args(["--edges", edges, "--format", "{p}|{f}"])
         .output()
         .expect("cargo tree runs");
@@ -18,16 +19,22 @@ fn resolved(edges: &str) -> BTreeMap<String, String> {
         "cargo tree failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    String::from_utf8(out.stdout)
+    let mut packages: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for line in String::from_utf8(out.stdout)
         .expect("cargo tree prints UTF-8")
         .lines()
-        .filter_map(|line| {
-            let (package, features) = line.trim_end_matches(" (*)").split_once('|')?;
-            // "name vX.Y.Z" (a path dependency adds its path)
-            let package = package.split(" (").next().unwrap_or(package);
-            Some((package.to_owned(), features.to_owned()))
-        })
-        .collect()
+    {
+        let Some((package, features)) = line.trim_end_matches(" (*)").split_once('|') else {
+            continue;
+        };
+        // "name vX.Y.Z" (a path dependency adds its path)
+        let package = package.split(" (").next().unwrap_or(package);
+        packages
+            .entry(package.to_owned())
+            .or_default()
+            .insert(features.to_owned());
+    }
+    packages
 }
 
 #[test]
@@ -44,7 +51,7 @@ fn the_service_and_its_tests_resolve_shared_dependencies_alike() {
         .filter_map(|(package, features)| {
             let in_tests = test.get(package)?;
             (in_tests != features)
-                .then(|| format!("{package}: build [{features}], test [{in_tests}]"))
+                .then(|| format!("{package}: build {features:?}, test {in_tests:?}"))
         })
         .collect();
     assert!(

@@ -33,7 +33,11 @@ groovy.json.JsonOutput.toJson([
   action_edges: cps().out('has_situation').outE().groupCount().by(T.label).next(),
   has_cp_from: cps().inE('has_cp').outV().groupCount().by(T.label).next(),
   robot: g.V().has('robot', 'ns', d.ns).count().next(),
-  participant: g.V().has('participant', 'ns', d.ns).count().next(),
+  // By name, through the (ns, name) index: `has('participant', 'ns', …)` alone has no index
+  // and reads every vertex of the server, which on a server that has kept many test runs
+  // took longer than the call limit.
+  participant: d.participants.count { g.V().has('participant', 'ns', d.ns).has('name', it).hasNext() },
+  participant_of_cps: cps().in('has_cp').hasLabel('participant').dedup().count().next(),
 ])
 "#;
 
@@ -98,7 +102,10 @@ async fn cpmem_import_of_the_study_gives_the_graph_the_data_describes() {
     let store = JanusGraphStore::open(&janusgraph_settings(&namespace))
         .await
         .expect("store opens");
-    let counts: Value = store.call(COUNTS, json!({})).await.expect("counts");
+    let counts: Value = store
+        .call(COUNTS, json!({ "participants": participants }))
+        .await
+        .expect("counts");
     assert_eq!(counts["cp"], 209);
     assert_eq!(counts["cp"], n);
     assert_eq!(counts["situation"], n);
@@ -111,6 +118,7 @@ async fn cpmem_import_of_the_study_gives_the_graph_the_data_describes() {
     );
     assert_eq!(counts["robot"], 1);
     assert_eq!(counts["participant"], participants.len());
+    assert_eq!(counts["participant_of_cps"], participants.len());
 }
 
 #[tokio::test]
