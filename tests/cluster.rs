@@ -230,13 +230,22 @@ async fn replicas_share_cps_disables_and_the_selection() {
     let cp = cp_by_num(&b, 40).await;
     let id = cp["id"].as_str().unwrap().to_owned();
     let facts = cp["situation"].clone();
-    // Each replica's index follows the change feed on its own poll, A's included.
-    let deadline = Instant::now() + Duration::from_secs(10);
+    // Each replica's index follows the change feed on its own poll, A's included. The first
+    // poll after a bulk import reads all 209 CPs at QUORUM: under CI's load that took A more
+    // than the 10 s the two replicas once shared. (The 1 s promise is for a change, below.)
+    let imported = Instant::now();
     for (name, replica) in [("B", &b), ("A", &a)] {
         while !matched(replica, &robot, &facts).await.contains(&id) {
-            assert!(Instant::now() < deadline, "{name} never indexed CP 40");
+            assert!(
+                imported.elapsed() < Duration::from_secs(60),
+                "{name} never indexed CP 40"
+            );
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
+        eprintln!(
+            "{name} matched the imported CP 40 {} ms after the import",
+            imported.elapsed().as_millis()
+        );
     }
 
     // Disabled on B: A stops matching it.
