@@ -194,17 +194,27 @@ fn main() {
         let mut grads = params.zeros_like();
         let mut adam = cpmem::ml::rgcn::Adam::new(&params, 1e-3);
         let epochs = (2000 / scale as usize).max(20);
+        // Wall time of each phase, summed over the epochs: where an epoch goes.
+        let mut phases = [0f64; 3];
+        let mut timed = |phase: usize, f: &mut dyn FnMut()| {
+            let t = Instant::now();
+            f();
+            phases[phase] += t.elapsed().as_secs_f64();
+        };
         let start = Instant::now();
         let cpu = thread_cpu_seconds();
         for _ in 0..epochs {
-            net.forward(&params);
-            net.backward(&params, &mut grads);
-            adam.step(&mut params, &grads);
+            timed(0, &mut || {
+                net.forward(&params);
+            });
+            timed(1, &mut || net.backward(&params, &mut grads));
+            timed(2, &mut || adam.step(&mut params, &grads));
         }
         let per_epoch = start.elapsed().as_secs_f64() / epochs as f64;
         let cpu_per_epoch = (thread_cpu_seconds() - cpu) / epochs as f64;
+        let [forward, backward, step] = phases.map(|s| s / epochs as f64 * 1e3);
         println!(
-            "  {scale:>4}x: {:>6} CPs {:>7} nodes {:>5} distinct sentences {:>6} layer-1 products: {:>8.3} ms/epoch wall, {:>8.3} ms CPU ({epochs} epochs; graph build + encoding {build:.2} s)",
+            "  {scale:>4}x: {:>6} CPs {:>7} nodes {:>5} distinct sentences {:>6} layer-1 products: {:>8.3} ms/epoch wall (forward {forward:.3}, backward {backward:.3}, Adam {step:.3}), {:>8.3} ms CPU ({epochs} epochs; graph build + encoding {build:.2} s)",
             batch.graphs(),
             batch.nodes.len(),
             batch.sentences.len(),

@@ -25,6 +25,8 @@ use super::params::{HIDDEN, Params, ROOT, SLABS};
 
 const H: usize = HIDDEN;
 const C: usize = NODE_CLASSES;
+/// The classes padded to whole 8-lane registers.
+const C_PADDED: usize = 16;
 
 /// One input product of layer 1: a distinct sentence or a cp node, times one weight slab.
 #[derive(Debug, Clone, Copy)]
@@ -102,6 +104,8 @@ struct Buffers {
     da1: Vec<f32>,
     dp: Vec<f32>,
     dm_cp: Vec<f32>,
+    up_t: Vec<f32>,  // [dim][6]: W_upᵀ
+    dup_t: Vec<f32>, // [dim][8]: dW_upᵀ, the features padded to a register
 }
 
 /// The batch in the layout the passes need, and their buffers.
@@ -230,6 +234,8 @@ impl FastRgcn {
                 da1: vec![0.0; n * H],
                 dp: vec![0.0; npairs * H],
                 dm_cp: vec![0.0; ncs * CP_FEATURES * H],
+                up_t: vec![0.0; dim * CP_FEATURES],
+                dup_t: vec![0.0; dim * H],
             },
         }
     }
@@ -259,28 +265,44 @@ impl FastRgcn {
         let d = self.dim;
         let b = &mut self.buf;
         // W_up · W_r for the slabs cp nodes send through.
+        const { assert!(CP_FEATURES >= ROWS) };
+        let up = |f: usize| &params.w_up[f * d..(f + 1) * d];
         for (k, &slab) in self.cp_slabs.iter().enumerate() {
             let w = &params.w1[slab * d * H..(slab + 1) * d * H];
-            for f in 0..CP_FEATURES {
-                let up = &params.w_up[f * d..(f + 1) * d];
-                b.m_cp[(k * CP_FEATURES + f) * H..][..H].copy_from_slice(&row_times(up, w));
+            let m = &mut b.m_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H];
+            let first = long_rows.rows_times(std::array::from_fn(up), w);
+            m[..ROWS * H].copy_from_slice(first.as_flattened());
+            for f in ROWS..CP_FEATURES {
+                m[f * H..(f + 1) * H].copy_from_slice(&long_rows.row_times(up(f), w));
+            }
+        }
+        // Text pairs a block at a time: four sentences share each row of the slab they
+        // go through, so a row is loaded once for four products.
+        for block in &self.text_blocks {
+            let w = &params.w1[block.slab * d * H..(block.slab + 1) * d * H];
+            let sentence = |p: usize| match self.pairs[p].source {
+                Source::Text(s) => &self.text[s * d..(s + 1) * d],
+                Source::Cp(_) => unreachable!("text blocks hold text pairs only"),
+            };
+            let mut p = block.pairs.start;
+            while p + ROWS <= block.pairs.end {
+                let out = long_rows.rows_times(std::array::from_fn(|r| sentence(p + r)), w);
+                b.p[p * H..(p + ROWS) * H].copy_from_slice(out.as_flattened());
+                p += ROWS;
+            }
+            for p in p..block.pairs.end {
+                b.p[p * H..(p + 1) * H].copy_from_slice(&long_rows.row_times(sentence(p), w));
             }
         }
         for (p, pair) in self.pairs.iter().enumerate() {
-            let out: [f32; H] = match pair.source {
-                Source::Text(s) => long_rows.row_times(
-                    &self.text[s * d..(s + 1) * d],
-                    &params.w1[pair.slab * d * H..(pair.slab + 1) * d * H],
-                ),
-                Source::Cp(c) => {
-                    let k = self.cp_slab_of_pair[p];
-                    row_times(
-                        &self.cp_feats[c],
-                        &b.m_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
-                    )
-                }
-            };
-            b.p[p * H..(p + 1) * H].copy_from_slice(&out);
+            if let Source::Cp(c) = pair.source {
+                let k = self.cp_slab_of_pair[p];
+                let out = row_times(
+                    &self.cp_feats[c],
+                    &b.m_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
+                );
+                b.p[p * H..(p + 1) * H].copy_from_slice(&out);
+            }
         }
         for i in 0..self.n {
             let mut acc: [f32; H] = params.b1[..H].try_into().expect("b1 has 8 entries");
@@ -302,6 +324,9 @@ impl FastRgcn {
             }
             b.h2[i * H..(i + 1) * H].copy_from_slice(&acc);
         }
+        // Cross-entropy = ln Σ exp(z − max) − (z_label − max), in three passes so that the
+        // exponentials are one loop over every node's logits (libm's expf one at a time was
+        // a tenth of an epoch). The softmax is kept for the backward pass.
         let mut loss = 0f64;
         let mut correct = 0usize;
         for i in 0..self.n {
@@ -319,20 +344,22 @@ impl FastRgcn {
                         if v > am { (j, v) } else { (ai, am) }
                     });
             let label = self.labels[i];
-            // Cross-entropy = ln Σ exp(z − max) − (z_label − max); the softmax is kept for
-            // the backward pass.
-            let shifted_label = z[label] - max;
-            let mut sum = 0.0;
-            for v in z.iter_mut() {
-                *v = (*v - max).exp();
-                sum += *v;
-            }
-            loss += f64::from(sum.ln() - shifted_label);
+            loss -= f64::from(z[label] - max);
             if arg == label {
                 correct += 1;
             }
-            for (p, e) in b.z[i * C..(i + 1) * C].iter_mut().zip(z) {
-                *p = below_to_zero(e / sum, NEGLIGIBLE_PROBABILITY);
+            for (shifted, v) in b.z[i * C..(i + 1) * C].iter_mut().zip(z) {
+                *shifted = v - max;
+            }
+        }
+        for v in b.z.iter_mut() {
+            *v = exp_nonpositive(*v);
+        }
+        for z in b.z.chunks_exact_mut(C) {
+            let sum: f32 = z.iter().sum();
+            loss += f64::from(sum.ln());
+            for e in z {
+                *e = below_to_zero(*e / sum, NEGLIGIBLE_PROBABILITY);
             }
         }
         Eval {
@@ -373,16 +400,20 @@ impl FastRgcn {
                 w3t[c][k] = params.w3[k * C + c];
             }
         }
+        // The classifier's gradients sum in local rows padded to two registers: summed in
+        // `grads` itself, every node's update waited on the last one's store.
+        let mut gw3 = [[0f32; C_PADDED]; H];
+        let mut gb3 = [0f32; C_PADDED];
         for i in 0..n {
-            let dz = &b.z[i * C..(i + 1) * C];
+            let mut dz = [0f32; C_PADDED];
+            dz[..C].copy_from_slice(&b.z[i * C..(i + 1) * C]);
             let x = &b.h2[i * H..(i + 1) * H];
-            for (g, v) in grads.b3.iter_mut().zip(dz) {
+            for (g, v) in gb3.iter_mut().zip(dz) {
                 *g += v;
             }
-            for k in 0..H {
-                let gw = &mut grads.w3[k * C..(k + 1) * C];
-                for c in 0..C {
-                    gw[c] += x[k] * dz[c];
+            for (row, &xk) in gw3.iter_mut().zip(x) {
+                for (g, v) in row.iter_mut().zip(dz) {
+                    *g += xk * v;
                 }
             }
             let mut dh = [0f32; H];
@@ -392,6 +423,10 @@ impl FastRgcn {
                 }
             }
             b.dh2[i * H..(i + 1) * H].copy_from_slice(&dh);
+        }
+        grads.b3.copy_from_slice(&gb3[..C]);
+        for (g, row) in grads.w3.chunks_exact_mut(C).zip(&gw3) {
+            g.copy_from_slice(&row[..C]);
         }
         // Layer 2.
         let mut w2t = [[0f32; H * H]; SLABS];
@@ -404,9 +439,10 @@ impl FastRgcn {
             }
         }
         b.da1.fill(0.0);
+        let mut gb2 = [0f32; H];
         for i in 0..n {
             let dh: [f32; H] = b.dh2[i * H..(i + 1) * H].try_into().expect("8 channels");
-            for (g, v) in grads.b2.iter_mut().zip(dh) {
+            for (g, v) in gb2.iter_mut().zip(dh) {
                 *g += v;
             }
             for m in &self.l2[self.l2_start[i]..self.l2_start[i + 1]] {
@@ -422,8 +458,10 @@ impl FastRgcn {
                 axpy_slice(&mut b.da1[m.src * H..(m.src + 1) * H], m.coef, &da);
             }
         }
+        grads.b2.copy_from_slice(&gb2);
         // ReLU, then layer 1 into the pair products.
         b.dp.fill(0.0);
+        let mut gb1 = [0f32; H];
         for i in 0..n {
             let mut dh = [0f32; H];
             for k in 0..H {
@@ -431,20 +469,33 @@ impl FastRgcn {
                     dh[k] = b.da1[i * H + k];
                 }
             }
-            for (g, v) in grads.b1.iter_mut().zip(dh) {
+            for (g, v) in gb1.iter_mut().zip(dh) {
                 *g += v;
             }
             for &(p, c) in &self.l1[self.l1_start[i]..self.l1_start[i + 1]] {
                 axpy_slice(&mut b.dp[p * H..(p + 1) * H], c, &dh);
             }
         }
+        grads.b1.copy_from_slice(&gb1);
+        // dW_slab = Tᵀ · dP, four input channels at a time (each dP row loaded once for four).
         for block in &self.text_blocks {
             let k = block.pairs.len();
             let dp = &b.dp[block.pairs.start * H..block.pairs.end * H];
             let gw = &mut grads.w1[block.slab * d * H..(block.slab + 1) * d * H];
-            for (i, row) in gw.chunks_exact_mut(H).enumerate() {
-                let sum = long_rows.row_times(&block.transposed[i * k..(i + 1) * k], dp);
-                for (g, v) in row.iter_mut().zip(sum) {
+            let channel = |i: usize| &block.transposed[i * k..(i + 1) * k];
+            let (quads, rest) = gw.as_chunks_mut::<{ ROWS * H }>();
+            for (q, rows) in quads.iter_mut().enumerate() {
+                let sums = long_rows.rows_times(std::array::from_fn(|r| channel(q * ROWS + r)), dp);
+                for (g, v) in rows.iter_mut().zip(sums.as_flattened()) {
+                    *g += v;
+                }
+            }
+            let done = quads.len() * ROWS;
+            for (i, row) in rest.chunks_exact_mut(H).enumerate() {
+                for (g, v) in row
+                    .iter_mut()
+                    .zip(long_rows.row_times(channel(done + i), dp))
+                {
                     *g += v;
                 }
             }
@@ -461,24 +512,46 @@ impl FastRgcn {
                 );
             }
         }
-        // Through M_r = W_up · W_r: dW_r += W_upᵀ dM_r, dW_up += dM_r W_rᵀ.
+        // Through M_r = W_up · W_r: dW_r += W_upᵀ dM_r, dW_up += dM_r W_rᵀ. One pass over
+        // each slab's rows does both: row i of dW_r gains W_upᵀ[i] · dM_r, and row i of
+        // dW_upᵀ gains W_r[i] · dM_rᵀ, both 8-lane row products (dW_up by columns would be
+        // a horizontal sum per entry). dW_upᵀ is transposed into place once at the end.
+        for (i, row) in b.up_t.chunks_exact_mut(CP_FEATURES).enumerate() {
+            for (f, u) in row.iter_mut().enumerate() {
+                *u = params.w_up[f * d + i];
+            }
+        }
+        b.dup_t.fill(0.0);
         for (k, &slab) in self.cp_slabs.iter().enumerate() {
             let dm = &b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H];
+            // dM_rᵀ, `[8][8]` with the features padded to a register.
+            let mut dm_t = [0f32; H * H];
+            for f in 0..CP_FEATURES {
+                for j in 0..H {
+                    dm_t[j * H + f] = dm[f * H + j];
+                }
+            }
             let w = &params.w1[slab * d * H..(slab + 1) * d * H];
             let gw = &mut grads.w1[slab * d * H..(slab + 1) * d * H];
-            for f in 0..CP_FEATURES {
-                let dmf: [f32; H] = dm[f * H..(f + 1) * H].try_into().expect("8 channels");
-                let up = &params.w_up[f * d..(f + 1) * d];
-                outer_add(gw, up, &dmf);
-                let gup = &mut grads.w_up[f * d..(f + 1) * d];
-                for (g, wr) in gup.iter_mut().zip(w.chunks_exact(H)) {
-                    let wr: &[f32; H] = wr.try_into().expect("rows of 8");
-                    let mut s = [0f32; H / 2];
-                    for j in 0..H / 2 {
-                        s[j] = wr[j] * dmf[j] + wr[j + H / 2] * dmf[j + H / 2];
-                    }
-                    *g += (s[0] + s[2]) + (s[1] + s[3]);
+            let rows = gw
+                .chunks_exact_mut(H)
+                .zip(w.chunks_exact(H))
+                .zip(b.up_t.chunks_exact(CP_FEATURES))
+                .zip(b.dup_t.chunks_exact_mut(H));
+            for (((gw_row, w_row), up_row), dup_row) in rows {
+                let gw_row: &mut [f32; H] = gw_row.try_into().expect("rows of 8");
+                let dup_row: &mut [f32; H] = dup_row.try_into().expect("rows of 8");
+                for (g, v) in gw_row.iter_mut().zip(row_times(up_row, dm)) {
+                    *g += v;
                 }
+                for (g, v) in dup_row.iter_mut().zip(row_times(w_row, &dm_t)) {
+                    *g += v;
+                }
+            }
+        }
+        for (i, row) in b.dup_t.chunks_exact(H).enumerate() {
+            for (f, &g) in row[..CP_FEATURES].iter().enumerate() {
+                grads.w_up[f * d + i] = g;
             }
         }
     }
@@ -514,9 +587,15 @@ impl<P: Pass, K: LongRows> pulp::NullaryFnOnce for WithKernel<P, K> {
     }
 }
 
-/// `x · W` for `W` `[k][8]` with `k` in the hundreds: layer 1's products, most of an epoch.
+/// Rows [`LongRows::rows_times`] takes at once.
+const ROWS: usize = 4;
+
+/// `x · W` for `W` `[k][8]` with `k` from tens to hundreds: layer 1's products, most of an
+/// epoch.
 trait LongRows: Copy {
     fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H];
+    /// [`Self::row_times`] of [`ROWS`] rows of one length against the same `W`.
+    fn rows_times(self, xs: [&[f32]; ROWS], w: &[f32]) -> [[f32; H]; ROWS];
 }
 
 #[derive(Clone, Copy)]
@@ -526,6 +605,11 @@ impl LongRows for Portable {
     #[inline(always)]
     fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H] {
         row_times(x, w)
+    }
+
+    #[inline(always)]
+    fn rows_times(self, xs: [&[f32]; ROWS], w: &[f32]) -> [[f32; H]; ROWS] {
+        xs.map(|x| row_times(x, w))
     }
 }
 
@@ -561,6 +645,36 @@ impl LongRows for Fma {
             add(quarter(0), quarter(1)),
             add(quarter(2), quarter(3)),
         ))
+    }
+
+    /// One load of each row of `W` serves four products (the single-row kernel is bound by
+    /// loads: one of `W` and one broadcast per multiply-add); two sums per product, even and
+    /// odd inputs, keep eight multiply-adds in flight.
+    #[inline(always)]
+    fn rows_times(self, xs: [&[f32]; ROWS], w: &[f32]) -> [[f32; H]; ROWS] {
+        use pulp::bytemuck::cast;
+        let simd = self.0;
+        let (rows, _) = w.as_chunks::<H>();
+        let len = rows.len();
+        let xs = xs.map(|x| {
+            debug_assert_eq!(x.len(), len);
+            &x[..len]
+        });
+        let mut acc = [[simd.splat_f32x8(0.0); 2]; ROWS];
+        let (w2, w_rest) = rows.as_chunks::<2>();
+        for (t, wq) in w2.iter().enumerate() {
+            let (w0, w1) = (cast(wq[0]), cast(wq[1]));
+            for (a, x) in acc.iter_mut().zip(xs) {
+                a[0] = simd.mul_add_f32x8(simd.splat_f32x8(x[2 * t]), w0, a[0]);
+                a[1] = simd.mul_add_f32x8(simd.splat_f32x8(x[2 * t + 1]), w1, a[1]);
+            }
+        }
+        if let [wr] = w_rest {
+            for (a, x) in acc.iter_mut().zip(xs) {
+                a[0] = simd.mul_add_f32x8(simd.splat_f32x8(x[len - 1]), cast(*wr), a[0]);
+            }
+        }
+        acc.map(|[even, odd]| cast(simd.add_f32x8(even, odd)))
     }
 }
 
@@ -680,6 +794,36 @@ fn outer_add(gw: &mut [f32], x: &[f32], g: &[f32; H]) {
 const NEGLIGIBLE_PROBABILITY: f32 = 1e-20;
 const NEGLIGIBLE_GRADIENT: f32 = 1e-18;
 
+/// e^x for x ≤ 0, within a few units in the last place of libm's, as plain arithmetic so a
+/// loop of it vectorises: x = n·ln 2 + r with |r| ≤ ln 2 / 2, e^r by its Taylor series to r⁷
+/// (the next term is under 1e-8 of it), 2^n through the exponent bits. Below −87 the result
+/// would be subnormal; it is e^−87 instead, which the probabilities flush to zero anyway.
+#[inline(always)]
+fn exp_nonpositive(x: f32) -> f32 {
+    // Adding 1.5 · 2^23 rounds to an integer in the last mantissa bits.
+    const ROUND: f32 = 12_582_912.0;
+    const LN2_HI: f32 = 0.693_145_75; // ln 2's leading bits: n · LN2_HI is exact
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    let x = x.max(-87.0);
+    let t = x * std::f32::consts::LOG2_E + ROUND;
+    let n = t - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let mut p = 1.0 / 5040.0;
+    for c in [
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + c;
+    }
+    let exponent = (t.to_bits() as i32 - ROUND.to_bits() as i32) + 127;
+    p * f32::from_bits((exponent as u32) << 23)
+}
+
 #[inline(always)]
 fn below_to_zero(x: f32, bound: f32) -> f32 {
     if x.abs() < bound { 0.0 } else { x }
@@ -765,7 +909,7 @@ mod tests {
     /// arithmetic (fused multiply-adds), so it is what must agree.
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_fma_kernel_agrees_with_the_portable_one() {
+    fn the_fma_kernels_agree_with_the_portable_ones() {
         let Some(avx2) = pulp::x86::V3::try_new() else {
             eprintln!("no AVX2 + FMA on this CPU: the portable kernel is the only one used");
             return;
@@ -780,18 +924,45 @@ mod tests {
         for len in [0, 1, 5, 7, 8, 9, 15, 63, 384] {
             let x: Vec<f32> = (0..len).map(|_| next()).collect();
             let w: Vec<f32> = (0..len * H).map(|_| next()).collect();
-            let portable = Portable.row_times(&x, &w);
-            let fused = avx2.vectorize(|| Fma(avx2).row_times(&x, &w));
-            for j in 0..H {
-                let scale: f32 = (0..len).map(|i| (x[i] * w[i * H + j]).abs()).sum();
-                let diff = (portable[j] - fused[j]).abs();
-                assert!(
-                    diff <= 1e-6 * scale.max(1.0),
-                    "len {len} channel {j}: {} vs {}",
-                    portable[j],
-                    fused[j]
-                );
+            let xs: Vec<Vec<f32>> = (0..ROWS)
+                .map(|_| (0..len).map(|_| next()).collect())
+                .collect();
+            let xs: [&[f32]; ROWS] = std::array::from_fn(|r| xs[r].as_slice());
+            let single = (
+                Portable.row_times(&x, &w),
+                avx2.vectorize(|| Fma(avx2).row_times(&x, &w)),
+            );
+            let quads = (
+                Portable.rows_times(xs, &w),
+                avx2.vectorize(|| Fma(avx2).rows_times(xs, &w)),
+            );
+            let cases = std::iter::once((x.as_slice(), single.0, single.1))
+                .chain((0..ROWS).map(|r| (xs[r], quads.0[r], quads.1[r])));
+            for (x, portable, fused) in cases {
+                for j in 0..H {
+                    let scale: f32 = (0..len).map(|i| (x[i] * w[i * H + j]).abs()).sum();
+                    let diff = (portable[j] - fused[j]).abs();
+                    assert!(
+                        diff <= 1e-6 * scale.max(1.0),
+                        "len {len} channel {j}: {} vs {}",
+                        portable[j],
+                        fused[j]
+                    );
+                }
             }
         }
+    }
+
+    #[test]
+    fn the_vectorisable_exp_is_within_a_few_ulp_of_libm() {
+        let mut worst = 0f32;
+        for i in 0..=200_000 {
+            let x = -87.0 * i as f32 / 200_000.0;
+            let (ours, libm) = (exp_nonpositive(x), x.exp());
+            worst = worst.max((ours - libm).abs() / libm);
+        }
+        assert!(worst < 4.0 * f32::EPSILON, "worst relative error {worst}");
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert_eq!(exp_nonpositive(-200.0), (-87f32).exp());
     }
 }
