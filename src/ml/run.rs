@@ -6,7 +6,8 @@
 //! Words: a *run* is one call (a `TrainingRun` in the service); it does one *training* per
 //! *seed*, and the consensus rule combines the trainings' clusterings.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -47,6 +48,102 @@ impl Default for TrainConfig {
             lr: recipe::LEARNING_RATE,
         }
     }
+}
+
+/// The seeded trainings, on as many threads as there are cores (each training is
+/// single-threaded and they share nothing but the batch), in seed order. Progress reaches
+/// `progress` on the calling thread, so the trainings of one run interleave there. Each
+/// training stops at its next epoch once `cancel` is set, and a cancel set by then, even
+/// after the last epoch, cancels the run. The threads inherit the caller's scheduling policy
+/// (the service's idle priority).
+fn train_in_parallel(
+    batch: &GraphBatch,
+    config: &TrainConfig,
+    seeds: &[u64],
+    progress: &mut dyn FnMut(Progress),
+    cancel: &AtomicBool,
+) -> Result<Vec<Trained>, RunError> {
+    let trainings = seeds.len();
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(trainings);
+    let next = AtomicUsize::new(0);
+    let (sender, events) = mpsc::channel();
+    let done: Vec<(usize, Option<Trained>)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                let sender = sender.clone();
+                let next = &next;
+                scope.spawn(move || {
+                    let mut mine = Vec::new();
+                    loop {
+                        let training = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&seed) = seeds.get(training) else {
+                            return mine;
+                        };
+                        let options = TrainOptions {
+                            epochs: config.epochs,
+                            lr: config.lr,
+                            seed,
+                        };
+                        let epochs = config.epochs;
+                        let result = train(batch, &options, &mut |epoch, eval| {
+                            // The receiver lives until every worker has ended.
+                            let _ = sender.send(Progress::Epoch {
+                                training,
+                                trainings,
+                                seed,
+                                epoch,
+                                epochs,
+                                eval,
+                            });
+                            if cancel.load(Ordering::Relaxed) {
+                                std::ops::ControlFlow::Break(())
+                            } else {
+                                std::ops::ControlFlow::Continue(())
+                            }
+                        });
+                        if let Some(t) = &result {
+                            let _ = sender.send(Progress::TrainingDone {
+                                training,
+                                seed,
+                                eval: t.last(),
+                                seconds: t.seconds,
+                            });
+                        }
+                        let cancelled = result.is_none();
+                        mine.push((training, result));
+                        if cancelled {
+                            return mine;
+                        }
+                    }
+                })
+            })
+            .collect();
+        drop(sender);
+        for event in events {
+            progress(event);
+        }
+        workers
+            .into_iter()
+            .flat_map(|w| {
+                w.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
+            .collect()
+    });
+    // Progress is handled after the fact, so a cancel it set may come after the last epoch.
+    if cancel.load(Ordering::Relaxed) {
+        return Err(RunError::Cancelled);
+    }
+    let mut by_training: Vec<Option<Trained>> = (0..trainings).map(|_| None).collect();
+    for (training, result) in done {
+        by_training[training] = result;
+    }
+    by_training
+        .into_iter()
+        .map(|t| t.ok_or(RunError::Cancelled))
+        .collect()
 }
 
 /// Training 0 uses the base seed itself (so a one-training run equals a plain `--seed S`
@@ -255,38 +352,7 @@ pub fn train_and_select(
     let seeds: Vec<u64> = (0..trainings)
         .map(|i| training_seed(config.seed, i))
         .collect();
-    let mut trained: Vec<Trained> = Vec::with_capacity(trainings);
-    for (training, &seed) in seeds.iter().enumerate() {
-        let options = TrainOptions {
-            epochs: config.epochs,
-            lr: config.lr,
-            seed,
-        };
-        let epochs = config.epochs;
-        let result = train(&batch, &options, &mut |epoch, eval| {
-            progress(Progress::Epoch {
-                training,
-                trainings,
-                seed,
-                epoch,
-                epochs,
-                eval,
-            });
-            if cancel.load(Ordering::Relaxed) {
-                std::ops::ControlFlow::Break(())
-            } else {
-                std::ops::ControlFlow::Continue(())
-            }
-        });
-        let t = result.ok_or(RunError::Cancelled)?;
-        progress(Progress::TrainingDone {
-            training,
-            seed,
-            eval: t.last(),
-            seconds: t.seconds,
-        });
-        trained.push(t);
-    }
+    let trained = train_in_parallel(&batch, config, &seeds, progress, cancel)?;
 
     progress(Progress::Selecting);
     let mut summaries = Vec::with_capacity(trainings);

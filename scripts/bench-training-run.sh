@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# A whole default training run over HTTP: a release `cpmem serve` (embedded store) with the
+# study's 209 CPs, `POST /v1/training-runs {}` (encode, the seeded trainings, clustering,
+# consensus, plots, store), polled every 20 ms until it ends. Prints, per run, the wall time
+# from the request to the first poll that saw it end, the server's own started → finished
+# time, and the run's encoding and per-training times.
+#
+#   scripts/bench-training-run.sh [runs=3]
+#
+# CPMEM_BIN names a cpmem binary to run instead of building this tree's release build (to
+# run two builds side by side).
+# The first run encodes the study's sentences cold (the text cache is empty); later runs find
+# them in the cache, as a retraining does. Needs curl and python3.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+runs="${1:-3}"
+target="${CARGO_TARGET_DIR:-target}"
+
+bin="${CPMEM_BIN:-}"
+if [ -z "$bin" ]; then
+    cargo build --release --quiet --bin cpmem
+    bin="$target/release/cpmem"
+fi
+
+work="$(mktemp -d)"
+port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
+admin="cpmem_$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')"
+CPMEM_BIND="127.0.0.1:$port" CPMEM_DATA_DIR="$work/data" CPMEM_ADMIN_KEY="$admin" CPMEM_LOG=warn \
+    "$bin" serve &
+server=$!
+trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$work"' EXIT
+base="http://127.0.0.1:$port"
+for _ in $(seq 100); do curl -fs "$base/health" >/dev/null && break; sleep 0.1; done
+
+curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
+    --data-binary @"${CPMEM_STUDY_DATA:-../shared/data/co-learning}/raw-data.json" "$base/v1/import" >/dev/null
+
+for i in $(seq "$runs"); do
+    BASE="$base" KEY="$admin" RUN="$i" python3 - <<'PY'
+import json, os, time, urllib.request
+from datetime import datetime
+
+base, key = os.environ["BASE"], os.environ["KEY"]
+
+def call(method, path, body=None):
+    req = urllib.request.Request(base + path, method=method,
+                                 data=None if body is None else json.dumps(body).encode(),
+                                 headers={"authorization": f"Bearer {key}",
+                                          "content-type": "application/json"})
+    with urllib.request.urlopen(req) as r:
+        return json.load(r)
+
+start = time.perf_counter()
+run = call("POST", "/v1/training-runs", {})
+while run["status"] in ("queued", "running"):
+    time.sleep(0.02)
+    run = call("GET", f"/v1/training-runs/{run['id']}")
+wall = time.perf_counter() - start
+if run["status"] != "succeeded":
+    raise SystemExit(f"run {run['id']} ended {run['status']}: {run.get('reason')}")
+at = lambda s: datetime.fromisoformat(s.replace("Z", "+00:00"))
+server = (at(run["finished_at"]) - at(run["started_at"])).total_seconds()
+result = run["result"]
+trainings = [round(t["train_seconds"], 3) for t in result.get("trainings", [])]
+print(f"run {os.environ['RUN']}: {wall:.3f} s wall, {server:.3f} s on the server "
+      f"(encode {result.get('prepare_seconds', float('nan')):.3f} s, "
+      f"{len(trainings)} trainings {trainings} s)")
+PY
+done
