@@ -4,8 +4,9 @@
 //! Why by hand: run as burn modules a batch is padded to its longest sentence, each dense
 //! layer is a batched product of one small matrix per sentence, and bias, GELU, masking,
 //! softmax, residual and LayerNorm are a dozen tensor ops with a buffer each. Here the dense
-//! layers take every token of the batch in one product (burn's matmul), attention sees only a
-//! sentence's own tokens, and the rest is one pass per row ([`super::kernels`]).
+//! layers take every token of the batch in one product over weights packed at load
+//! ([`super::dense`], bias and GELU applied as it writes), attention sees only a sentence's
+//! own tokens, and the rest is one pass per row ([`super::kernels`]).
 //!
 //! Both models are post-LayerNorm transformers with the same layer; they differ only in their
 //! embeddings (BERT adds a token-type row, MPNet counts positions from `pad_token_id + 1`) and
@@ -16,10 +17,11 @@
 use std::ops::Range;
 
 use burn::nn::{LayerNorm, Linear};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::Tensor;
 
 use super::EncoderError;
-use super::kernels::{self, Dense, Norm};
+use super::dense::{Activation, Dense};
+use super::kernels::{self, Norm};
 use super::model::{BertConfig, BertModel};
 use super::mpnet::{MpnetConfig, MpnetModel, relative_bucket};
 
@@ -46,18 +48,18 @@ struct LayerWeights<'a> {
 }
 
 impl Layer {
-    fn new(w: LayerWeights<'_>, eps: f64, device: &Device) -> Result<Self, EncoderError> {
+    fn new(w: LayerWeights<'_>, eps: f64) -> Result<Self, EncoderError> {
         let weight = Tensor::cat(
             vec![w.q.weight.val(), w.k.weight.val(), w.v.weight.val()],
             1,
         );
         let qkv_bias = [bias(w.q)?, bias(w.k)?, bias(w.v)?].concat();
         Ok(Self {
-            qkv: Dense::new(weight, qkv_bias, device),
-            output: dense(w.output, device)?,
+            qkv: Dense::new(weight, qkv_bias)?,
+            output: dense(w.output)?,
             norm_1: norm(w.norm_1, eps)?,
-            inner: dense(w.inner, device)?,
-            outer: dense(w.outer, device)?,
+            inner: dense(w.inner)?,
+            outer: dense(w.outer)?,
             norm_2: norm(w.norm_2, eps)?,
         })
     }
@@ -139,16 +141,12 @@ fn bias(l: &Linear) -> Result<Vec<f32>, EncoderError> {
     }
 }
 
-fn dense(l: &Linear, device: &Device) -> Result<Dense, EncoderError> {
-    Ok(Dense::new(l.weight.val(), bias(l)?, device))
+fn dense(l: &Linear) -> Result<Dense, EncoderError> {
+    Dense::new(l.weight.val(), bias(l)?)
 }
 
 impl FastEncoder {
-    pub fn bert(
-        model: &BertModel,
-        config: &BertConfig,
-        device: &Device,
-    ) -> Result<Self, EncoderError> {
+    pub fn bert(model: &BertModel, config: &BertConfig) -> Result<Self, EncoderError> {
         let e = &model.embeddings;
         let eps = config.layer_norm_eps;
         let hidden = config.hidden_size;
@@ -167,7 +165,7 @@ impl FastEncoder {
                     outer: &l.pwff.linear_outer,
                     norm_2: &l.norm_2,
                 };
-                Layer::new(weights, eps, device)
+                Layer::new(weights, eps)
             })
             .collect::<Result<Vec<_>, EncoderError>>()?;
         let mut token_type = values(e.token_type_embeddings.weight.val())?;
@@ -184,11 +182,7 @@ impl FastEncoder {
         })
     }
 
-    pub fn mpnet(
-        model: &MpnetModel,
-        config: &MpnetConfig,
-        device: &Device,
-    ) -> Result<Self, EncoderError> {
+    pub fn mpnet(model: &MpnetModel, config: &MpnetConfig) -> Result<Self, EncoderError> {
         let e = &model.embeddings;
         let eps = config.layer_norm_eps;
         let (hidden, heads) = (config.hidden_size, config.num_attention_heads);
@@ -208,7 +202,7 @@ impl FastEncoder {
                     outer: &l.output.dense,
                     norm_2: &l.output.layer_norm,
                 };
-                Layer::new(weights, eps, device)
+                Layer::new(weights, eps)
             })
             .collect::<Result<Vec<_>, EncoderError>>()?;
         // Real tokens take the rows from pad_token_id + 1 on, as in `MpnetEmbeddings`.
@@ -259,17 +253,16 @@ impl FastEncoder {
         }
         self.norm.forward(&mut x);
         for layer in &self.layers {
-            let qkv = layer.qkv.forward(&x)?;
+            let qkv = layer.qkv.forward(&x, Activation::None);
             // Two instances of the kernel, so BERT's pass keeps a bias that compiles away.
             let context = match &self.relative {
                 None => kernels::attention(&qkv, &spans, self.heads, |_, _| 0.0),
                 Some(r) => kernels::attention(&qkv, &spans, self.heads, |h, rel| r.get(h, rel)),
             };
-            let mut attended = layer.output.forward(&context)?;
+            let mut attended = layer.output.forward(&context, Activation::None);
             layer.norm_1.add_forward(&mut attended, &x);
-            let mut inner = layer.inner.forward(&attended)?;
-            kernels::gelu(&mut inner);
-            x = layer.outer.forward(&inner)?;
+            let inner = layer.inner.forward(&attended, Activation::Gelu);
+            x = layer.outer.forward(&inner, Activation::None);
             layer.norm_2.add_forward(&mut x, &attended);
         }
         debug_assert_eq!(x.len(), spans.last().map_or(0, |s| s.end) * d);
@@ -280,7 +273,7 @@ impl FastEncoder {
 
 #[cfg(test)]
 mod tests {
-    use burn::tensor::{Bool, Int, TensorData};
+    use burn::tensor::{Bool, Device, Int, TensorData};
 
     use super::super::{pooling, tokenize};
     use super::*;
@@ -330,7 +323,7 @@ mod tests {
         device.seed(11);
         let config = super::super::model::tests::tiny_config();
         let model = config.init(&device);
-        let fast = FastEncoder::bert(&model, &config, &device).unwrap();
+        let fast = FastEncoder::bert(&model, &config).unwrap();
         assert_packed_matches_padded(&fast, |ids, pad| model.forward(ids, pad), 0, &device);
     }
 
@@ -342,7 +335,7 @@ mod tests {
         // burn draws the bias table from N(0, 1) like any embedding: large enough next to
         // the scores that a wrong bucket or direction shows.
         let model = config.init(&device);
-        let fast = FastEncoder::mpnet(&model, &config, &device).unwrap();
+        let fast = FastEncoder::mpnet(&model, &config).unwrap();
         let pad_id = config.pad_token_id as u32;
         assert_packed_matches_padded(&fast, |ids, pad| model.forward(ids, pad), pad_id, &device);
     }

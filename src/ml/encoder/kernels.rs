@@ -3,8 +3,8 @@
 //! no padding, and a list of spans says which rows belong to which sentence.
 //!
 //! Why: the dense layers are most of the work, and run on all of a batch's tokens at once they
-//! are a few large matrix products (burn's gemm, spread over the cores) instead of one small
-//! one per sentence; padding costs nothing because there is none; and what burn runs as a
+//! are a few large matrix products ([`super::dense`], spread over the cores) instead of one
+//! small one per sentence; padding costs nothing because there is none; and what burn runs as a
 //! dozen separate tensor ops (bias, GELU, residual, LayerNorm, masked softmax) is one pass
 //! over each row here. Nothing here knows BERT: an encoder of another family (MPNet's relative
 //! position bias goes through [`attention`]'s `bias`) builds on the same pieces.
@@ -12,58 +12,11 @@
 use std::ops::Range;
 use std::sync::LazyLock;
 
-use burn::tensor::{Device, Tensor, TensorData};
 use rayon::prelude::*;
-
-use super::EncoderError;
 
 /// Rows handed to one rayon task by the row-wise passes: small enough to share a short batch
 /// between the cores, large enough that scheduling costs nothing next to the work.
 const ROWS_PER_TASK: usize = 16;
-
-/// A dense layer `x · W + b`; the product is burn's matmul, the bias one pass over the result.
-pub(crate) struct Dense {
-    weight: Tensor<2>, // [d_in, d_out]
-    bias: Vec<f32>,    // [d_out]
-    device: Device,
-}
-
-impl Dense {
-    pub fn new(weight: Tensor<2>, bias: Vec<f32>, device: &Device) -> Self {
-        assert_eq!(weight.dims()[1], bias.len(), "one bias per output");
-        Self {
-            weight,
-            bias,
-            device: device.clone(),
-        }
-    }
-
-    pub fn d_out(&self) -> usize {
-        self.bias.len()
-    }
-
-    /// # Shapes
-    /// - x: `[rows][d_in]`
-    /// - output: `[rows][d_out]`
-    pub fn forward(&self, x: &[f32]) -> Result<Vec<f32>, EncoderError> {
-        let [d_in, d_out] = self.weight.dims();
-        let rows = x.len() / d_in;
-        let x = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [rows, d_in]), &self.device);
-        let mut y = x
-            .matmul(self.weight.clone())
-            .into_data()
-            .try_into_vec::<f32>()
-            .map_err(|e| EncoderError::Output(format!("{e:?}")))?;
-        y.par_chunks_mut(d_out * ROWS_PER_TASK).for_each(|rows| {
-            for row in rows.chunks_exact_mut(d_out) {
-                for (v, b) in row.iter_mut().zip(&self.bias) {
-                    *v += b;
-                }
-            }
-        });
-        Ok(y)
-    }
-}
 
 /// LayerNorm's scale, shift and epsilon.
 pub(crate) struct Norm {
@@ -75,8 +28,8 @@ pub(crate) struct Norm {
 impl Norm {
     fn row(&self, row: &mut [f32]) {
         let n = row.len() as f32;
-        let mean = row.iter().sum::<f32>() / n;
-        let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / n;
+        let mean = lane_sum(row, |v| v) / n;
+        let var = lane_sum(row, |v| (v - mean) * (v - mean)) / n;
         let inv = 1.0 / (var + self.eps).sqrt();
         for ((v, g), b) in row.iter_mut().zip(&self.gamma).zip(&self.beta) {
             *v = (*v - mean) * inv * g + b;
@@ -104,6 +57,22 @@ impl Norm {
                 }
             });
     }
+}
+
+/// `Σ f(x)` in eight running sums (whole-vector adds, where one running sum would be a chain
+/// of dependent scalar ones).
+#[allow(clippy::needless_range_loop)] // lane loops become vector operations, as in `gelu_block`
+#[inline(always)]
+fn lane_sum(x: &[f32], f: impl Fn(f32) -> f32) -> f32 {
+    let (x8, rest) = x.as_chunks::<8>();
+    let mut acc = [0f32; 8];
+    for x in x8 {
+        for l in 0..8 {
+            acc[l] += f(x[l]);
+        }
+    }
+    let tail: f32 = rest.iter().map(|&v| f(v)).sum();
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// `erf(x) / x` as a Chebyshev series in `s = x²/8 − 1` over `x² ∈ [0, 16]`, its coefficients
@@ -137,10 +106,9 @@ const LANES: usize = 16;
 /// The exact (erf) GELU, `x · Φ(x)`, in place: within 1e-6 of the double-precision value
 /// (`gelu_is_within_a_millionth_of_the_exact_one`). Past `|x| = 4√2` erf is 1 to within 2e-8
 /// and the argument is clamped there.
+/// One thread's share: the dense layer applies it to each block of rows it has written.
 pub(crate) fn gelu(x: &mut [f32]) {
-    let c = *ERF_SERIES;
-    x.par_chunks_mut(4096)
-        .for_each(|x| pulp::Arch::new().dispatch(GeluPass { x, c: &c }));
+    pulp::Arch::new().dispatch(GeluPass { x, c: &ERF_SERIES });
 }
 
 /// The GELU loop compiled for the widest vectors the CPU has (AVX-512 or AVX2, chosen at run
@@ -227,8 +195,43 @@ where
         rest = tail;
     }
     parts.into_par_iter().zip(spans).for_each(|(out, span)| {
-        let rows = &qkv[span.start * 3 * width..span.end * 3 * width];
-        let len = span.len();
+        let pass = SentenceAttention {
+            rows: &qkv[span.start * 3 * width..span.end * 3 * width],
+            out,
+            heads,
+            head_dim,
+            scale,
+            bias: &bias,
+        };
+        pulp::Arch::new().dispatch(pass);
+    });
+    out
+}
+
+/// One sentence's attention, compiled for the widest vectors the CPU has (as [`GeluPass`]).
+struct SentenceAttention<'a, B> {
+    rows: &'a [f32],    // [len][3 · width]
+    out: &'a mut [f32], // [len][width]
+    heads: usize,
+    head_dim: usize,
+    scale: f32,
+    bias: &'a B,
+}
+
+impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let Self {
+            rows,
+            out,
+            heads,
+            head_dim,
+            scale,
+            bias,
+        } = self;
+        let width = heads * head_dim;
+        let len = rows.len() / (3 * width);
         let mut scores = vec![0f32; len];
         for h in 0..heads {
             let (q0, k0, v0) = (h * head_dim, width + h * head_dim, 2 * width + h * head_dim);
@@ -237,8 +240,7 @@ where
                 let mut max = f32::NEG_INFINITY;
                 for (j, score) in scores.iter_mut().enumerate() {
                     let k = &rows[j * 3 * width + k0..][..head_dim];
-                    let dot: f32 = q.iter().zip(k).map(|(a, b)| a * b).sum();
-                    *score = dot * scale + bias(h, j as isize - i as isize);
+                    *score = dot(q, k) * scale + bias(h, j as isize - i as isize);
                     max = max.max(*score);
                 }
                 let mut sum = 0.0;
@@ -256,8 +258,24 @@ where
                 }
             }
         }
-    });
-    out
+    }
+}
+
+/// `a · b` in eight running sums, so the loop is whole-vector adds instead of one long chain
+/// of dependent scalar ones.
+#[allow(clippy::needless_range_loop)] // lane loops become vector operations, as in `gelu_block`
+#[inline(always)]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let (a8, a_rest) = a.as_chunks::<8>();
+    let (b8, b_rest) = b.as_chunks::<8>();
+    let mut acc = [0f32; 8];
+    for (a, b) in a8.iter().zip(b8) {
+        for l in 0..8 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    let tail: f32 = a_rest.iter().zip(b_rest).map(|(a, b)| a * b).sum();
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// Mean of each sentence's token rows, L2-normalised (sentence-transformers' mean `Pooling`

@@ -12,6 +12,7 @@
 
 mod backbone;
 mod cache;
+mod dense;
 mod error;
 mod fast;
 mod fetch;
@@ -114,8 +115,8 @@ impl SentenceEncoder {
         Ok(Self {
             dim: loaded.dim,
             model: match loaded.model {
-                Backbone::Bert { model, config } => FastEncoder::bert(&model, &config, &device)?,
-                Backbone::Mpnet { model, config } => FastEncoder::mpnet(&model, &config, &device)?,
+                Backbone::Bert { model, config } => FastEncoder::bert(&model, &config)?,
+                Backbone::Mpnet { model, config } => FastEncoder::mpnet(&model, &config)?,
             },
             tokenizer: loaded.tokenizer,
             name,

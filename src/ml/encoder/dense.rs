@@ -1,0 +1,341 @@
+//! The encoder's dense layers, `x · W + b`, as a matrix product of our own over packed
+//! weights.
+//!
+//! Why not burn's matmul: each call copies its input into a tensor and the product out of
+//! it again before the bias pass, and gemm packs the weights anew whenever the batch has more than a few rows. Here the
+//! weights are packed once, at load, into panels of [`NR`] output columns in the order the
+//! kernel reads them; the input rows are packed once per product; each product goes
+//! straight to its place in the output with the bias (and, for the inner feed-forward
+//! layer, the GELU) applied on the way. `gemm::gemm` itself is out of reach: it is
+//! `unsafe`, and the crate forbids unsafe code.
+//!
+//! The kernel is [`MR`] rows by [`NR`] columns, held in 12 of AVX2's 16 vector registers;
+//! with FMA one step of `k` is two loads of weights, six broadcasts of inputs and twelve
+//! fused multiply-adds. The blocks are sized so a task's packed rows stay in L2 and its
+//! share of one weight panel in L1 while it is used for all of the task's rows.
+
+use burn::tensor::Tensor;
+use rayon::prelude::*;
+
+use super::EncoderError;
+
+/// Output columns of one weight panel: two 8-lane vectors.
+const NR: usize = 16;
+/// Input rows one kernel call computes.
+const MR: usize = 6;
+/// Input rows of one task: it reuses each weight panel for eight kernel calls.
+const MB: usize = 8 * MR;
+/// Steps of `k` per kernel call: a panel's share, 16 KB, stays in L1 while it is used for all
+/// of a task's rows (a whole panel, up to 96 KB, did not).
+const KC: usize = 256;
+/// Weight panels (of [`NR`] columns) one task runs over: 64 columns, so even one short
+/// sentence (one row block) splits into several tasks for the cores.
+const PANELS_PER_TASK: usize = 4;
+
+/// One packed row of a weight panel, aligned so each 8-lane half is one whole load inside a
+/// cache line.
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct Lanes([f32; NR]);
+
+/// What is applied to each output after the bias.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum Activation {
+    None,
+    /// The exact (erf) GELU of [`super::kernels::gelu`].
+    Gelu,
+}
+
+/// A dense layer `x · W + b` with `W` packed for the kernel.
+pub(crate) struct Dense {
+    /// `W` in panels of [`NR`] columns, zero-padded past `d_out`: row `k` of panel `p` is
+    /// `W[k][p · NR ..][.. NR]`, at `p · d_in + k`.
+    panels: Vec<Lanes>,
+    bias: Vec<f32>, // [d_out]
+    d_in: usize,
+}
+
+impl Dense {
+    /// # Shapes
+    /// - weight: `[d_in, d_out]` (burn's `Linear` layout)
+    /// - bias: `[d_out]`
+    pub fn new(weight: Tensor<2>, bias: Vec<f32>) -> Result<Self, EncoderError> {
+        let [d_in, d_out] = weight.dims();
+        assert_eq!(d_out, bias.len(), "one bias per output");
+        let w = weight
+            .into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| EncoderError::Output(format!("{e:?}")))?;
+        Ok(Self::from_rows(&w, d_in, bias))
+    }
+
+    /// From `W` row-major `[d_in][d_out]`.
+    fn from_rows(w: &[f32], d_in: usize, bias: Vec<f32>) -> Self {
+        let d_out = bias.len();
+        assert_eq!(w.len(), d_in * d_out);
+        let n_panels = d_out.div_ceil(NR);
+        let mut panels = vec![Lanes([0.0; NR]); n_panels * d_in];
+        for (k, row) in w.chunks_exact(d_out).enumerate() {
+            for (p, cols) in row.chunks(NR).enumerate() {
+                panels[p * d_in + k].0[..cols.len()].copy_from_slice(cols);
+            }
+        }
+        Self { panels, bias, d_in }
+    }
+
+    pub fn d_out(&self) -> usize {
+        self.bias.len()
+    }
+
+    /// `act(x · W + b)`.
+    ///
+    /// # Shapes
+    /// - x: `[rows][d_in]`
+    /// - output: `[rows][d_out]`
+    pub fn forward(&self, x: &[f32], act: Activation) -> Vec<f32> {
+        let (d_in, d_out) = (self.d_in, self.d_out());
+        assert_eq!(x.len() % d_in, 0, "whole rows");
+        let rows = x.len() / d_in;
+        let n_panels = self.panels.len() / d_in;
+        // The rows packed `MR` at a time, `k` major (`[micro block][k][MR]`, zero past the
+        // last row), so the kernel reads them in order: once here, not once per task.
+        let mut packed = vec![[0f32; MR]; rows.div_ceil(MR) * d_in];
+        packed
+            .par_chunks_mut(d_in)
+            .zip(x.par_chunks(MR * d_in))
+            .for_each(|(packed, x)| {
+                for (i, row) in x.chunks_exact(d_in).enumerate() {
+                    for (p, &v) in packed.iter_mut().zip(row) {
+                        p[i] = v;
+                    }
+                }
+            });
+        // The product block by block: `[row block][panel][MB rows][NR]`, so each task's
+        // share (one row block, a run of panels) is one contiguous slice.
+        let mut blocked = vec![Lanes([0.0; NR]); rows.div_ceil(MB) * n_panels * MB];
+        let mut tasks = Vec::new();
+        for (b, block) in blocked.chunks_mut(n_panels * MB).enumerate() {
+            for (g, out) in block.chunks_mut(PANELS_PER_TASK * MB).enumerate() {
+                let micro = (b * MB / MR)..((b + 1) * MB).min(rows).div_ceil(MR);
+                tasks.push(Task {
+                    a: &packed[micro.start * d_in..micro.end * d_in],
+                    panels: &self.panels[g * PANELS_PER_TASK * d_in..][..out.len() / MB * d_in],
+                    d_in,
+                    out,
+                });
+            }
+        }
+        tasks.into_par_iter().for_each(Task::run);
+
+        let mut y = vec![0f32; rows * d_out];
+        y.par_chunks_mut(MB * d_out)
+            .zip(blocked.par_chunks(n_panels * MB))
+            .for_each(|(y, block)| {
+                for (i, row) in y.chunks_exact_mut(d_out).enumerate() {
+                    for ((cols, bias), p) in row
+                        .chunks_mut(NR)
+                        .zip(self.bias.chunks(NR))
+                        .zip(0..n_panels)
+                    {
+                        let got = &block[p * MB + i].0;
+                        for ((v, g), b) in cols.iter_mut().zip(got).zip(bias) {
+                            *v = g + b;
+                        }
+                    }
+                }
+                if act == Activation::Gelu {
+                    super::kernels::gelu(y);
+                }
+            });
+        y
+    }
+}
+
+/// One task's share of a product: a block of at most [`MB`] input rows times a run of
+/// weight panels.
+struct Task<'a> {
+    a: &'a [[f32; MR]],  // the rows, packed: [micro blocks ≤ MB / MR][d_in][MR]
+    panels: &'a [Lanes], // [panels][d_in]
+    d_in: usize,
+    out: &'a mut [Lanes], // [panels][MB]
+}
+
+impl Task<'_> {
+    fn run(self) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            return simd.vectorize(WithKernel(self, Fma(simd)));
+        }
+        self.run_with(Portable);
+    }
+
+    /// Every panel against every micro block of rows, [`KC`] steps of `k` at a time.
+    #[inline(always)]
+    fn run_with<K: Kernel>(self, kernel: K) {
+        let Self {
+            a,
+            panels,
+            d_in,
+            out,
+        } = self;
+        for k0 in (0..d_in).step_by(KC) {
+            let k = k0..(k0 + KC).min(d_in);
+            for (w, out) in panels.chunks_exact(d_in).zip(out.chunks_exact_mut(MB)) {
+                let w = &w[k.clone()];
+                for (a, out) in a.chunks_exact(d_in).zip(out.chunks_exact_mut(MR)) {
+                    let out: &mut [Lanes; MR] = out.try_into().expect("MR rows");
+                    kernel.block(&a[k.clone()], w, out);
+                }
+            }
+        }
+    }
+}
+
+struct WithKernel<'a, K>(Task<'a>, K);
+
+impl<K: Kernel> pulp::NullaryFnOnce for WithKernel<'_, K> {
+    type Output = ();
+    #[inline(always)]
+    fn call(self) {
+        self.0.run_with(self.1);
+    }
+}
+
+/// `out += a · w` for [`MR`] packed rows and one panel.
+trait Kernel: Copy {
+    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [Lanes; MR]);
+}
+
+/// Plain arithmetic, for CPUs without AVX2 and FMA (LLVM vectorises it as it can).
+#[derive(Clone, Copy)]
+struct Portable;
+
+impl Kernel for Portable {
+    #[inline(always)]
+    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [Lanes; MR]) {
+        let mut acc = out.map(|o| o.0);
+        for (a, w) in a.iter().zip(w) {
+            for (acc, &a) in acc.iter_mut().zip(a) {
+                for (c, &w) in acc.iter_mut().zip(&w.0) {
+                    *c += a * w;
+                }
+            }
+        }
+        for (o, acc) in out.iter_mut().zip(acc) {
+            o.0 = acc;
+        }
+    }
+}
+
+/// Two 8-lane fused multiply-adds per row and step of `k`.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Fma(pulp::x86::V3);
+
+#[cfg(target_arch = "x86_64")]
+impl Kernel for Fma {
+    #[inline(always)]
+    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [Lanes; MR]) {
+        use pulp::bytemuck::cast;
+        use pulp::f32x8;
+        let simd = self.0;
+        let mut acc: [[f32x8; 2]; MR] = out.map(|o| cast(o.0));
+        for (a, w) in a.iter().zip(w) {
+            let [w0, w1]: [f32x8; 2] = cast(w.0);
+            for (acc, &a) in acc.iter_mut().zip(a) {
+                let a = simd.splat_f32x8(a);
+                acc[0] = simd.mul_add_f32x8(a, w0, acc[0]);
+                acc[1] = simd.mul_add_f32x8(a, w1, acc[1]);
+            }
+        }
+        for (o, acc) in out.iter_mut().zip(acc) {
+            o.0 = cast(acc);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn numbers(n: usize, seed: u64) -> Vec<f32> {
+        let mut state = seed | 1;
+        (0..n)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    /// Every shape the blocking has an edge at: rows around `MR` and `MB`, columns around
+    /// `NR` and a task's panels, and a `d_in` that is no multiple of anything.
+    #[test]
+    fn the_packed_product_is_the_plain_one() {
+        for (rows, d_in, d_out) in [
+            (1, 3, 1),
+            (5, 8, 24),
+            (6, 37, 16),
+            (47, 16, 70),
+            (48, 5, 64),
+            (49, 384, 130),
+            (100, 9, 65),
+        ] {
+            let x = numbers(rows * d_in, 3);
+            let w = numbers(d_in * d_out, 5);
+            let bias = numbers(d_out, 7);
+            let dense = Dense::from_rows(&w, d_in, bias.clone());
+            for act in [Activation::None, Activation::Gelu] {
+                let got = dense.forward(&x, act);
+                assert_eq!(got.len(), rows * d_out);
+                for i in 0..rows {
+                    for j in 0..d_out {
+                        let mut want: f64 = bias[j].into();
+                        for k in 0..d_in {
+                            want += f64::from(x[i * d_in + k]) * f64::from(w[k * d_out + j]);
+                        }
+                        if act == Activation::Gelu {
+                            want *= 0.5 * (1.0 + libm::erf(want / std::f64::consts::SQRT_2));
+                        }
+                        let g = f64::from(got[i * d_out + j]);
+                        assert!(
+                            (g - want).abs() < 1e-5,
+                            "{rows}x{d_in}x{d_out} {act:?} at ({i}, {j}): {g} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The portable kernel is what runs without AVX2; on this CPU it must give what the FMA
+    /// one gives, up to rounding.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_fma_kernel_agrees_with_the_portable_one() {
+        let Some(simd) = pulp::x86::V3::try_new() else {
+            eprintln!("no AVX2 + FMA on this CPU: the portable kernel is the only one used");
+            return;
+        };
+        let d_in = 384;
+        let a: Vec<[f32; MR]> = numbers(d_in * MR, 11)
+            .chunks_exact(MR)
+            .map(|c| c.try_into().unwrap())
+            .collect();
+        let w: Vec<Lanes> = numbers(d_in * NR, 13)
+            .chunks_exact(NR)
+            .map(|c| Lanes(c.try_into().unwrap()))
+            .collect();
+        let mut portable = [Lanes([0.0; NR]); MR];
+        let mut fused = [Lanes([0.0; NR]); MR];
+        Portable.block(&a, &w, &mut portable);
+        simd.vectorize(|| Fma(simd).block(&a, &w, &mut fused));
+        for (p, f) in portable.iter().zip(&fused) {
+            for (p, f) in p.0.iter().zip(&f.0) {
+                assert!((p - f).abs() < 1e-4, "{p} vs {f}");
+            }
+        }
+    }
+}
