@@ -131,23 +131,38 @@ impl Dense {
         y.par_chunks_mut(MB * d_out)
             .zip(blocked.par_chunks(n_panels * MB))
             .for_each(|(y, block)| {
-                for (i, row) in y.chunks_exact_mut(d_out).enumerate() {
-                    for ((cols, bias), p) in row
-                        .chunks_mut(NR)
-                        .zip(self.bias.chunks(NR))
-                        .zip(0..n_panels)
-                    {
-                        let got = &block[p * MB + i].0;
-                        for ((v, g), b) in cols.iter_mut().zip(got).zip(bias) {
-                            *v = g + b;
-                        }
-                    }
-                }
+                let bias = &self.bias;
+                pulp::Arch::new().dispatch(Unblock { y, block, bias });
                 if act == Activation::Gelu {
                     super::kernels::gelu(y);
                 }
             });
         y
+    }
+}
+
+/// One row block of the product back to row-major with the bias added, compiled for the
+/// widest vectors the CPU has (a closure would stay a function of its own, compiled without
+/// them).
+struct Unblock<'a> {
+    y: &'a mut [f32],   // [rows ≤ MB][d_out]
+    block: &'a [Lanes], // [panels][MB]
+    bias: &'a [f32],    // [d_out]
+}
+
+impl pulp::WithSimd for Unblock<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let d_out = self.bias.len();
+        for (i, row) in self.y.chunks_exact_mut(d_out).enumerate() {
+            for (p, (cols, bias)) in row.chunks_mut(NR).zip(self.bias.chunks(NR)).enumerate() {
+                let got = &self.block[p * MB + i].0;
+                for ((v, g), b) in cols.iter_mut().zip(got).zip(bias) {
+                    *v = g + b;
+                }
+            }
+        }
     }
 }
 

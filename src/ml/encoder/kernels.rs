@@ -26,6 +26,7 @@ pub(crate) struct Norm {
 }
 
 impl Norm {
+    #[inline(always)]
     fn row(&self, row: &mut [f32]) {
         let n = row.len() as f32;
         let mean = lane_sum(row, |v| v) / n;
@@ -39,8 +40,15 @@ impl Norm {
     /// Every row of `x` normalised in place.
     pub fn forward(&self, x: &mut [f32]) {
         let d = self.gamma.len();
-        x.par_chunks_mut(d * ROWS_PER_TASK)
-            .for_each(|rows| rows.chunks_exact_mut(d).for_each(|r| self.row(r)));
+        x.par_chunks_mut(d * ROWS_PER_TASK).for_each(|rows| {
+            let residual = None;
+            let norm = self;
+            pulp::Arch::new().dispatch(NormRows {
+                norm,
+                rows,
+                residual,
+            });
+        });
     }
 
     /// `x = LayerNorm(x + residual)`, row by row (a post-LN residual connection).
@@ -49,13 +57,37 @@ impl Norm {
         x.par_chunks_mut(d * ROWS_PER_TASK)
             .zip(residual.par_chunks(d * ROWS_PER_TASK))
             .for_each(|(rows, res)| {
-                for (r, s) in rows.chunks_exact_mut(d).zip(res.chunks_exact(d)) {
-                    for (v, s) in r.iter_mut().zip(s) {
-                        *v += s;
-                    }
-                    self.row(r);
-                }
+                let residual = Some(res);
+                let norm = self;
+                pulp::Arch::new().dispatch(NormRows {
+                    norm,
+                    rows,
+                    residual,
+                });
             });
+    }
+}
+
+/// LayerNorm over some rows, compiled for the widest vectors the CPU has (as [`GeluPass`]).
+struct NormRows<'a> {
+    norm: &'a Norm,
+    rows: &'a mut [f32],
+    residual: Option<&'a [f32]>,
+}
+
+impl pulp::WithSimd for NormRows<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let d = self.norm.gamma.len();
+        for (i, r) in self.rows.chunks_exact_mut(d).enumerate() {
+            if let Some(res) = self.residual {
+                for (v, s) in r.iter_mut().zip(&res[i * d..][..d]) {
+                    *v += s;
+                }
+            }
+            self.norm.row(r);
+        }
     }
 }
 
@@ -221,7 +253,7 @@ struct SentenceAttention<'a, B> {
 impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
     type Output = ();
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _: S) {
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
         let Self {
             rows,
             out,
@@ -240,7 +272,7 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
                 let mut max = f32::NEG_INFINITY;
                 for (j, score) in scores.iter_mut().enumerate() {
                     let k = &rows[j * 3 * width + k0..][..head_dim];
-                    *score = dot(q, k) * scale + bias(h, j as isize - i as isize);
+                    *score = dot(simd, q, k) * scale + bias(h, j as isize - i as isize);
                     max = max.max(*score);
                 }
                 let mut sum = 0.0;
@@ -261,21 +293,17 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
     }
 }
 
-/// `a · b` in eight running sums, so the loop is whole-vector adds instead of one long chain
-/// of dependent scalar ones.
-#[allow(clippy::needless_range_loop)] // lane loops become vector operations, as in `gelu_block`
+/// `a · b` in whole vectors of the CPU's width with fused multiply-adds where it has them.
 #[inline(always)]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let (a8, a_rest) = a.as_chunks::<8>();
-    let (b8, b_rest) = b.as_chunks::<8>();
-    let mut acc = [0f32; 8];
-    for (a, b) in a8.iter().zip(b8) {
-        for l in 0..8 {
-            acc[l] += a[l] * b[l];
-        }
+fn dot<S: pulp::Simd>(simd: S, a: &[f32], b: &[f32]) -> f32 {
+    let (a_head, a_tail) = S::as_simd_f32s(a);
+    let (b_head, b_tail) = S::as_simd_f32s(b);
+    let mut acc = simd.splat_f32s(0.0);
+    for (&a, &b) in a_head.iter().zip(b_head) {
+        acc = simd.mul_add_e_f32s(a, b, acc);
     }
-    let tail: f32 = a_rest.iter().zip(b_rest).map(|(a, b)| a * b).sum();
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+    let tail: f32 = a_tail.iter().zip(b_tail).map(|(a, b)| a * b).sum();
+    simd.reduce_sum_f32s(acc) + tail
 }
 
 /// Mean of each sentence's token rows, L2-normalised (sentence-transformers' mean `Pooling`
