@@ -2,9 +2,10 @@
 //! weights.
 //!
 //! Why not burn's matmul: each call copies its input into a tensor and the product out of
-//! it again before the bias pass, and gemm packs the weights anew whenever the batch has more than a few rows. Here the
-//! weights are packed once, at load, into panels of [`NR`] output columns in the order the
-//! kernel reads them; the input rows are packed once per product; each product goes
+//! it again before the bias pass, and gemm packs the weights anew whenever the batch has more
+//! than a few rows. Here the weights are packed once, at load, into panels of [`NR`] output
+//! columns in the order the kernel reads them; the input rows are packed once per product;
+//! each product goes
 //! straight to its place in the output with the bias (and, for the inner feed-forward
 //! layer, the GELU) applied on the way. `gemm::gemm` itself is out of reach: it is
 //! `unsafe`, and the crate forbids unsafe code.
