@@ -13,6 +13,7 @@
 //! - each slab's text pairs are one block, so layer 1's weight gradient is a matrix
 //!   product per slab rather than a rank-1 update per pair;
 //! - numbers too small to move a weight are flushed before they turn subnormal (slow);
+//! - the long products take four rows per load of a weight row (they are bound by loads);
 //! - the passes run with AVX2 and FMA where the CPU has them;
 //! - all buffers are allocated once.
 
@@ -325,8 +326,8 @@ impl FastRgcn {
             b.h2[i * H..(i + 1) * H].copy_from_slice(&acc);
         }
         // Cross-entropy = ln Σ exp(z − max) − (z_label − max), in three passes so that the
-        // exponentials are one loop over every node's logits (libm's expf one at a time was
-        // a tenth of an epoch). The softmax is kept for the backward pass.
+        // exponentials are one loop over every node's logits (libm's expf, one at a time,
+        // was 5–8% of an epoch). The softmax is kept for the backward pass.
         let mut loss = 0f64;
         let mut correct = 0usize;
         for i in 0..self.n {
