@@ -9,28 +9,20 @@
 # 12 connections keep a 2-core machine (server and wrk together) saturated without queueing;
 # more connections only add queueing delay to every request.
 #
-# Needs wrk (Debian: apt-get install wrk), curl and python3.
+# Needs wrk (Debian: apt-get install wrk), curl and python3. CPMEM_BIN=path runs that binary
+# instead of building the release one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration="${1:-20}"
 connections="${2:-12}"
 threads="${3:-1}"
-target="${CARGO_TARGET_DIR:-target}"
+# shellcheck source=lib/serve.sh
+source scripts/lib/serve.sh
 
 command -v wrk >/dev/null || { echo "wrk is not installed (apt-get install wrk)" >&2; exit 1; }
-cargo build --release --quiet --bin cpmem
-bin="$target/release/cpmem"
-
-work="$(mktemp -d)"
-port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
-admin="cpmem_$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')"
 # wrk is one client far over any per-key budget: limits off.
-CPMEM_BIND="127.0.0.1:$port" CPMEM_DATA_DIR="$work/data" CPMEM_ADMIN_KEY="$admin" CPMEM_LOG=warn \
-    CPMEM_LIMITS_ROBOT_RATE=0 CPMEM_LIMITS_KEY_RATE=0 "$bin" serve &
-server=$!
-trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$work"' EXIT
-base="http://127.0.0.1:$port"
-for _ in $(seq 100); do curl -fs "$base/health" >/dev/null && break; sleep 0.1; done
+bin="$(cpmem_binary)"
+serve_cpmem "$bin" CPMEM_LIMITS_ROBOT_RATE=0 CPMEM_LIMITS_KEY_RATE=0
 
 robot="$(curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
     -d '{"name":"bench","role":"robot"}' "$base/v1/keys" | python3 -c 'import json,sys; print(json.load(sys.stdin)["secret"])')"

@@ -14,23 +14,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-3}"
-target="${CARGO_TARGET_DIR:-target}"
+# shellcheck source=lib/serve.sh
+source scripts/lib/serve.sh
 
-bin="${CPMEM_BIN:-}"
-if [ -z "$bin" ]; then
-    cargo build --release --quiet --bin cpmem
-    bin="$target/release/cpmem"
-fi
-
-work="$(mktemp -d)"
-port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
-admin="cpmem_$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')"
-CPMEM_BIND="127.0.0.1:$port" CPMEM_DATA_DIR="$work/data" CPMEM_ADMIN_KEY="$admin" CPMEM_LOG=warn \
-    "$bin" serve &
-server=$!
-trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$work"' EXIT
-base="http://127.0.0.1:$port"
-for _ in $(seq 100); do curl -fs "$base/health" >/dev/null && break; sleep 0.1; done
+bin="$(cpmem_binary)"
+serve_cpmem "$bin"
 
 curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
     --data-binary @"${CPMEM_STUDY_DATA:-../shared/data/co-learning}/raw-data.json" "$base/v1/import" >/dev/null

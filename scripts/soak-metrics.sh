@@ -17,26 +17,13 @@ max_seconds="${2:-240}"
 connections="${3:-12}"
 warmup="${4:-60}"
 round=20
-target="${CARGO_TARGET_DIR:-target}"
+# shellcheck source=lib/serve.sh
+source scripts/lib/serve.sh
 
 command -v wrk >/dev/null || { echo "wrk is not installed (apt-get install wrk)" >&2; exit 1; }
-bin="${CPMEM_BIN:-}"
-if [ -z "$bin" ]; then
-    cargo build --release --quiet --bin cpmem
-    bin="$target/release/cpmem"
-fi
-
-work="$(mktemp -d)"
-port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
-admin="cpmem_$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')"
 # Limits off: one robot key far over its budget would measure 429s, not matches.
-CPMEM_BIND="127.0.0.1:$port" CPMEM_DATA_DIR="$work/data" CPMEM_ADMIN_KEY="$admin" CPMEM_LOG=warn \
-    CPMEM_LIMITS_ROBOT_RATE=0 CPMEM_LIMITS_KEY_RATE=0 \
-    "$bin" serve &
-server=$!
-trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$work"' EXIT
-base="http://127.0.0.1:$port"
-for _ in $(seq 100); do curl -fs "$base/health" >/dev/null && break; sleep 0.1; done
+bin="$(cpmem_binary)"
+serve_cpmem "$bin" CPMEM_LIMITS_ROBOT_RATE=0 CPMEM_LIMITS_KEY_RATE=0
 
 robot="$(curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
     -d '{"name":"soak","role":"robot"}' "$base/v1/keys" | python3 -c 'import json,sys; print(json.load(sys.stdin)["secret"])')"
