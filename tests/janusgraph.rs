@@ -32,6 +32,7 @@ groovy.json.JsonOutput.toJson([
   actions: cps().out('has_situation').out().groupCount().by(T.label).next(),
   action_edges: cps().out('has_situation').outE().groupCount().by(T.label).next(),
   has_cp_from: cps().inE('has_cp').outV().groupCount().by(T.label).next(),
+  listed_from: cps().inE('listed').outV().groupCount().by(T.label).next(),
   robot: g.V().has('robot', 'ns', d.ns).count().next(),
   // By name, through the (ns, name) index: `has('participant', 'ns', …)` alone has no index
   // and reads every vertex of the server, which on a server that has kept many test runs
@@ -116,6 +117,8 @@ async fn cpmem_import_of_the_study_gives_the_graph_the_data_describes() {
         counts["has_cp_from"],
         json!({"robot": n, "participant": with_participant})
     );
+    // The listing's edges come from the same vertices.
+    assert_eq!(counts["listed_from"], counts["has_cp_from"]);
     assert_eq!(counts["robot"], 1);
     assert_eq!(counts["participant"], participants.len());
     assert_eq!(counts["participant_of_cps"], participants.len());
@@ -169,6 +172,100 @@ async fn migrations_run_once_and_a_broken_or_edited_step_stops_with_its_name() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("changed after it was applied"), "{err}");
+}
+
+/// CPs stored before migration 0008 have no `listed` edges: its data part adds them.
+#[tokio::test]
+async fn the_listing_migration_lists_cps_stored_before_it() {
+    let Some(store) = janusgraph_store().await else {
+        return;
+    };
+    let actor = cpmem::domain::Actor::cli();
+    let mut ids = Vec::new();
+    for (i, participant) in ["anna", "bert", "anna"].into_iter().enumerate() {
+        let content = cpmem::domain::parse_pattern_json(json!({
+            "name": format!("old {i}"),
+            "participant": participant,
+            "situation": [{"object": "Large rock"}],
+            "steps": [{"robot": {"action": "Wait"}}]
+        }))
+        .unwrap();
+        ids.push(
+            store
+                .create_pattern(content, None, &actor)
+                .await
+                .unwrap()
+                .id,
+        );
+    }
+    // As a store before 0008 left them.
+    let unlisted: u64 = store
+        .write(
+            "d = new groovy.json.JsonSlurper().parseText(p)
+             n = g.V().has('cp', 'ns', d.ns).inE('listed').count().next()
+             g.V().has('cp', 'ns', d.ns).inE('listed').drop().iterate()
+             groovy.json.JsonOutput.toJson(n)",
+            json!({}),
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        unlisted, 6,
+        "a robot and a participant edge for each of 3 CPs"
+    );
+    assert!(
+        store
+            .list_patterns(&Default::default(), page())
+            .await
+            .unwrap()
+            .items
+            .is_empty()
+    );
+
+    let (_, name, script) = migrate::STEPS
+        .iter()
+        .find(|(version, _, _)| *version == 8)
+        .expect("step 8");
+    loop {
+        let answer = store
+            .gremlin()
+            .run_plain(script, std::time::Duration::from_secs(45))
+            .await
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        if answer != "more" {
+            assert_eq!(answer, "applied");
+            break;
+        }
+    }
+    let listed: Vec<_> = store
+        .list_patterns(&Default::default(), page())
+        .await
+        .unwrap()
+        .items
+        .into_iter()
+        .map(|p| p.id)
+        .collect();
+    assert_eq!(listed, ids);
+    let anna = cpmem::store::PatternFilter {
+        participant: Some("anna".into()),
+        ..Default::default()
+    };
+    let of_anna: Vec<_> = store.list_patterns(&anna, page()).await.unwrap().items;
+    assert_eq!(
+        of_anna.iter().map(|p| p.id).collect::<Vec<_>>(),
+        [ids[0], ids[2]]
+    );
+    // Nothing left to add: a second run changes nothing.
+    let again = store
+        .gremlin()
+        .run_plain(script, std::time::Duration::from_secs(45))
+        .await
+        .unwrap();
+    assert_eq!(again, "present");
+}
+
+fn page() -> cpmem::store::PageRequest {
+    cpmem::store::PageRequest::first(50)
 }
 
 #[tokio::test]

@@ -76,6 +76,7 @@ contract!(
     gremlin_and_groovy_text_is_stored_verbatim,
     a_taken_cp_num_is_a_conflict_and_import_skips_it,
     listings_filter_and_page_with_cursors,
+    listings_follow_edits_and_filtered_pages_walk_on,
     updates_check_the_version_and_keep_cp_num,
     status_changes_raise_the_version_and_keep_the_reason,
     deleted_cps_are_gone_and_leave_a_tombstone,
@@ -289,6 +290,107 @@ async fn listings_filter_and_page_with_cursors(store: Backend) {
         ..Default::default()
     };
     assert_eq!(count(bracketed).await, 7);
+}
+
+/// Every page of `filter`, `limit` at a time, in order.
+async fn walk(store: &Backend, filter: &PatternFilter, limit: usize) -> Vec<Uuid> {
+    let mut seen = Vec::new();
+    let mut after = None;
+    loop {
+        let page = store
+            .list_patterns(filter, PageRequest { after, limit })
+            .await
+            .unwrap();
+        seen.extend(page.items.iter().map(|p| p.id));
+        match page.next_cursor {
+            Some(c) => after = Some(Cursor::decode(&c).unwrap()),
+            None => return seen,
+        }
+    }
+}
+
+async fn listings_follow_edits_and_filtered_pages_walk_on(store: Backend) {
+    let mut cps = Vec::new();
+    for i in 0..9u32 {
+        let mut c = sample(&format!("cp {i}"), Some(200 + i), "anna");
+        c.round = Some(1 + i % 3);
+        cps.push(store.create_pattern(c, None, &operator()).await.unwrap());
+    }
+    let ids: Vec<Uuid> = cps.iter().map(|p| p.id).collect();
+
+    // A filter the order does not hold (round) still pages in order, one CP at a time.
+    let round_one = PatternFilter {
+        round: Some(1),
+        ..Default::default()
+    };
+    assert_eq!(walk(&store, &round_one, 1).await, [ids[0], ids[3], ids[6]]);
+
+    // A new participant moves the CP to that participant's listing, in its place.
+    let mut moved = sample("cp 4", Some(204), "bert");
+    moved.round = cps[4].content.round;
+    store
+        .update_pattern(ids[4], cps[4].version, moved, &operator())
+        .await
+        .unwrap();
+    let of = |name: &str| PatternFilter {
+        participant: Some(name.into()),
+        ..Default::default()
+    };
+    assert_eq!(walk(&store, &of("bert"), 2).await, [ids[4]]);
+    let anna: Vec<Uuid> = ids.iter().copied().filter(|id| *id != ids[4]).collect();
+    assert_eq!(walk(&store, &of("anna"), 2).await, anna);
+    assert_eq!(walk(&store, &Default::default(), 4).await, ids);
+
+    // Status changes move CPs between the status listings and keep the order.
+    for i in [7, 1, 5] {
+        store
+            .set_status(ids[i], Status::Disabled, "test", &operator())
+            .await
+            .unwrap();
+    }
+    let disabled = PatternFilter {
+        status: Some(Status::Disabled),
+        ..Default::default()
+    };
+    assert_eq!(walk(&store, &disabled, 2).await, [ids[1], ids[5], ids[7]]);
+    let active_anna = PatternFilter {
+        status: Some(Status::Active),
+        participant: Some("anna".into()),
+        ..Default::default()
+    };
+    assert_eq!(
+        walk(&store, &active_anna, 2).await,
+        [ids[0], ids[2], ids[3], ids[6], ids[8]]
+    );
+    assert_eq!(store.count_patterns(&active_anna).await.unwrap(), 5);
+
+    // One cp_num, with the other filters and a cursor checked on it.
+    let by_num = |status| PatternFilter {
+        cp_num: Some(205),
+        status: Some(status),
+        ..Default::default()
+    };
+    assert_eq!(walk(&store, &by_num(Status::Disabled), 10).await, [ids[5]]);
+    assert!(walk(&store, &by_num(Status::Active), 10).await.is_empty());
+    let past = store
+        .list_patterns(
+            &by_num(Status::Disabled),
+            PageRequest {
+                after: Some(Cursor {
+                    key: cps[6].created_at.timestamp_micros(),
+                    id: ids[6].to_string(),
+                }),
+                limit: 10,
+            },
+        )
+        .await
+        .unwrap();
+    assert!(past.items.is_empty());
+
+    // A deleted CP leaves every listing.
+    store.delete_pattern(ids[0], &operator()).await.unwrap();
+    assert_eq!(walk(&store, &round_one, 2).await, [ids[3], ids[6]]);
+    assert_eq!(store.count_patterns(&Default::default()).await.unwrap(), 8);
 }
 
 async fn updates_check_the_version_and_keep_cp_num(store: Backend) {

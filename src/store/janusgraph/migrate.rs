@@ -48,7 +48,16 @@ pub const STEPS: &[(u32, &str, &str)] = &[
         "0007_read_modify_write_locks",
         include_str!("../../../migrations/janusgraph/0007_read_modify_write_locks.groovy"),
     ),
+    (
+        8,
+        "0008_listed_edges",
+        include_str!("../../../migrations/janusgraph/0008_listed_edges.groovy"),
+    ),
 ];
+
+/// What a step answers when it did part of its work (a data step that goes in batches, so
+/// that each run stays within the server's time limit) and wants to be run again.
+const STEP_WANTS_MORE: &str = "more";
 
 #[derive(Debug, Deserialize)]
 struct Recorded {
@@ -94,7 +103,8 @@ pub async fn status(gremlin: &Gremlin) -> StoreResult<Status> {
 ///
 /// Steps guard themselves (a step whose first element exists answers `present`), so a
 /// process that died between a step and its record, or two processes starting at once,
-/// end in the same schema.
+/// end in the same schema. A step that answers `more` is run again until it answers
+/// something else.
 pub async fn apply(gremlin: &Gremlin) -> StoreResult<usize> {
     // Within one process (tests open many stores) apply once per server, one at a time.
     static DONE: OnceLock<Mutex<HashSet<String>>> = OnceLock::new();
@@ -129,14 +139,24 @@ pub async fn apply_steps(gremlin: &Gremlin, steps: &[(u32, &str, &str)]) -> Stor
             }
             continue;
         }
-        let answer = gremlin
-            .run_plain(script, MIGRATION_TIMEOUT)
-            .await
-            .map_err(|e| match e {
-                StoreError::Unavailable(m) => StoreError::Unavailable(m),
-                other => StoreError::caused(format!("JanusGraph migration {name} failed"), other),
-            })?;
-        tracing::info!(migration = name, answer = %answer, "JanusGraph migration step done");
+        let mut runs = 0;
+        let answer = loop {
+            let answer =
+                gremlin
+                    .run_plain(script, MIGRATION_TIMEOUT)
+                    .await
+                    .map_err(|e| match e {
+                        StoreError::Unavailable(m) => StoreError::Unavailable(m),
+                        other => {
+                            StoreError::caused(format!("JanusGraph migration {name} failed"), other)
+                        }
+                    })?;
+            runs += 1;
+            if answer.trim() != STEP_WANTS_MORE {
+                break answer;
+            }
+        };
+        tracing::info!(migration = name, answer = %answer, runs, "JanusGraph migration step done");
         let _: serde_json::Value = gremlin
             .call_write(
                 scripts::MIGRATION_RECORD,

@@ -587,8 +587,12 @@ impl KeyStore for JanusGraphStore {
     }
 }
 
-/// CPs per import transaction (see `import_patterns`).
-const IMPORT_BATCH: usize = 25;
+/// CPs per import transaction (see `import_patterns`). JanusGraph checks each unique
+/// property a transaction sets against every vertex it has added, so a batch costs more
+/// than linearly; one round trip per CP costs more still. On BerkeleyJE the study imports
+/// at 56 CPs/s one at a time, ~140 in batches of 5 or 10 and ~90 in batches of 25
+/// (`cargo bench --bench api`).
+const IMPORT_BATCH: usize = 10;
 
 #[async_trait]
 impl Store for JanusGraphStore {

@@ -4,6 +4,7 @@ if (v == null) { return answer([error: 'not_found']) }
 cur = v.value('version') as long
 setAll(v, [status: d.status, status_reason: d.reason, version: cur + 1L,
            updated_us: d.updated_us as long, change_seq: bump()])
+relist(v)
 d.audit.before_version = cur
 d.audit.after_version = cur + 1L
 audit(d.audit)

@@ -1,6 +1,6 @@
 // Records an episode's outcome and fills it into every CP created in the episode, as a
 // new version of each; one transaction.
-v = g.V().has('episode', 'episode_id', d.id).has('ns', ns).tryNext().orElse(null)
+v = byId('episode', 'episode_id', d.id)
 if (v == null) { return answer([error: 'not_found']) }
 if (v.property('has_outcome').isPresent() && v.value('has_outcome')) { return answer([error: 'outcome']) }
 setAll(v, d.episode)
@@ -16,6 +16,7 @@ for (c in d.cps) {
               content: c.content, time_elapsed: c.outcome.time_elapsed,
               ticks_lasted: c.outcome.ticks_lasted, remaining_rocks: c.outcome.remaining_rocks,
               victim_harm: c.outcome.victim_harm, success: c.outcome.success])
+  relist(cp)
   audit(c.audit)
 }
 audit(d.audit)

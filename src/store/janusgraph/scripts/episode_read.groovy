@@ -8,7 +8,7 @@ epOut = { v ->
   m
 }
 if (d.id != null) {
-  v = g.V().has('episode', 'episode_id', d.id).has('ns', ns).tryNext().orElse(null)
+  v = byId('episode', 'episode_id', d.id)
   return answer(v == null ? [] : [epOut(v)])
 }
 answer(g.V().has('episode', 'ns', ns).has('has_outcome', true).has('condition')

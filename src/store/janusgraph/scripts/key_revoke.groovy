@@ -1,6 +1,6 @@
 KEY_KEYS = ['key_id', 'name', 'role', 'prefix', 'created_us', 'revoked_us'] as String[]
-v = g.V().has('api_key', 'key_id', d.id).has('ns', ns).hasNot('revoked_us').tryNext().orElse(null)
-if (v == null) { return answer([error: 'not_found']) }
+v = byId('api_key', 'key_id', d.id)
+if (v == null || v.property('revoked_us').isPresent()) { return answer([error: 'not_found']) }
 // In the same transaction as the revocation, so two revocations cannot both pass the count.
 if (v.value('role') == 'admin' &&
     g.V().has('api_key', 'ns', ns).has('role', 'admin').hasNot('revoked_us').count().next() <= 1) {

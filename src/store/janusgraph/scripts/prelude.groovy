@@ -13,16 +13,44 @@ setAll = { v, Map props ->
   }
   v
 }
+// JanusGraph checks every query a transaction makes (and every unique property it sets)
+// against each vertex the transaction has added so far, so a script that writes many
+// vertices looks each thing up once, before its writes, and keeps it here.
 // The namespace's change counter, raised by every CP write (the change feed's sequence).
+counterVertex = null
+findCounter = {
+  if (counterVertex == null) { counterVertex = g.V().has('counter', 'ns', ns).tryNext().orElse(null) }
+}
 bump = {
-  def c = g.V().has('counter', 'ns', ns).tryNext().orElse(null)
-  if (c == null) { c = graph.addVertex(T.label, 'counter', 'ns', ns, 'seq', 0L) }
-  def s = (c.value('seq') as long) + 1L
-  c.property('seq', s)
+  findCounter()
+  if (counterVertex == null) { counterVertex = graph.addVertex(T.label, 'counter', 'ns', ns, 'seq', 0L) }
+  def s = (counterVertex.value('seq') as long) + 1L
+  counterVertex.property('seq', s)
   s
 }
+// The namespace's participant vertices by name, looked up (or added) once per script.
+participants = [:]
+findParticipants = { Collection names ->
+  def wanted = names.findAll { it != null && !participants.containsKey(it) }.unique()
+  if (!wanted.isEmpty()) {
+    g.V().has('participant', 'ns', ns).has('name', within(wanted)).toList().each { participants[it.value('name')] = it }
+  }
+}
+participantNamed = { String name ->
+  findParticipants([name])
+  if (!participants.containsKey(name)) {
+    participants[name] = graph.addVertex(T.label, 'participant', 'ns', ns, 'name', name)
+  }
+  participants[name]
+}
 audit = { Map a -> setAll(graph.addVertex(T.label, 'audit', 'ns', ns), a) }
-findCp = { String id -> g.V().has('cp', 'cp_id', id).has('ns', ns).tryNext().orElse(null) }
+// A vertex by its server-wide unique id, when it is in this namespace. The namespace is
+// checked on the vertex: asked as `has(key, id).has('ns', ns)`, JanusGraph joins the unique
+// index with the namespace's index and reads every vertex of the namespace (a CP read took
+// 3.5 ms at 209 CPs instead of 1.2 ms, and grows with the namespace).
+inNs = { v -> (v != null && v.value('ns') == ns) ? v : null }
+byId = { String label, String key, String id -> inNs(g.V().has(label, key, id).tryNext().orElse(null)) }
+findCp = { String id -> byId('cp', 'cp_id', id) }
 CP_KEYS = ['cp_id', 'status', 'status_reason', 'version', 'created_us', 'updated_us',
            'episode_id', 'content', 'change_seq'] as String[]
 cpOut = { v ->
@@ -44,10 +72,16 @@ writeGraph = { cp, Map gf ->
     }
   }
   if (gf.participant != null) {
-    def who = g.V().has('participant', 'ns', ns).has('name', gf.participant).tryNext().orElse(null)
-    if (who == null) { who = graph.addVertex(T.label, 'participant', 'ns', ns, 'name', gf.participant) }
-    who.addEdge('has_cp', cp)
+    participantNamed(gf.participant).addEdge('has_cp', cp)
   }
+}
+// A CP's `listed` edges, from the robot and from its participant (every `has_cp` source),
+// carry the properties the listing and the change feed find CPs by (migration 0008): call
+// after every write that changes them or the participant.
+relist = { cp ->
+  cp.edges(Direction.IN, 'listed').each { it.remove() }
+  def props = ['created_us', 'cp_id', 'status', 'change_seq'].collectMany { [it, cp.value(it)] }
+  cp.vertices(Direction.IN, 'has_cp').each { from -> from.addEdge('listed', cp, *props) }
 }
 dropGraph = { cp ->
   g.V(cp).out('has_situation').out().drop().iterate()

@@ -6,6 +6,7 @@ d.cps.each { c ->
   def v = setAll(graph.addVertex(T.label, 'cp', 'ns', ns), c.props)
   robot.addEdge('has_cp', v)
   writeGraph(v, c.graph)
+  relist(v)
 }
 d.tombstones.each { t ->
   graph.addVertex(T.label, 'tombstone', 'ns', ns, 'cp_id', t.cp_id, 'change_seq', t.change_seq as long)

@@ -1,7 +1,7 @@
 // Runs newest first: one by id (d.id), the unfinished ones (d.unfinished), the newest
 // succeeded one (d.succeeded), or a page (d.limit, after d.after_key/d.after_id).
 t = g.V().has('training_run', 'ns', ns)
-if (d.id != null) { t = g.V().has('training_run', 'run_id', d.id).has('ns', ns) }
+if (d.id != null) { t = g.V().has('training_run', 'run_id', d.id).filter { it.get().value('ns') == ns } }
 if (d.unfinished) { t = t.has('status', within('queued', 'running')) }
 if (d.succeeded) { t = t.has('status', 'succeeded') }
 if (d.after_key != null) {

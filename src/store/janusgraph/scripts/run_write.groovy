@@ -1,7 +1,7 @@
 // Creates (d.create) or replaces a training run's document; with d.activation also makes
 // that the active selection (closing the previous one). Audits d.audit when given. With
 // d.expect, replaces it only while its status is still d.expect.
-v = g.V().has('training_run', 'run_id', d.id).has('ns', ns).tryNext().orElse(null)
+v = byId('training_run', 'run_id', d.id)
 if (d.create) {
   if (v != null) { return answer([error: 'conflict']) }
   v = graph.addVertex(T.label, 'training_run', 'ns', ns, 'run_id', d.id, 'created_us', d.created_us as long)
