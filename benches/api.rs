@@ -145,7 +145,6 @@ const PARTICIPANTS: usize = 10;
 /// Pages of 100 over HTTP out of `n` small CPs (10 participants, 4 rounds, 1% disabled):
 /// the first page, the next ones by cursor, and filtered walks.
 async fn listing(n: usize) -> anyhow::Result<()> {
-    use cpmem::store::PatternStore;
     let dir = tempfile::tempdir()?;
     let settings = settings(dir.path());
     let store = open_store(&settings).await?;
@@ -194,7 +193,8 @@ async fn listing(n: usize) -> anyhow::Result<()> {
             .await?;
     }
     println!(
-        "listing ({backend}): {n} CPs stored in {:.1} s, {} disabled",
+        "listing ({backend}, namespace {}): {n} CPs stored in {:.1} s, {} disabled",
+        settings.janusgraph.namespace,
         stored.as_secs_f64(),
         disabled.len()
     );

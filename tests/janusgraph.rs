@@ -22,6 +22,11 @@ fn study_file() -> std::path::PathBuf {
     cpmem::config::study_file(&dir, cpmem::config::STUDY_CPS).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Held by the tests that write or scan many vertices. The listing migration's data step reads
+/// every CP of the server, and under BerkeleyJE's SERIALIZABLE that read locks what an import
+/// writes: side by side, this file took 199 s instead of 21.
+static BULK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 /// Vertex and edge counts of one namespace's CP graphs, by label.
 const COUNTS: &str = r#"
 d = new groovy.json.JsonSlurper().parseText(p)
@@ -44,6 +49,7 @@ groovy.json.JsonOutput.toJson([
 
 #[tokio::test]
 async fn cpmem_import_of_the_study_gives_the_graph_the_data_describes() {
+    let _one_at_a_time = BULK.lock().await;
     if janusgraph_store().await.is_none() {
         return;
     }
@@ -174,9 +180,63 @@ async fn migrations_run_once_and_a_broken_or_edited_step_stops_with_its_name() {
     assert!(err.contains("changed after it was applied"), "{err}");
 }
 
+/// The change feed comes in pages of 1,000 live CPs; a reader sees one whole feed.
+#[tokio::test]
+async fn the_change_feed_pages_through_many_cps() {
+    let _one_at_a_time = BULK.lock().await;
+    let Some(store) = janusgraph_store().await else {
+        return;
+    };
+    let contents = (0..2_345)
+        .map(|i| {
+            cpmem::domain::parse_pattern_json(json!({
+                "cp_num": i,
+                "name": format!("many {i}"),
+                "situation": [{"object": "Large rock"}],
+                "steps": [{"robot": {"action": "Wait"}}]
+            }))
+            .unwrap()
+        })
+        .collect();
+    let actor = cpmem::domain::Actor::cli();
+    store.import_patterns(contents, &actor).await.unwrap();
+    let some = store
+        .list_patterns(&Default::default(), page())
+        .await
+        .unwrap()
+        .items;
+    store.delete_pattern(some[3].id, &actor).await.unwrap();
+
+    let all = store.changes_since(0).await.unwrap();
+    assert_eq!(all.latest, 2_346, "2,345 creates and a delete");
+    assert_eq!(
+        all.changes.len(),
+        2_345,
+        "one change per CP, the deleted one as a tombstone"
+    );
+    let seqs: Vec<u64> = all.changes.iter().map(|c| c.seq).collect();
+    assert!(seqs.windows(2).all(|w| w[0] < w[1]), "in order, none twice");
+    assert_eq!(
+        all.changes.iter().filter(|c| c.pattern.is_none()).count(),
+        1
+    );
+    let tail = store.changes_since(1_200).await.unwrap();
+    assert_eq!(tail.latest, 2_346);
+    let keys = |changes: &[cpmem::store::Change]| -> Vec<(u64, uuid::Uuid)> {
+        changes.iter().map(|c| (c.seq, c.id)).collect()
+    };
+    assert_eq!(
+        keys(&tail.changes),
+        keys(&all.changes[all.changes.len() - tail.changes.len()..])
+    );
+    assert!(tail.changes.iter().all(|c| c.seq > 1_200));
+    assert!(store.changes_since(2_346).await.unwrap().changes.is_empty());
+}
+
 /// CPs stored before migration 0008 have no `listed` edges: its data part adds them.
 #[tokio::test]
 async fn the_listing_migration_lists_cps_stored_before_it() {
+    let _one_at_a_time = BULK.lock().await;
     let Some(store) = janusgraph_store().await else {
         return;
     };

@@ -1,19 +1,18 @@
-//! One Gremlin Server connection pool and the calling convention every JanusGraph store
-//! uses: a constant script (cached compiled on the server) with exactly one binding `p`,
-//! a JSON text holding all values, answered by one JSON text.
+//! The calling convention every JanusGraph store uses, over one connection pool
+//! ([`super::wire`]): a constant script (cached compiled on the server) with exactly one
+//! binding `p`, a JSON text holding all values, answered by one JSON text.
 //!
-//! Why JSON text and not a nested GValue binding: gremlin-client 0.8 panics on a
-//! `GValue::Null` binding and fails a whole response on a null or an unsupported type in
-//! a result; strings cross the client untouched, and Groovy's own JSON reader/writer does
-//! the rest on the server. Values never become script text.
+//! Why JSON text and not typed GraphSON values: strings cross untouched, absent values
+//! (null) and number widths never meet GraphSON's types, and Groovy's own JSON reader and
+//! writer do the rest on the server. Values never become script text.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use futures::StreamExt;
-use gremlin_client::aio::GremlinClient;
-use gremlin_client::{ConnectionOptions, GValue, GremlinError};
 use serde::de::DeserializeOwned;
 
+use super::wire::{Pool, WireError};
 use crate::store::{StoreError, StoreResult};
 
 /// Round trips that take longer than this count as an outage.
@@ -31,7 +30,7 @@ static WRITE_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 #[derive(Clone)]
 pub struct Gremlin {
-    client: GremlinClient,
+    pool: Arc<Pool>,
     url: String,
 }
 
@@ -56,9 +55,8 @@ impl Failure {
     }
 }
 
-/// Host, port and TLS from `ws://host:port/gremlin`: the client builds the URL itself
-/// and always uses the path `/gremlin`, so a different path is refused here.
-/// (Hand-written: four fields, not worth a URL crate.)
+/// Host, port and TLS from `ws://host:port/gremlin`. Gremlin Server's path is `/gremlin`,
+/// so a different path is refused here. (Hand-written: four fields, not worth a URL crate.)
 fn parse_url(url: &str) -> StoreResult<(String, u16, bool)> {
     let bad = |why: &str| StoreError::internal(format!("janusgraph.url {url:?}: {why}"));
     let (ssl, rest) = if let Some(rest) = url.strip_prefix("ws://") {
@@ -71,7 +69,7 @@ fn parse_url(url: &str) -> StoreResult<(String, u16, bool)> {
     let (authority, path) = rest.split_once('/').unwrap_or((rest, "gremlin"));
     if path != "gremlin" {
         return Err(bad(
-            "the path must be /gremlin (gremlin-client does not allow another)",
+            "the path must be /gremlin (Gremlin Server's WebSocket path)",
         ));
     }
     let (host, port) = match authority.rsplit_once(':') {
@@ -92,18 +90,8 @@ impl Gremlin {
     /// Builds the pool; connections are opened on first use and re-opened after an outage.
     pub async fn connect(url: &str, pool_size: u32) -> StoreResult<Self> {
         let (host, port, ssl) = parse_url(url)?;
-        let options = ConnectionOptions::builder()
-            .host(host)
-            .port(port)
-            .ssl(ssl)
-            .pool_size(pool_size)
-            .pool_connection_timeout(Some(Duration::from_secs(5)))
-            .build();
-        let client = GremlinClient::connect(options)
-            .await
-            .map_err(|e| StoreError::Unavailable(format!("JanusGraph at {url}: {e}")))?;
         Ok(Self {
-            client,
+            pool: Arc::new(Pool::new(host, port, ssl, pool_size)),
             url: url.to_owned(),
         })
     }
@@ -213,29 +201,19 @@ impl Gremlin {
         binding: Option<&String>,
         timeout: Duration,
     ) -> Result<String, Failure> {
-        let run = async {
-            let bindings: Vec<(&str, &dyn gremlin_client::ToGValue)> = match binding {
-                Some(b) => vec![("p", b)],
-                None => Vec::new(),
-            };
-            let mut results = self.client.execute(script, &bindings).await?;
-            let mut text = None;
-            while let Some(value) = results.next().await {
-                if text.is_none() {
-                    text = Some(value?);
-                }
-            }
-            Ok::<_, GremlinError>(text)
+        let bindings: Vec<(&str, &str)> = match binding {
+            Some(b) => vec![("p", b.as_str())],
+            None => Vec::new(),
         };
-        match tokio::time::timeout(timeout, run).await {
-            // Waiting for a pooled connection gives up sooner (5 s), so the request was sent.
+        match tokio::time::timeout(timeout, self.pool.eval(script, &bindings)).await {
+            // Waiting for a connection gives up sooner (5 s), so the request was sent.
             Err(_) => Err(Failure::NoAnswer(format!(
                 "JanusGraph did not answer within {timeout:?}"
             ))),
             Ok(Err(e)) => Err(classify(e)),
             Ok(Ok(None)) => Ok(String::new()),
-            Ok(Ok(Some(GValue::String(s)))) => Ok(s),
-            Ok(Ok(Some(other))) => Ok(format!("{other:?}")),
+            Ok(Ok(Some(serde_json::Value::String(s)))) => Ok(s),
+            Ok(Ok(Some(other))) => Ok(other.to_string()),
         }
     }
 }
@@ -262,10 +240,9 @@ const SHUTTING_DOWN: &[&str] = &[
 /// Script errors all arrive as code 597 (598 is the server's own time-out): tell them
 /// apart by message. A script error means the server answered, so nothing it refused was
 /// committed; only a socket that broke while the answer was awaited leaves that unknown.
-fn classify(e: GremlinError) -> Failure {
-    use tungstenite::Error as Ws;
+fn classify(e: WireError) -> Failure {
     match e {
-        GremlinError::Request((code, message)) => {
+        WireError::Server { code, message } => {
             let contention = [
                 "Lock expired",
                 "Deadlock",
@@ -311,23 +288,11 @@ fn classify(e: GremlinError) -> Failure {
                 )))
             }
         }
-        GremlinError::Serde(e) => {
-            Failure::Store(StoreError::caused("unreadable answer from JanusGraph", e))
-        }
-        // The client's reader reports a socket error to every request awaiting an answer
-        // as "Error from ws ..." (or as a closed connection, which a send onto an already
-        // closed socket reports too: then the request may not have gone out, but it cannot
-        // be told apart, so it counts as sent).
-        GremlinError::Generic(m) if m.starts_with("Error from ws") => {
-            Failure::NoAnswer(format!("JanusGraph connection lost: {m}"))
-        }
-        GremlinError::WebSocketAsync(e @ (Ws::ConnectionClosed | Ws::AlreadyClosed)) => {
-            Failure::NoAnswer(format!("JanusGraph connection lost: {e}"))
-        }
-        // Connection refused, closed socket, pool time-out: the server is away.
-        other => Failure::Store(StoreError::Unavailable(format!(
-            "JanusGraph unreachable: {other}"
-        ))),
+        WireError::Garbled(m) => Failure::Store(StoreError::internal(m)),
+        // The socket broke while the answer was awaited: the request may have run.
+        WireError::Lost(m) => Failure::NoAnswer(m),
+        // Connection refused, no free connection in time: the server is away.
+        WireError::Unreachable(m) => Failure::Store(StoreError::Unavailable(m)),
     }
 }
 
@@ -361,7 +326,10 @@ mod tests {
 
     #[test]
     fn errors_are_classified_by_message() {
-        let req = |m: &str| GremlinError::Request((597, m.to_owned()));
+        let req = |m: &str| WireError::Server {
+            code: 597,
+            message: m.to_owned(),
+        };
         assert!(matches!(
             classify(req(
                 "Adding this property for key [~T$SchemaName] and value [x] violates a uniqueness constraint [cpByNum]"
@@ -389,49 +357,46 @@ mod tests {
             Failure::Store(StoreError::Internal { .. })
         ));
         assert!(matches!(
-            classify(GremlinError::Generic("Async pool timeout".into())),
+            classify(WireError::Unreachable(
+                "no free connection within 5s".into()
+            )),
             Failure::Store(StoreError::Unavailable(_))
         ));
     }
 
     #[test]
     fn a_clean_shutdown_is_an_outage_and_a_lost_answer_is_told_apart() {
+        let req = |m: &str| WireError::Server {
+            code: 597,
+            message: m.to_owned(),
+        };
         // What a stopping JanusGraph answered in issue 11: an outage, not a bug.
         assert!(matches!(
-            classify(GremlinError::Request((597, "Graph has been closed".into()))),
+            classify(req("Graph has been closed")),
             Failure::Store(StoreError::Unavailable(_))
         ));
         // Seen in CI, a script running as the graph closed.
         assert!(matches!(
-            classify(GremlinError::Request((
-                597,
-                "Operation cannot be executed because the enclosing transaction is closed".into()
-            ))),
+            classify(req(
+                "Operation cannot be executed because the enclosing transaction is closed"
+            )),
             Failure::Store(StoreError::Unavailable(_))
         ));
         // Seen in CI, the instant the graph closed under a running write: re-run, and the
         // re-run meets the closed graph (an outage) or a store that answers.
         assert!(matches!(
-            classify(GremlinError::Request((
-                597,
-                "Vertex with id 40976584 was removed.".into()
-            ))),
+            classify(req("Vertex with id 40976584 was removed.")),
             Failure::Contention(_)
         ));
         // Nothing was sent: the server was not there.
-        let refused = std::io::Error::from(std::io::ErrorKind::ConnectionRefused);
         assert!(matches!(
-            classify(GremlinError::WebSocketAsync(tungstenite::Error::Io(
-                refused
-            ))),
+            classify(WireError::Unreachable("Connection refused".into())),
             Failure::Store(StoreError::Unavailable(_))
         ));
         // The socket broke while the answer was awaited.
-        for lost in [
-            GremlinError::Generic("Error from ws IO error: Connection reset by peer".into()),
-            GremlinError::WebSocketAsync(tungstenite::Error::ConnectionClosed),
-        ] {
-            assert!(matches!(classify(lost), Failure::NoAnswer(_)));
-        }
+        assert!(matches!(
+            classify(WireError::Lost("Connection reset by peer".into())),
+            Failure::NoAnswer(_)
+        ));
     }
 }

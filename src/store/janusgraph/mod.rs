@@ -1,4 +1,4 @@
-//! The JanusGraph store: Gremlin over WebSocket (gremlin-client, tokio), the paper's graph
+//! The JanusGraph store: Gremlin over WebSocket (`wire`, tokio), the paper's graph
 //! as the stored form.
 //!
 //! A CP is a `cp` vertex (identity, status, version, outcome, and its content as JSON so a
@@ -19,6 +19,7 @@ mod leases;
 pub mod migrate;
 mod runs;
 mod scripts;
+mod wire;
 
 use async_trait::async_trait;
 use serde::Deserialize;
@@ -449,32 +450,52 @@ impl PatternStore for JanusGraphStore {
             live: Vec<PatternRow>,
             dead: Vec<Dead>,
         }
-        let feed: Feed = self
-            .call(scripts::CP_CHANGES, json!({ "after": after }))
-            .await?;
-        let mut changes = Vec::with_capacity(feed.live.len() + feed.dead.len());
-        for row in feed.live {
-            let seq = row.change_seq.unwrap_or_default();
-            let pattern = row.decode()?;
-            changes.push(Change {
-                seq,
-                id: pattern.id,
-                pattern: Some(pattern),
-            });
-        }
-        for dead in feed.dead {
-            changes.push(Change {
-                seq: dead.change_seq,
-                id: Uuid::parse_str(&dead.cp_id)
-                    .map_err(|e| StoreError::caused("tombstone id", e))?,
-                pattern: None,
-            });
-        }
+        // In pages up to the latest sequence number of the first call: a replica starting
+        // on 100,000 CPs would otherwise ask for all of them in one answer, which outlasts
+        // every time limit. A CP written meanwhile has a number past that one, and the next
+        // poll brings it.
+        let mut changes = Vec::new();
+        let mut from = after;
+        let mut upto: Option<u64> = None;
+        let latest = loop {
+            let feed: Feed = self
+                .call(
+                    scripts::CP_CHANGES,
+                    // Tombstones are few: the first call brings all of the range's.
+                    json!({
+                        "after": from,
+                        "upto": upto,
+                        "limit": CHANGES_PAGE,
+                        "tombstones": upto.is_none(),
+                    }),
+                )
+                .await?;
+            let full_page = feed.live.len() == CHANGES_PAGE;
+            for row in feed.live {
+                let seq = row.change_seq.unwrap_or_default();
+                from = from.max(seq);
+                let pattern = row.decode()?;
+                changes.push(Change {
+                    seq,
+                    id: pattern.id,
+                    pattern: Some(pattern),
+                });
+            }
+            for dead in feed.dead {
+                changes.push(Change {
+                    seq: dead.change_seq,
+                    id: Uuid::parse_str(&dead.cp_id)
+                        .map_err(|e| StoreError::caused("tombstone id", e))?,
+                    pattern: None,
+                });
+            }
+            let latest = *upto.get_or_insert(feed.latest);
+            if !full_page || from >= latest {
+                break latest;
+            }
+        };
         changes.sort_by_key(|c| c.seq);
-        Ok(ChangeSet {
-            latest: feed.latest,
-            changes,
-        })
+        Ok(ChangeSet { latest, changes })
     }
 }
 
@@ -586,6 +607,9 @@ impl KeyStore for JanusGraphStore {
         }
     }
 }
+
+/// Live CPs per change-feed call (see `changes_since`).
+const CHANGES_PAGE: usize = 1_000;
 
 /// CPs per import transaction (see `import_patterns`). JanusGraph checks each unique
 /// property a transaction sets against every vertex it has added, so a batch costs more

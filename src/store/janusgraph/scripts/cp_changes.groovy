@@ -1,14 +1,17 @@
-// The change feed after d.after: live CPs and tombstones, plus the latest sequence number.
-// Every replica asks four times a second; when nothing changed the counter alone answers.
-// The live CPs come from the robot's `listed` edges by their change_seq index, so a change
-// costs a read of the changed CPs only, not of every CP of the namespace.
+// The change feed after d.after, up to d.upto (the latest sequence number when absent): at
+// most d.limit live CPs in sequence order, the range's tombstones (with d.tombstones), and
+// the latest sequence number. Every replica asks four times a second; when nothing changed
+// the counter alone answers. The live CPs come from the robot's `listed` edges by their
+// change_seq index, so a call reads the changed CPs only, not every CP of the namespace.
 after = d.after as long
 latest = g.V().has('counter', 'ns', ns).values('seq').tryNext().orElse(0L)
 if (latest <= after) { return answer([latest: latest, live: [], dead: []]) }
+upto = d.upto == null ? latest : d.upto as long
 robot = g.V().has('robot', 'ns', ns).tryNext().orElse(null)
 live = robot == null ? [] :
-  g.V(robot).outE('listed').has('change_seq', gt(after)).inV().toList().collect { cpOut(it) }
-dead = g.V().has('tombstone', 'ns', ns).has('change_seq', gt(after)).toList().collect {
+  g.V(robot).outE('listed').has('change_seq', gt(after)).has('change_seq', lte(upto))
+    .order().by('change_seq').limit(d.limit as long).inV().toList().collect { cpOut(it) }
+dead = !d.tombstones ? [] : g.V().has('tombstone', 'ns', ns).has('change_seq', gt(after)).has('change_seq', lte(upto)).toList().collect {
   [cp_id: it.value('cp_id'), change_seq: it.value('change_seq')]
 }
 answer([latest: latest, live: live, dead: dead])
