@@ -112,7 +112,8 @@ impl EpisodeStore for JanusGraphStore {
             },
             "audit": audit_props(&audit),
         });
-        let _: Value = self.write(scripts::EPISODE_CREATE, params).await?;
+        // Only new vertices: it need not wait behind this process's CP writes (gremlin.rs).
+        let _: Value = self.write_unqueued(scripts::EPISODE_CREATE, params).await?;
         Ok(episode)
     }
 

@@ -22,10 +22,14 @@ pub const MIGRATION_TIMEOUT: Duration = Duration::from_secs(45);
 /// Writes that lose a lock race (BerkeleyJE SERIALIZABLE) are re-run this many times.
 const ATTEMPTS: u32 = 12;
 
-/// One write at a time from this process. BerkeleyJE's SERIALIZABLE isolation (needed for
-/// the unique indexes) locks key ranges, so concurrent writers, even to different
-/// namespaces, deadlock each other often; queueing them here is cheaper than the retries.
-/// Writers in other processes still meet the retry loop.
+/// One write at a time from this process, for writes that share a vertex with others: every
+/// CP write raises its namespace's change counter. BerkeleyJE's SERIALIZABLE isolation
+/// (needed for the unique indexes) then makes concurrent writers wait on each other's locks
+/// until one times out: four writers changing four CPs' status at once managed 1 write/s with
+/// 30% refused, against 70/s one at a time (`scripts/bench-janusgraph-writers.py`). Writes
+/// that only add vertices of their own (an episode, an audit entry, a lease) run side by side
+/// instead ([`Gremlin::call_write_unqueued`]): four audit writers append 134–141/s where one
+/// appends 91–108/s. Writers in other processes meet the retry loop.
 static WRITE_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 #[derive(Clone)]
@@ -149,9 +153,10 @@ impl Gremlin {
         self.call_as(script, params, true).await
     }
 
-    /// [`Gremlin::call_write`] without the queue, for a small write on a vertex of its own
-    /// that must not wait behind this process's bulk writes (a lease renewal behind an
-    /// import would let the lease run out). It meets the retry loop, like other processes.
+    /// [`Gremlin::call_write`] without the queue, for a write of vertices of its own that
+    /// need not wait behind this process's CP writes: a robot's new episode, an audit entry, a
+    /// lease renewal (behind an import it would let the lease run out). It meets the retry
+    /// loop, like other processes.
     pub async fn call_write_unqueued<T: DeserializeOwned>(
         &self,
         script: &str,

@@ -4,9 +4,11 @@
 //! A CP is a `cp` vertex (identity, status, version, outcome, and its content as JSON so a
 //! read returns exactly what was written) with `robot -has_cp->` and `participant -has_cp->`
 //! edges, a `situation` vertex (flattened items and the full condition lists) and one
-//! `human_action`/`robot_action` vertex per action on `has_*_action_k` edges. Every write is
-//! one sessionless script, so the server commits it as one transaction: the CP, its graph,
-//! the change counter and the audit entry together or not at all.
+//! `human_action`/`robot_action` vertex per action on `has_*_action_k` edges, and a `listed`
+//! edge from the robot and the participant that the listing and the change feed walk by its
+//! indexes (migration 0008). Every write is one sessionless script, so the server commits it
+//! as one transaction: the CP, its graph, the change counter and the audit entry together or
+//! not at all.
 //!
 //! Everything carries `ns` (settings `janusgraph.namespace`): one server can hold several
 //! isolated data sets (test runs, tenants). Other stores on JanusGraph (episodes, runs) add
@@ -513,8 +515,9 @@ fn filter_params(filter: &PatternFilter) -> Value {
 #[async_trait]
 impl AuditStore for JanusGraphStore {
     async fn append_audit(&self, entry: AuditEntry) -> StoreResult<()> {
+        // One new vertex: it need not wait behind this process's CP writes (gremlin.rs).
         let _: Value = self
-            .write(
+            .write_unqueued(
                 scripts::AUDIT_APPEND,
                 json!({ "entry": audit_props(&entry) }),
             )
