@@ -22,9 +22,9 @@ fn study_file() -> std::path::PathBuf {
     cpmem::config::study_file(&dir, cpmem::config::STUDY_CPS).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Held by the tests that write or scan many vertices. The listing migration's data step reads
-/// every CP of the server, and under BerkeleyJE's SERIALIZABLE that read locks what an import
-/// writes: side by side, this file took 199 s instead of 21.
+/// Held by the tests that write many vertices: side by side under BerkeleyJE's SERIALIZABLE
+/// they wait on each other's locks (a full scan of the graph there once made this file take
+/// 199 s instead of 21).
 static BULK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 /// Vertex and edge counts of one namespace's CP graphs, by label.
@@ -233,9 +233,9 @@ async fn the_change_feed_pages_through_many_cps() {
     assert!(store.changes_since(2_346).await.unwrap().changes.is_empty());
 }
 
-/// CPs stored before migration 0008 have no `listed` edges: its data part adds them.
+/// CPs stored before migration 0008 have no `listed` edges: opening their namespace adds them.
 #[tokio::test]
-async fn the_listing_migration_lists_cps_stored_before_it() {
+async fn opening_a_namespace_lists_its_cps_stored_before_the_listing_edges() {
     let _one_at_a_time = BULK.lock().await;
     let Some(store) = janusgraph_store().await else {
         return;
@@ -258,12 +258,13 @@ async fn the_listing_migration_lists_cps_stored_before_it() {
                 .id,
         );
     }
-    // As a store before 0008 left them.
+    // As a store before 0008 left them: no edges, no mark on the counter.
     let unlisted: u64 = store
         .write(
             "d = new groovy.json.JsonSlurper().parseText(p)
              n = g.V().has('cp', 'ns', d.ns).inE('listed').count().next()
              g.V().has('cp', 'ns', d.ns).inE('listed').drop().iterate()
+             g.V().has('counter', 'ns', d.ns).properties('listed_all').drop().iterate()
              groovy.json.JsonOutput.toJson(n)",
             json!({}),
         )
@@ -282,22 +283,10 @@ async fn the_listing_migration_lists_cps_stored_before_it() {
             .is_empty()
     );
 
-    let (_, name, script) = migrate::STEPS
-        .iter()
-        .find(|(version, _, _)| *version == 8)
-        .expect("step 8");
-    loop {
-        let answer = store
-            .gremlin()
-            .run_plain(script, std::time::Duration::from_secs(45))
-            .await
-            .unwrap_or_else(|e| panic!("{name}: {e}"));
-        if answer != "more" {
-            assert_eq!(answer, "applied");
-            break;
-        }
-    }
-    let listed: Vec<_> = store
+    let reopened = JanusGraphStore::open(&janusgraph_settings(store.namespace()))
+        .await
+        .unwrap();
+    let listed: Vec<_> = reopened
         .list_patterns(&Default::default(), page())
         .await
         .unwrap()
@@ -310,18 +299,24 @@ async fn the_listing_migration_lists_cps_stored_before_it() {
         participant: Some("anna".into()),
         ..Default::default()
     };
-    let of_anna: Vec<_> = store.list_patterns(&anna, page()).await.unwrap().items;
+    let of_anna: Vec<_> = reopened.list_patterns(&anna, page()).await.unwrap().items;
     assert_eq!(
         of_anna.iter().map(|p| p.id).collect::<Vec<_>>(),
         [ids[0], ids[2]]
     );
-    // Nothing left to add: a second run changes nothing.
-    let again = store
-        .gremlin()
-        .run_plain(script, std::time::Duration::from_secs(45))
+    // Marked done, so a third opening adds nothing: still one edge per source.
+    JanusGraphStore::open(&janusgraph_settings(store.namespace()))
         .await
         .unwrap();
-    assert_eq!(again, "present");
+    let edges: u64 = store
+        .call(
+            "d = new groovy.json.JsonSlurper().parseText(p)
+             groovy.json.JsonOutput.toJson(g.V().has('cp', 'ns', d.ns).inE('listed').count().next())",
+            json!({}),
+        )
+        .await
+        .unwrap();
+    assert_eq!(edges, 6);
 }
 
 fn page() -> cpmem::store::PageRequest {

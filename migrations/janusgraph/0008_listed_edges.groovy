@@ -6,31 +6,20 @@
 // namespace. A new label, so its indexes are enabled at once (an index on an existing label
 // needs a reindex).
 //
-// The edges of CPs stored before this step are added here, 2,000 CPs per run: the step
-// answers 'more' until every CP has its edges, and the runner runs it again.
+// `listed_all` on a namespace's counter says every CP of the namespace has its edges: the
+// store adds the edges of CPs stored before this step when it opens a namespace without it.
 m = graph.openManagement()
-labelExisted = m.containsEdgeLabel('listed')
-if (labelExisted) {
+if (m.containsEdgeLabel('listed')) {
   m.rollback()
-} else {
-  listed = m.makeEdgeLabel('listed').multiplicity(org.janusgraph.core.Multiplicity.MULTI).make()
-  def k = { String name -> m.getPropertyKey(name) }
-  def out = org.apache.tinkerpop.gremlin.structure.Direction.OUT
-  def asc = org.apache.tinkerpop.gremlin.process.traversal.Order.asc
-  m.buildEdgeIndex(listed, 'listedByCreated', out, asc, k('created_us'), k('cp_id'))
-  m.buildEdgeIndex(listed, 'listedByStatus', out, asc, k('status'), k('created_us'), k('cp_id'))
-  m.buildEdgeIndex(listed, 'listedBySeq', out, asc, k('change_seq'))
-  m.commit()
+  return 'present'
 }
-
-BATCH = 2000
-todo = g.V().hasLabel('cp').where(__.not(__.inE('listed'))).limit(BATCH).toList()
-todo.each { cp ->
-  def props = ['created_us', 'cp_id', 'status', 'change_seq'].collectMany { [it, cp.value(it)] }
-  cp.vertices(org.apache.tinkerpop.gremlin.structure.Direction.IN, 'has_cp').each { from ->
-    from.addEdge('listed', cp, *props)
-  }
-}
-graph.tx().commit()
-if (todo.size() == BATCH) { return 'more' }
-labelExisted && todo.isEmpty() ? 'present' : 'applied'
+listed = m.makeEdgeLabel('listed').multiplicity(org.janusgraph.core.Multiplicity.MULTI).make()
+def k = { String name -> m.getPropertyKey(name) }
+def out = org.apache.tinkerpop.gremlin.structure.Direction.OUT
+def asc = org.apache.tinkerpop.gremlin.process.traversal.Order.asc
+m.buildEdgeIndex(listed, 'listedByCreated', out, asc, k('created_us'), k('cp_id'))
+m.buildEdgeIndex(listed, 'listedByStatus', out, asc, k('status'), k('created_us'), k('cp_id'))
+m.buildEdgeIndex(listed, 'listedBySeq', out, asc, k('change_seq'))
+m.makePropertyKey('listed_all').dataType(Boolean.class).cardinality(org.janusgraph.core.Cardinality.SINGLE).make()
+m.commit()
+'applied'

@@ -55,10 +55,6 @@ pub const STEPS: &[(u32, &str, &str)] = &[
     ),
 ];
 
-/// What a step answers when it did part of its work (a data step that goes in batches, so
-/// that each run stays within the server's time limit) and wants to be run again.
-const STEP_WANTS_MORE: &str = "more";
-
 #[derive(Debug, Deserialize)]
 struct Recorded {
     version: u32,
@@ -103,8 +99,7 @@ pub async fn status(gremlin: &Gremlin) -> StoreResult<Status> {
 ///
 /// Steps guard themselves (a step whose first element exists answers `present`), so a
 /// process that died between a step and its record, or two processes starting at once,
-/// end in the same schema. A step that answers `more` is run again until it answers
-/// something else.
+/// end in the same schema.
 pub async fn apply(gremlin: &Gremlin) -> StoreResult<usize> {
     // Within one process (tests open many stores) apply once per server, one at a time.
     static DONE: OnceLock<Mutex<HashSet<String>>> = OnceLock::new();
@@ -139,24 +134,14 @@ pub async fn apply_steps(gremlin: &Gremlin, steps: &[(u32, &str, &str)]) -> Stor
             }
             continue;
         }
-        let mut runs = 0;
-        let answer = loop {
-            let answer =
-                gremlin
-                    .run_plain(script, MIGRATION_TIMEOUT)
-                    .await
-                    .map_err(|e| match e {
-                        StoreError::Unavailable(m) => StoreError::Unavailable(m),
-                        other => {
-                            StoreError::caused(format!("JanusGraph migration {name} failed"), other)
-                        }
-                    })?;
-            runs += 1;
-            if answer.trim() != STEP_WANTS_MORE {
-                break answer;
-            }
-        };
-        tracing::info!(migration = name, answer = %answer, runs, "JanusGraph migration step done");
+        let answer = gremlin
+            .run_plain(script, MIGRATION_TIMEOUT)
+            .await
+            .map_err(|e| match e {
+                StoreError::Unavailable(m) => StoreError::Unavailable(m),
+                other => StoreError::caused(format!("JanusGraph migration {name} failed"), other),
+            })?;
+        tracing::info!(migration = name, answer = %answer, "JanusGraph migration step done");
         let _: serde_json::Value = gremlin
             .call_write(
                 scripts::MIGRATION_RECORD,

@@ -73,10 +73,27 @@ impl JanusGraphStore {
         let gremlin = Gremlin::connect(&settings.url, settings.pool_size).await?;
         migrate::apply(&gremlin).await?;
         gremlin.compile(scripts::WITH_PRELUDE).await?;
-        Ok(Self {
+        let store = Self {
             gremlin,
             ns: settings.namespace.clone(),
-        })
+        };
+        store.list_older_cps().await?;
+        Ok(store)
+    }
+
+    /// Gives the CPs this namespace held before migration 0008 their `listed` edges, in
+    /// batches (a no-op once the namespace's counter says they all have them).
+    async fn list_older_cps(&self) -> StoreResult<()> {
+        #[derive(Deserialize)]
+        struct Left {
+            left: bool,
+        }
+        while self
+            .write::<Left>(scripts::LISTING_BACKFILL, json!({ "limit": 500 }))
+            .await?
+            .left
+        {}
+        Ok(())
     }
 
     pub fn namespace(&self) -> &str {

@@ -42,6 +42,7 @@ prelude_scripts! {
     REWARD_ADD = "reward_add.groovy";
     REWARD_TABLE = "reward_table.groovy";
     ROUNDS_IMPORT = "rounds_import.groovy";
+    LISTING_BACKFILL = "listing_backfill.groovy";
     RUN_WRITE = "run_write.groovy";
     RUN_READ = "run_read.groovy";
     PLOT = "plot.groovy";

@@ -23,7 +23,8 @@ findCounter = {
 }
 bump = {
   findCounter()
-  if (counterVertex == null) { counterVertex = graph.addVertex(T.label, 'counter', 'ns', ns, 'seq', 0L) }
+  // A new namespace's CPs all get their `listed` edges as they are written.
+  if (counterVertex == null) { counterVertex = graph.addVertex(T.label, 'counter', 'ns', ns, 'seq', 0L, 'listed_all', true) }
   def s = (counterVertex.value('seq') as long) + 1L
   counterVertex.property('seq', s)
   s

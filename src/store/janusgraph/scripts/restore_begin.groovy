@@ -8,7 +8,9 @@ if (!d.replace) {
           'activation'].any { g.V().has(it, 'ns', ns).hasNext() }
   if (held || (c != null && (c.value('seq') as long) > 0L)) { return answer([error: 'not_empty']) }
 }
-if (c == null) { c = graph.addVertex(T.label, 'counter', 'ns', ns) }
+// A restore writes every CP with its `listed` edges.
+if (c == null) { c = graph.addVertex(T.label, 'counter', 'ns', ns, 'listed_all', true) }
 c.property('seq', 0L)
 c.property('status', 'restoring')
+c.property('listed_all', true)
 answer([ok: true])
