@@ -81,7 +81,10 @@ def main():
                 continue
             times.sort()
             line.append(f"{label} {times[len(times) // 2]:.1f} ms ({times[0]:.1f}-{times[-1]:.1f})")
-        line.append("same answer" if answers[0] == answers[1] else "ANSWERS DIFFER")
+        if None in answers:
+            line.append("nothing to compare")
+        else:
+            line.append("same answer" if answers[0] == answers[1] else "ANSWERS DIFFER")
         print(" | ".join(line))
 
 

@@ -9,8 +9,9 @@ if (latest <= after) { return answer([latest: latest, live: [], dead: []]) }
 upto = d.upto == null ? latest : d.upto as long
 robot = g.V().has('robot', 'ns', ns).tryNext().orElse(null)
 live = robot == null ? [] :
+  // In the index's order (see cp_list.groovy on `order()`).
   g.V(robot).outE('listed').has('change_seq', gt(after)).has('change_seq', lte(upto))
-    .order().by('change_seq').limit(d.limit as long).inV().toList().collect { cpOut(it) }
+    .limit(d.limit as long).inV().toList().collect { cpOut(it) }
 dead = !d.tombstones ? [] : g.V().has('tombstone', 'ns', ns).has('change_seq', gt(after)).has('change_seq', lte(upto)).toList().collect {
   [cp_id: it.value('cp_id'), change_seq: it.value('change_seq')]
 }

@@ -39,15 +39,16 @@ if (d.count) {
 }
 limit = d.limit as int
 // Up to n edges after (key, id) in listing order: the rest of the cursor's instant, then
-// the later ones.
+// the later ones. A condition on the index's leading keys reads the edges in the index's
+// order; an `order()` step would not be folded into the query (JanusGraph 1.1) and sorted
+// every edge in memory: 2 s a page at 100,000 CPs.
 after = { Long key, String id, int n ->
   def page = []
   if (key != null) {
-    page.addAll(edges().has('created_us', key).has('cp_id', gt(id)).order().by('cp_id').limit(n).toList())
+    page.addAll(edges().has('created_us', key).has('cp_id', gt(id)).limit(n).toList())
     if (page.size() >= n) { return page }
   }
-  def t = key == null ? edges() : edges().has('created_us', gt(key))
-  page.addAll(t.order().by('created_us').by('cp_id').limit(n - page.size()).toList())
+  page.addAll(edges().has('created_us', key == null ? gte(Long.MIN_VALUE) : gt(key)).limit(n - page.size()).toList())
   page
 }
 // Without checks a page is exactly the next `limit` edges; with them the walk goes on in
