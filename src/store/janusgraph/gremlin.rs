@@ -267,6 +267,10 @@ fn classify(e: WireError) -> Failure {
                 // transaction removed it, or the graph is closing (its caches are
                 // cleared). The script rolled back; a re-run sees the store as it is.
                 "was removed",
+                // The same for the schema: a closing graph drops its schema cache, and a
+                // script then finds a declared key missing (the outage test saw it). A key
+                // that is really undeclared fails every re-run, and the last message says so.
+                "Property Key with given name does not exist",
                 // The storage layer failed the operation without saying why in the message:
                 // under load, BerkeleyJE's SERIALIZABLE read and write locks time out this
                 // way (a 503 in CI's HTTP suite). A closing store also answers it, and then
@@ -391,6 +395,11 @@ mod tests {
         // re-run meets the closed graph (an outage) or a store that answers.
         assert!(matches!(
             classify(req("Vertex with id 40976584 was removed.")),
+            Failure::Contention(_)
+        ));
+        // Seen in the outage test, a write as the graph closed under it.
+        assert!(matches!(
+            classify(req("Property Key with given name does not exist: ticks_lasted")),
             Failure::Contention(_)
         ));
         // Nothing was sent: the server was not there.
