@@ -399,7 +399,9 @@ mod tests {
         ));
         // Seen in the outage test, a write as the graph closed under it.
         assert!(matches!(
-            classify(req("Property Key with given name does not exist: ticks_lasted")),
+            classify(req(
+                "Property Key with given name does not exist: ticks_lasted"
+            )),
             Failure::Contention(_)
         ));
         // Nothing was sent: the server was not there.
