@@ -45,6 +45,10 @@ enum Failure {
     Contention(String),
     /// The request was sent and its answer never came: the server may have run it.
     NoAnswer(String),
+    /// A declared property key was missing: a closing graph drops its schema cache (the
+    /// outage test saw it), so this is re-run once; a second time, the key is really
+    /// undeclared, a bug in a script.
+    SchemaMissing(String),
     Store(StoreError),
 }
 
@@ -55,6 +59,7 @@ impl Failure {
         match self {
             Failure::Store(e) => e,
             Failure::Contention(m) | Failure::NoAnswer(m) => StoreError::Unavailable(m),
+            Failure::SchemaMissing(m) => refused_script(&m),
         }
     }
 }
@@ -130,6 +135,11 @@ impl Gremlin {
                 // Not re-run: a write that was applied must not be applied twice.
                 Err(Failure::NoAnswer(m)) if writes => return Err(StoreError::OutcomeUnknown(m)),
                 Err(Failure::NoAnswer(m)) => return Err(StoreError::Unavailable(m)),
+                Err(Failure::SchemaMissing(m)) if attempt > 0 => return Err(refused_script(&m)),
+                Err(Failure::SchemaMissing(m)) => {
+                    last = m;
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
                 Err(Failure::Contention(message)) => {
                     last = message;
                     let jitter = rand::random_range(0..20u64);
@@ -223,6 +233,10 @@ impl Gremlin {
     }
 }
 
+fn refused_script(why: &str) -> StoreError {
+    StoreError::internal(format!("JanusGraph refused a script {why}"))
+}
+
 fn parse_answer<T: DeserializeOwned>(text: &str) -> StoreResult<T> {
     serde_json::from_str(text).map_err(|e| {
         StoreError::caused(format!("unexpected answer from JanusGraph: {text:.200}"), e)
@@ -240,6 +254,10 @@ const SHUTTING_DOWN: &[&str] = &[
     "Environment is invalid",
     // The graph closed under a running script: its transaction went with it, uncommitted.
     "the enclosing transaction is closed",
+    // The same a moment later, once the graph has dropped its transactions' thread-locals
+    // (the outage test saw it: `Cannot invoke "java.lang.ThreadLocal.set(Object)" because
+    // "this.txs" is null`).
+    "\"this.txs\" is null",
 ];
 
 /// Script errors all arrive as code 597 (598 is the server's own time-out): tell them
@@ -267,17 +285,15 @@ fn classify(e: WireError) -> Failure {
                 // transaction removed it, or the graph is closing (its caches are
                 // cleared). The script rolled back; a re-run sees the store as it is.
                 "was removed",
-                // The same for the schema: a closing graph drops its schema cache, and a
-                // script then finds a declared key missing (the outage test saw it). A key
-                // that is really undeclared fails every re-run, and the last message says so.
-                "Property Key with given name does not exist",
                 // The storage layer failed the operation without saying why in the message:
                 // under load, BerkeleyJE's SERIALIZABLE read and write locks time out this
                 // way (a 503 in CI's HTTP suite). A closing store also answers it, and then
                 // the re-runs end in one of the outage answers above or a lost connection.
                 "Could not execute operation due to backend exception",
             ];
-            if message.contains("violates a uniqueness constraint") {
+            if message.contains("Property Key with given name does not exist") {
+                Failure::SchemaMissing(format!("(code {code}): {message}"))
+            } else if message.contains("violates a uniqueness constraint") {
                 Failure::Store(StoreError::Conflict(
                     "a value that must be unique is already stored".into(),
                 ))
@@ -292,9 +308,7 @@ fn classify(e: WireError) -> Failure {
                     "JanusGraph timed out: {message}"
                 )))
             } else {
-                Failure::Store(StoreError::internal(format!(
-                    "JanusGraph refused a script (code {code}): {message}"
-                )))
+                Failure::Store(refused_script(&format!("(code {code}): {message}")))
             }
         }
         WireError::Garbled(m) => Failure::Store(StoreError::internal(m)),
@@ -391,6 +405,12 @@ mod tests {
             )),
             Failure::Store(StoreError::Unavailable(_))
         ));
+        assert!(matches!(
+            classify(req(
+                "Cannot invoke \"java.lang.ThreadLocal.set(Object)\" because \"this.txs\" is null"
+            )),
+            Failure::Store(StoreError::Unavailable(_))
+        ));
         // Seen in CI, the instant the graph closed under a running write: re-run, and the
         // re-run meets the closed graph (an outage) or a store that answers.
         assert!(matches!(
@@ -402,7 +422,7 @@ mod tests {
             classify(req(
                 "Property Key with given name does not exist: ticks_lasted"
             )),
-            Failure::Contention(_)
+            Failure::SchemaMissing(_)
         ));
         // Nothing was sent: the server was not there.
         assert!(matches!(

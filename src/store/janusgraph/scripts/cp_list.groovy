@@ -28,7 +28,8 @@ checks = []
 if (d.round != null) { checks << { cp -> cp.property('round').orElse(null) == (d.round as int) } }
 if (d.episode_id != null) { checks << { cp -> cp.property('episode_id').orElse(null) == d.episode_id } }
 if (d.text != null) { checks << { cp -> cp.value('search_text').contains(d.text) } }
-keep = { cp -> checks.every { it(cp) } }
+// (A CP without properties is one being deleted under the walk, on Cassandra: skipped.)
+keep = { cp -> cp.property('cp_id').isPresent() && checks.every { it(cp) } }
 edges = {
   def t = g.V(anchor).outE('listed')
   d.status == null ? t : t.has('status', d.status)
