@@ -128,6 +128,7 @@ impl Gremlin {
     ) -> StoreResult<T> {
         let binding = params.to_string();
         let mut last = String::new();
+        let mut schema_missed = false;
         for attempt in 0..ATTEMPTS {
             match self.eval(script, Some(&binding), CALL_TIMEOUT).await {
                 Ok(text) => return parse_answer(&text),
@@ -135,8 +136,9 @@ impl Gremlin {
                 // Not re-run: a write that was applied must not be applied twice.
                 Err(Failure::NoAnswer(m)) if writes => return Err(StoreError::OutcomeUnknown(m)),
                 Err(Failure::NoAnswer(m)) => return Err(StoreError::Unavailable(m)),
-                Err(Failure::SchemaMissing(m)) if attempt > 0 => return Err(refused_script(&m)),
+                Err(Failure::SchemaMissing(m)) if schema_missed => return Err(refused_script(&m)),
                 Err(Failure::SchemaMissing(m)) => {
+                    schema_missed = true;
                     last = m;
                     tokio::time::sleep(Duration::from_millis(50)).await;
                 }
