@@ -208,22 +208,11 @@ async fn the_change_feed_pages_through_many_cps() {
     store.delete_pattern(some[3].id, &actor).await.unwrap();
 
     // The listing walks the same CPs in (created, id) order, page by page, without a sort.
-    let mut walked = Vec::new();
-    let mut after = None;
-    loop {
-        let page = store
-            .list_patterns(
-                &Default::default(),
-                cpmem::store::PageRequest { after, limit: 100 },
-            )
-            .await
-            .unwrap();
-        walked.extend(page.items.iter().map(|p| (p.created_at, p.id)));
-        match page.next_cursor {
-            Some(c) => after = Some(cpmem::store::Cursor::decode(&c).unwrap()),
-            None => break,
-        }
-    }
+    let walked: Vec<_> = support::backends::every_page(&store, &Default::default(), 100)
+        .await
+        .iter()
+        .map(|p| (p.created_at, p.id))
+        .collect();
     assert_eq!(walked.len(), 2_344);
     let mut sorted = walked.clone();
     sorted.sort();

@@ -225,26 +225,7 @@ async fn listings_filter_and_page_with_cursors(store: Backend) {
         .unwrap();
 
     // Pages of 3 walk all 7 in creation order, without repeats.
-    let mut seen = Vec::new();
-    let mut after = None;
-    loop {
-        let page = store
-            .list_patterns(
-                &Default::default(),
-                PageRequest {
-                    after: after.clone(),
-                    limit: 3,
-                },
-            )
-            .await
-            .unwrap();
-        seen.extend(page.items.iter().map(|p| p.id));
-        match page.next_cursor {
-            Some(c) => after = Some(Cursor::decode(&c).unwrap()),
-            None => break,
-        }
-    }
-    assert_eq!(seen, ids);
+    assert_eq!(walk(&store, &Default::default(), 3).await, ids);
 
     let count = |filter: PatternFilter| {
         let store = store.clone();
@@ -292,21 +273,10 @@ async fn listings_filter_and_page_with_cursors(store: Backend) {
     assert_eq!(count(bracketed).await, 7);
 }
 
-/// Every page of `filter`, `limit` at a time, in order.
+/// The ids of every CP `filter` lists, `limit` at a time, in order.
 async fn walk(store: &Backend, filter: &PatternFilter, limit: usize) -> Vec<Uuid> {
-    let mut seen = Vec::new();
-    let mut after = None;
-    loop {
-        let page = store
-            .list_patterns(filter, PageRequest { after, limit })
-            .await
-            .unwrap();
-        seen.extend(page.items.iter().map(|p| p.id));
-        match page.next_cursor {
-            Some(c) => after = Some(Cursor::decode(&c).unwrap()),
-            None => return seen,
-        }
-    }
+    let listed = support::backends::every_page(store.as_ref(), filter, limit).await;
+    listed.iter().map(|p| p.id).collect()
 }
 
 async fn listings_follow_edits_and_filtered_pages_walk_on(store: Backend) {

@@ -4,9 +4,10 @@
 use std::sync::Arc;
 
 use cpmem::config::JanusGraphSettings;
-use cpmem::store::Store;
+use cpmem::domain::Pattern;
 use cpmem::store::embedded::EmbeddedStore;
 use cpmem::store::janusgraph::JanusGraphStore;
+use cpmem::store::{Cursor, PageRequest, PatternFilter, PatternStore, Store};
 
 pub type Backend = Arc<dyn Store>;
 
@@ -57,4 +58,25 @@ pub async fn janusgraph_store() -> Option<JanusGraphStore> {
 
 pub async fn janusgraph() -> Option<Backend> {
     janusgraph_store().await.map(|s| Arc::new(s) as Backend)
+}
+
+/// Every CP `filter` lists, following the cursor `limit` at a time.
+pub async fn every_page<S: PatternStore + ?Sized>(
+    store: &S,
+    filter: &PatternFilter,
+    limit: usize,
+) -> Vec<Pattern> {
+    let mut seen = Vec::new();
+    let mut after = None;
+    loop {
+        let page = store
+            .list_patterns(filter, PageRequest { after, limit })
+            .await
+            .unwrap();
+        seen.extend(page.items);
+        match page.next_cursor {
+            Some(c) => after = Some(Cursor::decode(&c).unwrap()),
+            None => return seen,
+        }
+    }
 }

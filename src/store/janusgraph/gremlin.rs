@@ -325,6 +325,14 @@ fn classify(e: WireError) -> Failure {
 mod tests {
     use super::*;
 
+    /// A script error as the server answers it.
+    fn req(message: &str) -> WireError {
+        WireError::Server {
+            code: 597,
+            message: message.to_owned(),
+        }
+    }
+
     #[test]
     fn urls_give_host_port_and_tls() {
         assert_eq!(
@@ -351,10 +359,6 @@ mod tests {
 
     #[test]
     fn errors_are_classified_by_message() {
-        let req = |m: &str| WireError::Server {
-            code: 597,
-            message: m.to_owned(),
-        };
         assert!(matches!(
             classify(req(
                 "Adding this property for key [~T$SchemaName] and value [x] violates a uniqueness constraint [cpByNum]"
@@ -391,10 +395,6 @@ mod tests {
 
     #[test]
     fn a_clean_shutdown_is_an_outage_and_a_lost_answer_is_told_apart() {
-        let req = |m: &str| WireError::Server {
-            code: 597,
-            message: m.to_owned(),
-        };
         // What a stopping JanusGraph answered in issue 11: an outage, not a bug.
         assert!(matches!(
             classify(req("Graph has been closed")),

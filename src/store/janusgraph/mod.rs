@@ -633,9 +633,9 @@ const CHANGES_PAGE: usize = 1_000;
 
 /// CPs per import transaction (see `import_patterns`). JanusGraph checks each unique
 /// property a transaction sets against every vertex it has added, so a batch costs more
-/// than linearly; one round trip per CP costs more still. On BerkeleyJE the study imports
+/// than linearly; one round trip per CP costs more still. On BerkeleyJE the study imported
 /// at 56 CPs/s one at a time, ~140 in batches of 5 or 10 and ~90 in batches of 25
-/// (`cargo bench --bench api`).
+/// (`cargo bench --bench api`, once, with the batch size made a variable for the run).
 const IMPORT_BATCH: usize = 10;
 
 #[async_trait]

@@ -38,17 +38,6 @@ pub enum WireError {
     Garbled(String),
 }
 
-impl std::fmt::Display for WireError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            WireError::Server { code, message } => write!(f, "code {code}: {message}"),
-            WireError::Unreachable(m) | WireError::Lost(m) | WireError::Garbled(m) => {
-                f.write_str(m)
-            }
-        }
-    }
-}
-
 pub struct Pool {
     url: String,
     host: String,

@@ -3,16 +3,20 @@
 // status: a page reads its own edges, plus those a filter the index lacks (round, episode,
 // text) skips. Before, the query on the cp vertices read and sorted every CP of the
 // namespace for each page.
+// The filters the edges do not answer, checked on each CP the walk reaches.
+checks = []
+if (d.round != null) { checks << { cp -> cp.property('round').orElse(null) == (d.round as int) } }
+if (d.episode_id != null) { checks << { cp -> cp.property('episode_id').orElse(null) == d.episode_id } }
+if (d.text != null) { checks << { cp -> cp.value('search_text').contains(d.text) } }
+// (A CP without properties is one being deleted under the walk, on Cassandra: skipped.)
+keep = { cp -> cp.property('cp_id').isPresent() && checks.every { it(cp) } }
 // One cp_num is at most one CP: the unique index finds it, and the other filters and the
 // cursor are checked on it.
 if (d.cp_num != null) {
   def cp = g.V().has('cp', 'ns', ns).has('cp_num', d.cp_num as int).tryNext().orElse(null)
-  def fits = cp != null &&
+  def fits = cp != null && keep(cp) &&
     (d.status == null || cp.value('status') == d.status) &&
     (d.participant == null || cp.property('participant').orElse(null) == d.participant) &&
-    (d.round == null || cp.property('round').orElse(null) == (d.round as int)) &&
-    (d.episode_id == null || cp.property('episode_id').orElse(null) == d.episode_id) &&
-    (d.text == null || cp.value('search_text').contains(d.text)) &&
     (d.after_key == null || cp.value('created_us') > (d.after_key as long) ||
       (cp.value('created_us') == (d.after_key as long) && cp.value('cp_id') > d.after_id))
   if (d.count) { return answer(fits ? 1 : 0) }
@@ -22,14 +26,6 @@ anchor = d.participant == null ?
   g.V().has('robot', 'ns', ns).tryNext().orElse(null) :
   g.V().has('participant', 'ns', ns).has('name', d.participant).tryNext().orElse(null)
 if (anchor == null) { return answer(d.count ? 0 : []) }
-// The filters the edges do not answer, checked on each CP the walk reaches (a cp_num was
-// answered above).
-checks = []
-if (d.round != null) { checks << { cp -> cp.property('round').orElse(null) == (d.round as int) } }
-if (d.episode_id != null) { checks << { cp -> cp.property('episode_id').orElse(null) == d.episode_id } }
-if (d.text != null) { checks << { cp -> cp.value('search_text').contains(d.text) } }
-// (A CP without properties is one being deleted under the walk, on Cassandra: skipped.)
-keep = { cp -> cp.property('cp_id').isPresent() && checks.every { it(cp) } }
 edges = {
   def t = g.V(anchor).outE('listed')
   d.status == null ? t : t.has('status', d.status)
