@@ -25,11 +25,11 @@ const ATTEMPTS: u32 = 12;
 /// One write at a time from this process, for writes that share a vertex with others: every
 /// CP write raises its namespace's change counter. BerkeleyJE's SERIALIZABLE isolation
 /// (needed for the unique indexes) then makes concurrent writers wait on each other's locks
-/// until one times out: four writers changing four CPs' status at once managed 0.2–1 write/s
-/// with 30–62% refused, against 35–70/s one at a time (`scripts/bench-janusgraph-writers.py`).
-/// Writes that only add vertices of their own (an episode, an audit entry, a lease) run side
-/// by side instead ([`Gremlin::call_write_unqueued`]): four audit writers append 132–141/s
-/// where one appends 53–108/s. Writers in other processes meet the retry loop.
+/// until one times out: four writers changing four CPs' status at once managed 0.1–0.2
+/// write/s with 62–75% refused, against 35–112/s one at a time
+/// (`scripts/bench-janusgraph-writers.py`, README). Writes that only add vertices of their
+/// own (an episode, an audit entry, a lease) run side by side instead
+/// ([`Gremlin::call_write_unqueued`]). Writers in other processes meet the retry loop.
 static WRITE_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 #[derive(Clone)]
