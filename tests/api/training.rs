@@ -400,6 +400,15 @@ async fn bad_run_requests_are_refused() {
     assert_eq!(response.status(), 403);
 }
 
+/// The store's change counter now.
+async fn latest_change(app: &TestApp) -> u64 {
+    app.store
+        .changes_since(i64::MAX as u64)
+        .await
+        .expect("the change counter reads")
+        .latest
+}
+
 async fn runs(app: &TestApp) -> Vec<Value> {
     let listed: Value = app.get_json("/v1/training-runs", Role::Operator).await;
     listed["items"].as_array().unwrap().clone()
@@ -426,34 +435,50 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
         tokio::time::sleep(Duration::from_millis(200)).await;
     };
     assert_eq!(first["trigger"], "schedule");
-    let first = wait_for_run(&app, id_of(&first), Duration::from_secs(900)).await;
-    assert_eq!(first["status"], "succeeded", "{first}");
-    // On a slow store the import may still have been running when that run read its CPs;
-    // the CPs imported after it rightly file one more run. Let those settle first.
-    let mut settled = runs(&app).await;
-    loop {
-        let newest = wait_for_run(
-            &app,
-            settled[0]["id"].as_str().unwrap(),
-            Duration::from_secs(900),
-        )
-        .await;
-        assert_eq!(newest["status"], "succeeded", "{newest}");
-        tokio::time::sleep(Duration::from_millis(2500)).await;
+    // A run may read its CPs while the import is still going (a slow store, or a run on a
+    // few CPs that ends before the import does); the CPs imported after it rightly file
+    // another run, as often as min_new_cps more have changed. That settles once the newest
+    // run has read all but fewer than min_new_cps of the changes.
+    let min_new_cps = 3;
+    let (settled, unread) = loop {
         let now = runs(&app).await;
-        if now.len() == settled.len() {
-            break;
+        let newest = wait_for_run(&app, id_of(&now[0]), Duration::from_secs(900)).await;
+        assert_eq!(newest["status"], "succeeded", "{newest}");
+        let unread = latest_change(&app).await - newest["change_seq"].as_u64().unwrap();
+        if unread < min_new_cps {
+            break (now, unread);
         }
-        settled = now;
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while runs(&app).await.len() == now.len() {
+            assert!(
+                Instant::now() < deadline,
+                "{unread} CPs changed after the newest run read its CPs, and no run followed"
+            );
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    };
+    // Each run came only after at least min_new_cps changes past the one before it.
+    let mut read_at = Vec::new();
+    for run in settled.iter().rev() {
+        read_at.push(
+            get_run(&app, id_of(run)).await["change_seq"]
+                .as_u64()
+                .unwrap(),
+        );
+    }
+    for pair in read_at.windows(2) {
+        assert!(
+            pair[1] >= pair[0] + min_new_cps,
+            "a run came after fewer than {min_new_cps} changes: {read_at:?}"
+        );
     }
     let filed = settled.len();
-    assert!(filed <= 2, "at most one catch-up run: {settled:?}");
 
     // nothing changed since: several ticks pass without a run
     tokio::time::sleep(Duration::from_millis(3500)).await;
     assert_eq!(runs(&app).await.len(), filed, "no change, no run");
 
-    // two changes are below min_new_cps = 3 ...
+    // changes below min_new_cps = 3, counting those the newest run did not read ...
     let listed: Value = app.get_json("/v1/cps?limit=3", Role::Operator).await;
     let ids: Vec<&str> = listed["items"]
         .as_array()
@@ -461,7 +486,8 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
         .iter()
         .map(id_of)
         .collect();
-    for id in &ids[..2] {
+    let below = (min_new_cps - 1 - unread) as usize;
+    for id in &ids[..below] {
         app.post_json(
             &format!("/v1/cps/{id}/disable"),
             Role::Operator,
@@ -470,10 +496,15 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
         .await;
     }
     tokio::time::sleep(Duration::from_millis(3500)).await;
-    assert_eq!(runs(&app).await.len(), filed, "two changes are not enough");
-    // ... the third one is
+    assert_eq!(
+        runs(&app).await.len(),
+        filed,
+        "{} changes are not enough",
+        min_new_cps - 1
+    );
+    // ... and one more is
     app.post_json(
-        &format!("/v1/cps/{}/disable", ids[2]),
+        &format!("/v1/cps/{}/disable", ids[below]),
         Role::Operator,
         &json!({"reason": "schedule test"}),
     )
@@ -482,7 +513,7 @@ async fn the_schedule_runs_only_when_enough_cps_changed() {
     while runs(&app).await.len() < filed + 1 {
         assert!(
             Instant::now() < deadline,
-            "three changes did not trigger a run"
+            "{min_new_cps} changes did not trigger a run"
         );
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
