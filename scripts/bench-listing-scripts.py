@@ -65,9 +65,12 @@ def main():
              ("status=disabled", {"limit": 101, "status": "disabled"}),
              ("participant=p3", {"limit": 101, "participant": "p3"}),
              ("round=2", {"limit": 101, "round": 2}),
-             ("count, all", {"count": True})]
+             ("count, all", {"count": True}),
+             ("count, status=active", {"count": True, "status": "active"}),
+             ("count, status=disabled", {"count": True, "status": "disabled"}),
+             ("count, participant=p3", {"count": True, "participant": "p3"})]
     for name, params in cases:
-        line, answers = [f"{name:>18}"], []
+        line, answers = [f"{name:>22}"], []
         for label, script in ((rev, then), ("this", here)):
             times = []
             for _ in range(repeats):

@@ -327,8 +327,24 @@ async fn observed(store: &dyn Store) -> Value {
             episodes.push(store.get_episode(id).await.unwrap().unwrap());
         }
     }
+    // The counts of the whole store, of each status and of all (JanusGraph keeps them on
+    // its counter, and a restore recounts them).
+    let mut counts = vec![
+        store
+            .count_patterns(&PatternFilter::default())
+            .await
+            .unwrap(),
+    ];
+    for status in [Status::Active, Status::Disabled, Status::Pending] {
+        let filter = PatternFilter {
+            status: Some(status),
+            ..Default::default()
+        };
+        counts.push(store.count_patterns(&filter).await.unwrap());
+    }
     json!({
         "cps": cps,
+        "counts": counts,
         "audit": audit,
         "latest": changes.latest,
         "feed": feed,

@@ -330,6 +330,100 @@ async fn opening_a_namespace_lists_its_cps_stored_before_the_listing_edges() {
     assert_eq!(edges, 6);
 }
 
+/// A namespace's counts by status live on its counter: every CP write moves them, and a
+/// namespace stored before migration 0009 is counted when it is opened.
+#[tokio::test]
+async fn counts_are_kept_on_the_counter_and_recounted_for_an_older_namespace() {
+    use cpmem::domain::Status;
+    let _one_at_a_time = BULK.lock().await;
+    let Some(store) = janusgraph_store().await else {
+        return;
+    };
+    let actor = cpmem::domain::Actor::cli();
+    let mut ids = Vec::new();
+    for i in 0..4 {
+        let content = cpmem::domain::parse_pattern_json(json!({
+            "name": format!("counted {i}"),
+            "situation": [{"object": "Large rock"}],
+            "steps": [{"robot": {"action": "Wait"}}]
+        }))
+        .unwrap();
+        ids.push(
+            store
+                .create_pattern(content, None, &actor)
+                .await
+                .unwrap()
+                .id,
+        );
+    }
+    store
+        .set_status(ids[0], Status::Disabled, "counted", &actor)
+        .await
+        .unwrap();
+    store
+        .set_status(ids[1], Status::Pending, "counted", &actor)
+        .await
+        .unwrap();
+    store.delete_pattern(ids[2], &actor).await.unwrap();
+    let on_the_counter = || async {
+        store
+            .call::<Value>(
+                "d = new groovy.json.JsonSlurper().parseText(p)
+                 c = g.V().has('counter', 'ns', d.ns).next()
+                 groovy.json.JsonOutput.toJson(['counted', 'active_cps', 'disabled_cps', 'pending_cps']
+                   .collect { c.property(it).orElse(null) })",
+                json!({}),
+            )
+            .await
+            .unwrap()
+    };
+    assert_eq!(on_the_counter().await, json!([true, 1, 1, 1]));
+    assert_eq!(counts_by_status(&store).await, [3, 1, 1, 1]);
+
+    // As a store before 0009 left it: counts not kept (here: a wrong one, and no mark). They
+    // are not used, and writes leave them, until the namespace is opened again and counted.
+    let _: Value = store
+        .write(
+            "d = new groovy.json.JsonSlurper().parseText(p)
+             c = g.V().has('counter', 'ns', d.ns).next()
+             c.properties('counted').each { it.remove() }
+             c.property('active_cps', 40L)
+             'null'",
+            json!({}),
+        )
+        .await
+        .unwrap();
+    store
+        .set_status(ids[3], Status::Disabled, "uncounted", &actor)
+        .await
+        .unwrap();
+    assert_eq!(on_the_counter().await, json!([null, 40, 1, 1]));
+    assert_eq!(
+        counts_by_status(&store).await,
+        [3, 0, 2, 1],
+        "from the edges"
+    );
+    let reopened = JanusGraphStore::open(&janusgraph_settings(store.namespace()))
+        .await
+        .unwrap();
+    assert_eq!(on_the_counter().await, json!([true, 0, 2, 1]));
+    assert_eq!(counts_by_status(&reopened).await, [3, 0, 2, 1]);
+}
+
+/// All, active, disabled, pending.
+async fn counts_by_status(store: &JanusGraphStore) -> Vec<u64> {
+    use cpmem::domain::Status;
+    let mut counts = vec![store.count_patterns(&Default::default()).await.unwrap()];
+    for status in [Status::Active, Status::Disabled, Status::Pending] {
+        let filter = cpmem::store::PatternFilter {
+            status: Some(status),
+            ..Default::default()
+        };
+        counts.push(store.count_patterns(&filter).await.unwrap());
+    }
+    counts
+}
+
 fn page() -> cpmem::store::PageRequest {
     cpmem::store::PageRequest::first(50)
 }

@@ -53,6 +53,11 @@ pub const STEPS: &[(u32, &str, &str)] = &[
         "0008_listed_edges",
         include_str!("../../../migrations/janusgraph/0008_listed_edges.groovy"),
     ),
+    (
+        9,
+        "0009_status_counts",
+        include_str!("../../../migrations/janusgraph/0009_status_counts.groovy"),
+    ),
 ];
 
 #[derive(Debug, Deserialize)]

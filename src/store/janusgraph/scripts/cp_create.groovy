@@ -15,6 +15,7 @@ for (c in d.cps) {
   if (num != null && taken.containsKey(num)) { results << [conflict: taken[num]]; continue }
   def seq = bump()
   c.props.change_seq = seq
+  tally(null, c.props.status)
   def v = setAll(graph.addVertex(T.label, 'cp', 'ns', ns), c.props)
   if (num != null) { taken[num] = c.props.cp_id }
   robot.addEdge('has_cp', v)

@@ -22,6 +22,13 @@ if (d.cp_num != null) {
   if (d.count) { return answer(fits ? 1 : 0) }
   return answer(fits && (d.limit as int) > 0 ? [cpOut(cp)] : [])
 }
+// A whole namespace's count, of one status or all, is on its counter.
+if (d.count && checks.isEmpty() && d.participant == null) {
+  findCounter()
+  if (counterVertex != null && counterVertex.property('counted').isPresent()) {
+    return answer(d.status == null ? COUNT_KEYS.keySet().sum { countOf(it) } : countOf(d.status))
+  }
+}
 anchor = d.participant == null ?
   g.V().has('robot', 'ns', ns).tryNext().orElse(null) :
   g.V().has('participant', 'ns', ns).has('name', d.participant).tryNext().orElse(null)

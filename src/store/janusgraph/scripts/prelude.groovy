@@ -24,10 +24,28 @@ findCounter = {
 bump = {
   findCounter()
   // A new namespace's CPs all get their `listed` edges as they are written.
-  if (counterVertex == null) { counterVertex = graph.addVertex(T.label, 'counter', 'ns', ns, 'seq', 0L, 'listed_all', true) }
+  if (counterVertex == null) { counterVertex = graph.addVertex(T.label, 'counter', 'ns', ns, 'seq', 0L, 'listed_all', true, 'counted', true) }
   def s = (counterVertex.value('seq') as long) + 1L
   counterVertex.property('seq', s)
   s
+}
+// The namespace's CP counts by status, on its counter (migration 0009).
+COUNT_KEYS = [active: 'active_cps', disabled: 'disabled_cps', pending: 'pending_cps']
+countOf = { String status -> counterVertex.property(COUNT_KEYS[status]).orElse(0L) as long }
+// A CP's status went from `was` to `becomes` (null: it did not exist, or no longer does).
+// Call after bump(), whose lock orders the counts' writers too. A namespace not yet
+// `counted` is left as it is: recount() sets its counts from the edges.
+tally = { String was, String becomes ->
+  if (!counterVertex.property('counted').isPresent() || was == becomes) { return }
+  if (was != null) { counterVertex.property(COUNT_KEYS[was], countOf(was) - 1L) }
+  if (becomes != null) { counterVertex.property(COUNT_KEYS[becomes], countOf(becomes) + 1L) }
+}
+recount = {
+  def robot = g.V().has('robot', 'ns', ns).tryNext().orElse(null)
+  COUNT_KEYS.each { status, k ->
+    counterVertex.property(k, robot == null ? 0L : g.V(robot).outE('listed').has('status', status).count().next())
+  }
+  counterVertex.property('counted', true)
 }
 // The namespace's participant vertices by name, looked up (or added) once per script.
 participants = [:]

@@ -13,4 +13,6 @@ if (c == null) { c = graph.addVertex(T.label, 'counter', 'ns', ns, 'listed_all',
 c.property('seq', 0L)
 c.property('status', 'restoring')
 c.property('listed_all', true)
+// Counted again when it ends.
+(['counted'] + COUNT_KEYS.values()).each { k -> c.properties(k).each { it.remove() } }
 answer([ok: true])
