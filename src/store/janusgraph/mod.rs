@@ -82,7 +82,8 @@ impl JanusGraphStore {
     }
 
     /// Gives the CPs this namespace held before migration 0008 their `listed` edges, in
-    /// batches (a no-op once the namespace's counter says they all have them).
+    /// batches, and counts them by status if the counter does not hold the counts yet
+    /// (0009); a no-op once the namespace's counter says both are done.
     async fn list_older_cps(&self) -> StoreResult<()> {
         #[derive(Deserialize)]
         struct Left {
