@@ -8,20 +8,30 @@ if (!nums.isEmpty()) {
 }
 findParticipants(d.cps.collect { it.graph.participant })
 findCounter()
-if (robot == null) { robot = graph.addVertex(T.label, 'robot', 'ns', ns, 'name', 'robot') }
+// Which CPs are written, before any write, so the counter is raised once for them all.
 results = []
+todo = []
 for (c in d.cps) {
   def num = c.props.cp_num == null ? null : c.props.cp_num as int
   if (num != null && taken.containsKey(num)) { results << [conflict: taken[num]]; continue }
-  def seq = bump()
-  c.props.change_seq = seq
-  tally(null, c.props.status)
-  def v = setAll(graph.addVertex(T.label, 'cp', 'ns', ns), c.props)
   if (num != null) { taken[num] = c.props.cp_id }
+  results << [seq: null]
+  todo << [c, results.size() - 1]
+}
+if (todo.isEmpty()) { return answer(results) }
+if (robot == null) { robot = graph.addVertex(T.label, 'robot', 'ns', ns, 'name', 'robot') }
+seq = reserve(todo.size() as long)
+created = [:].withDefault { 0 }
+for (t in todo) {
+  def (c, i) = t
+  c.props.change_seq = seq
+  results[i].seq = seq++
+  created[c.props.status] += 1
+  def v = setAll(graph.addVertex(T.label, 'cp', 'ns', ns), c.props)
   robot.addEdge('has_cp', v)
   writeGraph(v, c.graph)
   relist(v)
   audit(c.audit)
-  results << [seq: seq]
 }
+moveCounts(created)
 answer(results)

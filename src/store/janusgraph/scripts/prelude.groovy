@@ -21,24 +21,31 @@ counterVertex = null
 findCounter = {
   if (counterVertex == null) { counterVertex = g.V().has('counter', 'ns', ns).tryNext().orElse(null) }
 }
-bump = {
+// Raises it by n and answers the first of the n numbers: a batch writes it once.
+reserve = { long n ->
   findCounter()
   // A new namespace's CPs all get their `listed` edges as they are written.
   if (counterVertex == null) { counterVertex = graph.addVertex(T.label, 'counter', 'ns', ns, 'seq', 0L, 'listed_all', true, 'counted', true) }
-  def s = (counterVertex.value('seq') as long) + 1L
-  counterVertex.property('seq', s)
-  s
+  def s = counterVertex.value('seq') as long
+  counterVertex.property('seq', s + n)
+  s + 1L
 }
+bump = { reserve(1L) }
 // The namespace's CP counts by status, on its counter (migration 0009).
 COUNT_KEYS = [active: 'active_cps', disabled: 'disabled_cps', pending: 'pending_cps']
 countOf = { String status -> counterVertex.property(COUNT_KEYS[status]).orElse(0L) as long }
+// Moves the counts by `deltas` (status -> CPs more or fewer). Call after bump(), whose lock
+// orders the counts' writers too. A namespace not yet `counted` is left as it is: recount()
+// sets its counts from the edges.
+moveCounts = { Map deltas ->
+  if (counterVertex == null || !counterVertex.property('counted').isPresent()) { return }
+  deltas.each { status, n ->
+    if (n != 0) { counterVertex.property(COUNT_KEYS[status], countOf(status) + (n as long)) }
+  }
+}
 // A CP's status went from `was` to `becomes` (null: it did not exist, or no longer does).
-// Call after bump(), whose lock orders the counts' writers too. A namespace not yet
-// `counted` is left as it is: recount() sets its counts from the edges.
 tally = { String was, String becomes ->
-  if (!counterVertex.property('counted').isPresent() || was == becomes) { return }
-  if (was != null) { counterVertex.property(COUNT_KEYS[was], countOf(was) - 1L) }
-  if (becomes != null) { counterVertex.property(COUNT_KEYS[becomes], countOf(becomes) + 1L) }
+  if (was != becomes) { moveCounts([(was): -1, (becomes): 1].findAll { it.key != null }) }
 }
 recount = {
   def robot = g.V().has('robot', 'ns', ns).tryNext().orElse(null)
