@@ -56,19 +56,25 @@ impl Default for TrainConfig {
 /// training stops at its next epoch once `cancel` is set, and a cancel set by then, even
 /// after the last epoch, cancels the run. The threads inherit the caller's scheduling policy
 /// (the service's idle priority).
+///
+/// The worker that ends training 0 also lays out its embeddings for the t-SNE plot (~0.3 s
+/// on the study CPs) before it takes the next training: with more trainings than cores the
+/// last round leaves a core idle, which the layout would otherwise not use, since it would
+/// wait for every training.
 fn train_in_parallel(
     batch: &GraphBatch,
     config: &TrainConfig,
     seeds: &[u64],
     progress: &mut dyn FnMut(Progress),
     cancel: &AtomicBool,
-) -> Result<Vec<Trained>, RunError> {
+) -> Result<(Vec<Trained>, Layout), RunError> {
     let trainings = seeds.len();
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .min(trainings);
     let next = AtomicUsize::new(0);
     let (sender, events) = mpsc::channel();
+    let mut layout = None;
     let done: Vec<(usize, Option<Trained>)> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..threads)
             .map(|_| {
@@ -76,10 +82,11 @@ fn train_in_parallel(
                 let next = &next;
                 scope.spawn(move || {
                     let mut mine = Vec::new();
+                    let mut layout = None;
                     loop {
                         let training = next.fetch_add(1, Ordering::Relaxed);
                         let Some(&seed) = seeds.get(training) else {
-                            return mine;
+                            return (mine, layout);
                         };
                         let options = TrainOptions {
                             epochs: config.epochs,
@@ -111,10 +118,15 @@ fn train_in_parallel(
                                 seconds: t.seconds,
                             });
                         }
+                        if let (0, Some(first)) = (training, &result) {
+                            let points: Vec<Vec<f32>> =
+                                first.embeddings.iter().map(|e| e.to_vec()).collect();
+                            layout = Some(tsne(&points, first.seed));
+                        }
                         let cancelled = result.is_none();
                         mine.push((training, result));
                         if cancelled {
-                            return mine;
+                            return (mine, layout);
                         }
                     }
                 })
@@ -124,13 +136,15 @@ fn train_in_parallel(
         for event in events {
             progress(event);
         }
-        workers
-            .into_iter()
-            .flat_map(|w| {
-                w.join()
-                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-            })
-            .collect()
+        let mut done = Vec::new();
+        for worker in workers {
+            let (mine, theirs) = worker
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            done.extend(mine);
+            layout = layout.take().or(theirs);
+        }
+        done
     });
     // Progress is handled after the fact, so a cancel it set may come after the last epoch.
     if cancel.load(Ordering::Relaxed) {
@@ -140,11 +154,15 @@ fn train_in_parallel(
     for (training, result) in done {
         by_training[training] = result;
     }
-    by_training
+    let trained = by_training
         .into_iter()
         .map(|t| t.ok_or(RunError::Cancelled))
-        .collect()
+        .collect::<Result<_, _>>()?;
+    Ok((trained, layout.ok_or(RunError::Cancelled)?))
 }
+
+/// A t-SNE layout: one point per CP.
+type Layout = Vec<[f32; 2]>;
 
 /// Training 0 uses the base seed itself (so a one-training run equals a plain `--seed S`
 /// training); later ones a SplitMix64 mix of (base, i), so different base seeds share none.
@@ -352,7 +370,7 @@ pub fn train_and_select(
     let seeds: Vec<u64> = (0..trainings)
         .map(|i| training_seed(config.seed, i))
         .collect();
-    let trained = train_in_parallel(&batch, config, &seeds, progress, cancel)?;
+    let (trained, layout) = train_in_parallel(&batch, config, &seeds, progress, cancel)?;
 
     progress(Progress::Selecting);
     let mut summaries = Vec::with_capacity(trainings);
@@ -430,7 +448,7 @@ pub fn train_and_select(
         trainings: summaries,
         cps,
     };
-    let plots = draw_plots(&report, &trained[0], &labels, pick);
+    let plots = draw_plots(&report, &trained[0], &layout, &labels, pick);
     Ok(RunOutcome {
         report,
         trainings: trained,
@@ -440,7 +458,13 @@ pub fn train_and_select(
     })
 }
 
-fn draw_plots(report: &RunReport, first: &Trained, labels: &[usize], pick: usize) -> RunPlots {
+fn draw_plots(
+    report: &RunReport,
+    first: &Trained,
+    layout: &[[f32; 2]],
+    labels: &[usize],
+    pick: usize,
+) -> RunPlots {
     let curve = |f: fn(&Eval) -> f32| first.curve.iter().map(f).collect::<Vec<f32>>();
     let title = format!(
         "RGCN training, seed {}, {} wiring, {} epochs",
@@ -449,8 +473,6 @@ fn draw_plots(report: &RunReport, first: &Trained, labels: &[usize], pick: usize
         report.epochs
     );
     let loss = plot::curve_svg(&curve(|e| e.loss), &curve(|e| e.accuracy), &title);
-    let points: Vec<Vec<f32>> = first.embeddings.iter().map(|e| e.to_vec()).collect();
-    let layout = tsne(&points, first.seed);
     let k = labels.iter().max().map_or(0, |m| m + 1);
     let title = format!(
         "t-SNE of the graph embeddings (seed {}), {k} clusters, {} rule",
@@ -470,6 +492,6 @@ fn draw_plots(report: &RunReport, first: &Trained, labels: &[usize], pick: usize
         Some(n) => format!("CP {n}: {}", chosen.content.name.as_str()),
         None => chosen.content.name.as_str().to_owned(),
     };
-    let clusters = plot::tsne_svg(&layout, labels, &legend, Some((pick, &name)), &title);
+    let clusters = plot::tsne_svg(layout, labels, &legend, Some((pick, &name)), &title);
     RunPlots { loss, clusters }
 }
