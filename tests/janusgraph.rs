@@ -306,6 +306,8 @@ async fn opening_a_namespace_lists_its_cps_stored_before_the_listing_edges() {
         .map(|p| p.id)
         .collect();
     assert_eq!(listed, ids);
+    // Counted in the transaction that added the last edges, which sees them.
+    assert_eq!(counts_by_status(&reopened).await, [3, 3, 0, 0]);
     let anna = cpmem::store::PatternFilter {
         participant: Some("anna".into()),
         ..Default::default()
