@@ -251,24 +251,7 @@ async fn opening_a_namespace_lists_its_cps_stored_before_the_listing_edges() {
     let Some(store) = janusgraph_store().await else {
         return;
     };
-    let actor = cpmem::domain::Actor::cli();
-    let mut ids = Vec::new();
-    for (i, participant) in ["anna", "bert", "anna"].into_iter().enumerate() {
-        let content = cpmem::domain::parse_pattern_json(json!({
-            "name": format!("old {i}"),
-            "participant": participant,
-            "situation": [{"object": "Large rock"}],
-            "steps": [{"robot": {"action": "Wait"}}]
-        }))
-        .unwrap();
-        ids.push(
-            store
-                .create_pattern(content, None, &actor)
-                .await
-                .unwrap()
-                .id,
-        );
-    }
+    let ids = store_small_cps(&store, "old", &[Some("anna"), Some("bert"), Some("anna")]).await;
     // As a store before 0008 left them: no edges, no mark on the counter.
     let unlisted: u64 = store
         .write(
@@ -342,22 +325,7 @@ async fn counts_are_kept_on_the_counter_and_recounted_for_an_older_namespace() {
         return;
     };
     let actor = cpmem::domain::Actor::cli();
-    let mut ids = Vec::new();
-    for i in 0..4 {
-        let content = cpmem::domain::parse_pattern_json(json!({
-            "name": format!("counted {i}"),
-            "situation": [{"object": "Large rock"}],
-            "steps": [{"robot": {"action": "Wait"}}]
-        }))
-        .unwrap();
-        ids.push(
-            store
-                .create_pattern(content, None, &actor)
-                .await
-                .unwrap()
-                .id,
-        );
-    }
+    let ids = store_small_cps(&store, "counted", &[None; 4]).await;
     store
         .set_status(ids[0], Status::Disabled, "counted", &actor)
         .await
@@ -410,6 +378,30 @@ async fn counts_are_kept_on_the_counter_and_recounted_for_an_older_namespace() {
         .unwrap();
     assert_eq!(on_the_counter().await, json!([true, 0, 2, 1]));
     assert_eq!(counts_by_status(&reopened).await, [3, 0, 2, 1]);
+}
+
+/// One small CP per entry, of that participant (or none), named `{name} {i}`.
+async fn store_small_cps(
+    store: &JanusGraphStore,
+    name: &str,
+    participants: &[Option<&str>],
+) -> Vec<uuid::Uuid> {
+    let mut ids = Vec::new();
+    for (i, participant) in participants.iter().enumerate() {
+        let content = cpmem::domain::parse_pattern_json(json!({
+            "name": format!("{name} {i}"),
+            "participant": participant,
+            "situation": [{"object": "Large rock"}],
+            "steps": [{"robot": {"action": "Wait"}}]
+        }))
+        .unwrap();
+        let created = store
+            .create_pattern(content, None, &cpmem::domain::Actor::cli())
+            .await
+            .unwrap();
+        ids.push(created.id);
+    }
+    ids
 }
 
 /// All, active, disabled, pending.
