@@ -21,6 +21,9 @@ const CALL_TIMEOUT: Duration = Duration::from_secs(15);
 pub const MIGRATION_TIMEOUT: Duration = Duration::from_secs(45);
 /// Writes that lose a lock race (BerkeleyJE SERIALIZABLE) are re-run this many times.
 const ATTEMPTS: u32 = 12;
+/// Runs of a script that met [`Failure::Inconsistent`] before it is refused (waits of 100,
+/// 200 and 400 ms between them).
+const INCONSISTENT_RUNS: u32 = 4;
 
 /// One write at a time from this process, for writes that share a vertex with others: every
 /// CP write raises its namespace's change counter. BerkeleyJE's SERIALIZABLE isolation
@@ -45,10 +48,14 @@ enum Failure {
     Contention(String),
     /// The request was sent and its answer never came: the server may have run it.
     NoAnswer(String),
-    /// A declared property key was missing: a closing graph drops its schema cache (the
-    /// outage test saw it), so this is re-run once; a second time, the key is really
-    /// undeclared, a bug in a script.
-    SchemaMissing(String),
+    /// What a moment of inconsistency explains, and otherwise a bug in a script, so it is
+    /// re-run up to [`INCONSISTENT_RUNS`] times and then refused as a script error:
+    /// - a declared property key missing: a closing graph drops its schema cache (the outage
+    ///   test saw it); the schema test wants an undeclared key to end as a 500 naming it;
+    /// - a property without a value on a vertex the script just found: on Cassandra an index
+    ///   can show a vertex that another transaction is still writing (the cluster test's
+    ///   node kill saw it for a participant's `name`).
+    Inconsistent(String),
     Store(StoreError),
 }
 
@@ -59,7 +66,7 @@ impl Failure {
         match self {
             Failure::Store(e) => e,
             Failure::Contention(m) | Failure::NoAnswer(m) => StoreError::Unavailable(m),
-            Failure::SchemaMissing(m) => refused_script(&m),
+            Failure::Inconsistent(m) => refused_script(&m),
         }
     }
 }
@@ -128,7 +135,7 @@ impl Gremlin {
     ) -> StoreResult<T> {
         let binding = params.to_string();
         let mut last = String::new();
-        let mut schema_missed = false;
+        let mut inconsistent = 0;
         for attempt in 0..ATTEMPTS {
             match self.eval(script, Some(&binding), CALL_TIMEOUT).await {
                 Ok(text) => return parse_answer(&text),
@@ -136,11 +143,13 @@ impl Gremlin {
                 // Not re-run: a write that was applied must not be applied twice.
                 Err(Failure::NoAnswer(m)) if writes => return Err(StoreError::OutcomeUnknown(m)),
                 Err(Failure::NoAnswer(m)) => return Err(StoreError::Unavailable(m)),
-                Err(Failure::SchemaMissing(m)) if schema_missed => return Err(refused_script(&m)),
-                Err(Failure::SchemaMissing(m)) => {
-                    schema_missed = true;
+                Err(Failure::Inconsistent(m)) => {
+                    inconsistent += 1;
+                    if inconsistent == INCONSISTENT_RUNS {
+                        return Err(refused_script(&m));
+                    }
                     last = m;
-                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    tokio::time::sleep(Duration::from_millis(50 << inconsistent)).await;
                 }
                 Err(Failure::Contention(message)) => {
                     last = message;
@@ -293,8 +302,12 @@ fn classify(e: WireError) -> Failure {
                 // the re-runs end in one of the outage answers above or a lost connection.
                 "Could not execute operation due to backend exception",
             ];
-            if message.contains("Property Key with given name does not exist") {
-                Failure::SchemaMissing(format!("(code {code}): {message}"))
+            const INCONSISTENT: &[&str] = &[
+                "Property Key with given name does not exist",
+                "The property does not exist as the key has no associated value",
+            ];
+            if INCONSISTENT.iter().any(|m| message.contains(m)) {
+                Failure::Inconsistent(format!("(code {code}): {message}"))
             } else if message.contains("violates a uniqueness constraint") {
                 Failure::Store(StoreError::Conflict(
                     "a value that must be unique is already stored".into(),
@@ -424,7 +437,13 @@ mod tests {
             classify(req(
                 "Property Key with given name does not exist: ticks_lasted"
             )),
-            Failure::SchemaMissing(_)
+            Failure::Inconsistent(_)
+        ));
+        assert!(matches!(
+            classify(req(
+                "The property does not exist as the key has no associated value for the provided element: v[41545864]:name"
+            )),
+            Failure::Inconsistent(_)
         ));
         // Nothing was sent: the server was not there.
         assert!(matches!(
