@@ -7,8 +7,8 @@
 //! *seed*, and the consensus rule combines the trainings' clusterings.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc;
-use std::time::Instant;
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use uuid::Uuid;
@@ -60,7 +60,9 @@ impl Default for TrainConfig {
 /// The worker that ends training 0 also lays out its embeddings for the t-SNE plot (~0.3 s
 /// on the study CPs) before it takes the next training: with more trainings than cores the
 /// last round leaves a core idle, which the layout would otherwise not use, since it would
-/// wait for every training.
+/// wait for every training. The layout cannot be interrupted, so it runs on a thread of its
+/// own that the worker waits for: a cancel does not wait for it, and the thread ends by
+/// itself.
 fn train_in_parallel(
     batch: &GraphBatch,
     config: &TrainConfig,
@@ -121,7 +123,20 @@ fn train_in_parallel(
                         if let (0, Some(first)) = (training, &result) {
                             let points: Vec<Vec<f32>> =
                                 first.embeddings.iter().map(|e| e.to_vec()).collect();
-                            layout = Some(tsne(&points, first.seed));
+                            let seed = first.seed;
+                            let (sender, receiver) = mpsc::channel();
+                            std::thread::spawn(move || sender.send(tsne(&points, seed)));
+                            layout = loop {
+                                match receiver.recv_timeout(Duration::from_millis(10)) {
+                                    Ok(done) => break Some(done),
+                                    Err(RecvTimeoutError::Timeout)
+                                        if !cancel.load(Ordering::Relaxed) => {}
+                                    Err(RecvTimeoutError::Timeout) => break None,
+                                    Err(RecvTimeoutError::Disconnected) => {
+                                        panic!("the t-SNE layout's thread panicked")
+                                    }
+                                }
+                            };
                         }
                         let cancelled = result.is_none();
                         mine.push((training, result));
