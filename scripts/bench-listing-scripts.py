@@ -5,8 +5,9 @@ changed, in one run on the same data.
 
   scripts/bench-listing-scripts.py REV NAMESPACE [repeats=5] [http://127.0.0.1:8182]
 
-REV is a git revision whose scripts read the cp vertices (e.g. 9b46360~1); NAMESPACE one
-that `cargo bench --bench api` filled (it prints the name). Each case runs both scripts
+REV is an earlier git revision (e.g. 9b46360~1, whose scripts read the cp vertices, or
+f58b377, whose counts walk the edges); NAMESPACE one that `cargo bench --bench api` filled
+(it prints the name). Each case runs both scripts
 `repeats` times and prints their medians, and whether they answered the same.
 Python 3 standard library only.
 """
