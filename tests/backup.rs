@@ -21,7 +21,7 @@ use cpmem::store::episodes::ImportedRound;
 use cpmem::store::{AuditFilter, PageRequest, PatternFilter, Store};
 use serde_json::{Value, json};
 
-use support::backends::{janusgraph_store, janusgraph_url};
+use support::backends::{counts_by_status, janusgraph_store, janusgraph_url};
 
 const STUDY_FILE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -327,24 +327,10 @@ async fn observed(store: &dyn Store) -> Value {
             episodes.push(store.get_episode(id).await.unwrap().unwrap());
         }
     }
-    // The counts of the whole store, of each status and of all (JanusGraph keeps them on
-    // its counter, and a restore recounts them).
-    let mut counts = vec![
-        store
-            .count_patterns(&PatternFilter::default())
-            .await
-            .unwrap(),
-    ];
-    for status in [Status::Active, Status::Disabled, Status::Pending] {
-        let filter = PatternFilter {
-            status: Some(status),
-            ..Default::default()
-        };
-        counts.push(store.count_patterns(&filter).await.unwrap());
-    }
     json!({
         "cps": cps,
-        "counts": counts,
+        // (JanusGraph keeps them on its counter, and a restore recounts them)
+        "counts": counts_by_status(store).await,
         "audit": audit,
         "latest": changes.latest,
         "feed": feed,

@@ -14,7 +14,9 @@ use cpmem::store::janusgraph::{JanusGraphStore, migrate};
 use cpmem::store::{PatternStore, StoreError};
 use serde_json::{Value, json};
 
-use support::backends::{fresh_namespace, janusgraph_settings, janusgraph_store, janusgraph_url};
+use support::backends::{
+    counts_by_status, fresh_namespace, janusgraph_settings, janusgraph_store, janusgraph_url,
+};
 
 /// The study's CP export, in the folder `CPMEM_STUDY_DATA` names.
 fn study_file() -> std::path::PathBuf {
@@ -402,20 +404,6 @@ async fn store_small_cps(
         ids.push(created.id);
     }
     ids
-}
-
-/// All, active, disabled, pending.
-async fn counts_by_status(store: &JanusGraphStore) -> Vec<u64> {
-    use cpmem::domain::Status;
-    let mut counts = vec![store.count_patterns(&Default::default()).await.unwrap()];
-    for status in [Status::Active, Status::Disabled, Status::Pending] {
-        let filter = cpmem::store::PatternFilter {
-            status: Some(status),
-            ..Default::default()
-        };
-        counts.push(store.count_patterns(&filter).await.unwrap());
-    }
-    counts
 }
 
 fn page() -> cpmem::store::PageRequest {

@@ -223,6 +223,11 @@ async fn listings_filter_and_page_with_cursors(store: Backend) {
         .set_status(ids[3], Status::Disabled, "wrong", &operator())
         .await
         .unwrap();
+    assert_eq!(
+        support::backends::counts_by_status(store.as_ref()).await,
+        [7, 6, 1, 0],
+        "all, active, disabled, pending"
+    );
 
     // Pages of 3 walk all 7 in creation order, without repeats.
     assert_eq!(walk(&store, &Default::default(), 3).await, ids);

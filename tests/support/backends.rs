@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use cpmem::config::JanusGraphSettings;
-use cpmem::domain::Pattern;
+use cpmem::domain::{Pattern, Status};
 use cpmem::store::embedded::EmbeddedStore;
 use cpmem::store::janusgraph::JanusGraphStore;
 use cpmem::store::{Cursor, PageRequest, PatternFilter, PatternStore, Store};
@@ -79,4 +79,23 @@ pub async fn every_page<S: PatternStore + ?Sized>(
             None => return seen,
         }
     }
+}
+
+/// The counts of the whole store: all, active, disabled, pending (JanusGraph keeps them on
+/// its namespace's counter).
+pub async fn counts_by_status<S: PatternStore + ?Sized>(store: &S) -> Vec<u64> {
+    let mut counts = vec![
+        store
+            .count_patterns(&PatternFilter::default())
+            .await
+            .unwrap(),
+    ];
+    for status in [Status::Active, Status::Disabled, Status::Pending] {
+        let filter = PatternFilter {
+            status: Some(status),
+            ..Default::default()
+        };
+        counts.push(store.count_patterns(&filter).await.unwrap());
+    }
+    counts
 }
