@@ -14,7 +14,7 @@ macro_rules! with_prelude {
 /// Declares each prelude script and [`WITH_PRELUDE`], the list of them all, so the list
 /// cannot miss one. The prelude goes with every request, so only the scripts that call the
 /// write helpers carry them: the whole 5.7 KB head, helpers included, cost the server about
-/// 0.3 ms per request (a script of only the head against `'null'`), a fifth of a CP read.
+/// 0.2 ms per request (`scripts/bench-script-head.py`), an eighth of a CP read.
 macro_rules! prelude_scripts {
     (
         prelude_only { $($name:ident = $file:literal;)* }
