@@ -11,28 +11,19 @@ f58b377, whose counts walk the edges); NAMESPACE one that `cargo bench --bench a
 `repeats` times and prints their medians, and whether they answered the same.
 Python 3 standard library only.
 """
-import http.client
 import json
-import subprocess
 import sys
 import time
-import urllib.parse
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-SCRIPTS = "src/store/janusgraph/scripts"
-
-
-def at(rev, name):
-    return subprocess.run(["git", "show", f"{rev}:{SCRIPTS}/{name}"], cwd=ROOT, check=True,
-                          capture_output=True, text=True).stdout
+sys.path.insert(0, str(Path(__file__).resolve().parent / "lib"))
+from janusgraph_scripts import connect, with_prelude  # noqa: E402
 
 
 def main():
     rev, ns = sys.argv[1], sys.argv[2]
     repeats = int(sys.argv[3]) if len(sys.argv) > 3 else 5
-    url = urllib.parse.urlsplit(sys.argv[4] if len(sys.argv) > 4 else "http://127.0.0.1:8182")
-    conn = http.client.HTTPConnection(url.hostname, url.port or 8182, timeout=300)
+    conn = connect(sys.argv[4] if len(sys.argv) > 4 else None, timeout=300)
 
     def run(script, params):
         body = json.dumps({"gremlin": script, "bindings": {"p": json.dumps(dict(params, ns=ns))}})
@@ -48,9 +39,8 @@ def main():
             raise SystemExit(f"{response.status}: {data[:300]!r}")
         return seconds, json.loads(json.loads(data)["result"]["data"]["@value"][0])
 
-    here = (ROOT / SCRIPTS / "prelude.groovy").read_text() + "\n" + \
-        (ROOT / SCRIPTS / "cp_list.groovy").read_text()
-    then = at(rev, "prelude.groovy") + "\n" + at(rev, "cp_list.groovy")
+    here = with_prelude("cp_list.groovy")
+    then = with_prelude("cp_list.groovy", rev)
     _, count = run(here, {"count": True})
     print(f"namespace {ns}: {count} CPs")
     # A cursor 50,000 CPs in, by this checkout's script (both order the same way).

@@ -10,28 +10,19 @@ NAMESPACE one that `cargo bench --bench api` filled (it prints the name), whose 
 CP is read. Each case runs 200 times per round after 30 unmeasured runs; the medians and 90th
 percentiles are over all rounds. Python 3 standard library only.
 """
-import http.client
 import json
-import subprocess
 import sys
 import time
-import urllib.parse
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-SCRIPTS = "src/store/janusgraph/scripts"
-
-
-def at(rev, name):
-    return subprocess.run(["git", "show", f"{rev}:{SCRIPTS}/{name}"], cwd=ROOT, check=True,
-                          capture_output=True, text=True).stdout
+sys.path.insert(0, str(Path(__file__).resolve().parent / "lib"))
+from janusgraph_scripts import connect, source, with_prelude  # noqa: E402
 
 
 def main():
     rev, ns = sys.argv[1], sys.argv[2]
     rounds = int(sys.argv[3]) if len(sys.argv) > 3 else 5
-    url = urllib.parse.urlsplit(sys.argv[4] if len(sys.argv) > 4 else "http://127.0.0.1:8182")
-    conn = http.client.HTTPConnection(url.hostname, url.port or 8182, timeout=60)
+    conn = connect(sys.argv[4] if len(sys.argv) > 4 else None, timeout=60)
 
     def run(script, bindings):
         conn.request("POST", "/", json.dumps({"gremlin": script, "bindings": bindings}),
@@ -46,14 +37,12 @@ def main():
     cp = run("g.V().has('robot','ns',ns).outE('listed').limit(1).inV().values('cp_id')",
              {"ns": ns})[0]
     params = {"p": json.dumps({"ns": ns, "id": cp})}
-    here = (ROOT / SCRIPTS / "prelude.groovy").read_text()
-    then = at(rev, "prelude.groovy")
     cases = {
         "'null'": "'null'",
-        f"{rev}'s prelude, then 'null'": then + "\n'null'",
-        "this prelude, then 'null'": here + "\n'null'",
-        f"{rev}'s cp_get": then + "\n" + at(rev, "cp_get.groovy"),
-        "this cp_get": here + "\n" + (ROOT / SCRIPTS / "cp_get.groovy").read_text(),
+        f"{rev}'s prelude, then 'null'": source("prelude.groovy", rev) + "\n'null'",
+        "this prelude, then 'null'": source("prelude.groovy") + "\n'null'",
+        f"{rev}'s cp_get": with_prelude("cp_get.groovy", rev),
+        "this cp_get": with_prelude("cp_get.groovy"),
     }
     answers = {name: run(script, params) for name, script in cases.items()}
     if answers[f"{rev}'s cp_get"] != answers["this cp_get"]:
