@@ -30,8 +30,8 @@ const INCONSISTENT_RUNS: u32 = 4;
 /// (needed for the unique indexes) then makes concurrent writers wait on each other's locks
 /// until one times out: four writers changing four CPs' status at once managed 0.1–0.2
 /// write/s with 62–75% refused, against 35–112/s one at a time
-/// (`scripts/bench-janusgraph-writers.py`, README). Writes that only add vertices of their
-/// own (an episode, an audit entry, a lease) run side by side instead
+/// (`scripts/bench-janusgraph-writers.py`, README). Writes that only touch vertices of their
+/// own (an episode, an audit entry, a lease, a training run's record) run side by side instead
 /// ([`Gremlin::call_write_unqueued`]). Writers in other processes meet the retry loop.
 static WRITE_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 

@@ -27,8 +27,17 @@ struct Answer {
 
 impl JanusGraphStore {
     /// False only when `params.expect` was given and the stored status differs.
+    ///
+    /// A run's record is a vertex of its own (an audit entry too), so its writes skip this
+    /// process's CP write queue: there a cancelled run's last write would wait for every import
+    /// batch queued before it. Activating also closes the namespace's previous activation, a
+    /// vertex other writers share, so that write takes the queue.
     async fn write_run(&self, params: Value) -> StoreResult<bool> {
-        let answer: Answer = self.write(scripts::RUN_WRITE, params).await?;
+        let answer: Answer = if params.get("activation").is_some() {
+            self.write(scripts::RUN_WRITE, params).await?
+        } else {
+            self.write_unqueued(scripts::RUN_WRITE, params).await?
+        };
         match answer.error.as_deref() {
             None => Ok(true),
             Some("not_found") => Err(StoreError::NotFound),
