@@ -138,7 +138,9 @@ fn train_in_parallel(
                                 }
                             };
                         }
-                        let cancelled = result.is_none();
+                        // A cancel seen only while waiting for the layout also ends the
+                        // worker, rather than starting a training to stop at its first epoch.
+                        let cancelled = result.is_none() || cancel.load(Ordering::Relaxed);
                         mine.push((training, result));
                         if cancelled {
                             return (mine, layout);
