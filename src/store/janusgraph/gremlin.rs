@@ -136,9 +136,19 @@ impl Gremlin {
         let binding = params.to_string();
         let mut last = String::new();
         let mut inconsistent = 0;
+        // Whether an earlier run of this write failed inside its commit, where the store may
+        // already hold its changes.
+        let mut maybe_committed = false;
         for attempt in 0..ATTEMPTS {
             match self.eval(script, Some(&binding), CALL_TIMEOUT).await {
                 Ok(text) => return parse_answer(&text),
+                // The re-run may have found this write's own values, stored by that commit.
+                Err(Failure::Store(StoreError::Conflict(m))) if maybe_committed => {
+                    return Err(StoreError::OutcomeUnknown(format!(
+                        "a run of this write failed while committing ({last}), and its re-run \
+                         found a value it sets already stored ({m})"
+                    )));
+                }
                 Err(Failure::Store(e)) => return Err(e),
                 // Not re-run: a write that was applied must not be applied twice.
                 Err(Failure::NoAnswer(m)) if writes => return Err(StoreError::OutcomeUnknown(m)),
@@ -152,6 +162,7 @@ impl Gremlin {
                     tokio::time::sleep(Duration::from_millis(50 << inconsistent)).await;
                 }
                 Err(Failure::Contention(message)) => {
+                    maybe_committed |= writes && message.contains(COMMIT_FAILED);
                     last = message;
                     let jitter = rand::random_range(0..20u64);
                     let backoff = (10u64 << attempt.min(6)).min(500);
@@ -271,6 +282,36 @@ const SHUTTING_DOWN: &[&str] = &[
     "\"this.txs\" is null",
 ];
 
+/// JanusGraph's message when storing a transaction's changes failed: as often a lost lock
+/// race (nothing stored) as a storage error part-way (some or all of it may be stored).
+const COMMIT_FAILED: &str = "Could not commit transaction";
+
+/// Unique indexes on vertices that scripts look up and add only when absent (a namespace's
+/// robot and counter, a participant, a reward row, a lease...). A violation of one means the
+/// lookup missed a vertex that is there: another transaction added it in between, or a
+/// closing graph answered the lookup from a schema it had already dropped. Either way the
+/// script's transaction was rolled back and a re-run looks again; it is not the caller's
+/// conflict.
+const LOOKED_UP_FIRST: &[&str] = &[
+    "robotByNs",
+    "counterByNs",
+    "participantByName",
+    "preloadByNs",
+    "rewardByKey",
+    "leaseByName",
+    "runById",
+    "plotByName",
+];
+
+const UNIQUENESS_VIOLATED: &str = "violates a uniqueness constraint";
+
+/// The index named by JanusGraph's "… violates a uniqueness constraint [name]".
+fn violated_unique_index(message: &str) -> Option<&str> {
+    let (_, rest) = message.split_once(UNIQUENESS_VIOLATED)?;
+    let (name, _) = rest.trim_start().strip_prefix('[')?.split_once(']')?;
+    Some(name)
+}
+
 /// Script errors all arrive as code 597 (598 is the server's own time-out): tell them
 /// apart by message. A script error means the server answered, so nothing it refused was
 /// committed; only a socket that broke while the answer was awaited leaves that unknown.
@@ -308,10 +349,14 @@ fn classify(e: WireError) -> Failure {
             ];
             if INCONSISTENT.iter().any(|m| message.contains(m)) {
                 Failure::Inconsistent(format!("(code {code}): {message}"))
-            } else if message.contains("violates a uniqueness constraint") {
-                Failure::Store(StoreError::Conflict(
-                    "a value that must be unique is already stored".into(),
-                ))
+            } else if message.contains(UNIQUENESS_VIOLATED) {
+                match violated_unique_index(&message) {
+                    Some(index) if LOOKED_UP_FIRST.contains(&index) => Failure::Contention(message),
+                    index => Failure::Store(StoreError::Conflict(format!(
+                        "a value that must be unique is already stored{}",
+                        index.map(|i| format!(" ({i})")).unwrap_or_default()
+                    ))),
+                }
             } else if SHUTTING_DOWN.iter().any(|m| message.contains(m)) {
                 Failure::Store(StoreError::Unavailable(format!(
                     "JanusGraph is shutting down: {message}"
@@ -370,6 +415,34 @@ mod tests {
         }
     }
 
+    /// Each name is a unique index that a migration declares, so a renamed index cannot
+    /// silently turn its lost races back into 409s.
+    #[test]
+    fn the_looked_up_first_indexes_are_declared_unique() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/migrations/janusgraph");
+        let migrations: String = std::fs::read_dir(dir)
+            .expect("the migrations folder")
+            .map(|entry| std::fs::read_to_string(entry.unwrap().path()).unwrap())
+            .collect();
+        let lines: Vec<&str> = migrations.lines().collect();
+        for name in LOOKED_UP_FIRST {
+            let quoted = format!("'{name}'");
+            // A declaration: its line and the `.method()` lines that continue it.
+            let declared = (0..lines.len()).any(|at| {
+                let continued = lines[at + 1..]
+                    .iter()
+                    .take_while(|l| l.trim_start().starts_with('.'));
+                let declaration: Vec<&str> = std::iter::once(lines[at])
+                    .chain(continued.copied())
+                    .collect();
+                let declaration = declaration.join(" ");
+                lines[at].contains(&quoted)
+                    && (declaration.contains("true)") || declaration.contains(".unique()"))
+            });
+            assert!(declared, "{name} is not declared as a unique index");
+        }
+    }
+
     #[test]
     fn errors_are_classified_by_message() {
         assert!(matches!(
@@ -378,6 +451,19 @@ mod tests {
             )),
             Failure::Store(StoreError::Conflict(_))
         ));
+        // A get-or-create that lost its race (or met a closing graph) is re-run, not a 409.
+        assert!(matches!(
+            classify(req(
+                "Adding this property for key [~T$SchemaName] and value [x] violates a uniqueness constraint [participantByName]"
+            )),
+            Failure::Contention(_)
+        ));
+        match classify(req(
+            "Adding this property for key [cp_id] and value [x] violates a uniqueness constraint [cpById]",
+        )) {
+            Failure::Store(StoreError::Conflict(m)) => assert!(m.ends_with("(cpById)"), "{m}"),
+            other => panic!("{other:?}"),
+        }
         assert!(matches!(
             classify(req("Deadlock was detected")),
             Failure::Contention(_)
