@@ -245,13 +245,13 @@ async fn listing(n: usize) -> anyhow::Result<()> {
 /// The same reads without HTTP, and the cheapest round trip, so the bench tells the
 /// service's share of a GET from JanusGraph's.
 async fn gremlin_floor(settings: &Settings, ids: &[uuid::Uuid]) -> anyhow::Result<()> {
-    use cpmem::store::{PatternStore, Store};
+    use cpmem::store::PatternStore;
     let store = cpmem::store::janusgraph::JanusGraphStore::open(&settings.janusgraph).await?;
     let mut pings = Vec::with_capacity(GETS);
     let mut gets = Vec::with_capacity(GETS);
     for i in 0..GETS + 200 {
         let started = Instant::now();
-        store.ping().await?;
+        store.round_trip().await?;
         let ping = started.elapsed();
         let started = Instant::now();
         store

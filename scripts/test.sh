@@ -51,9 +51,10 @@ cargo test --doc
 step "cargo test: the HTTP suite with CPMEM_STORE=janusgraph"
 CPMEM_STORE=janusgraph cargo test --test api --no-fail-fast
 
-step "JanusGraph outage: stop and restart the server under a running service (alone)"
-CPMEM_JANUSGRAPH_OUTAGE_TEST=1 cargo test --test api -- --exact \
-  janusgraph::a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself
+step "JanusGraph outage and broken storage: each restarts the server under a running service (alone)"
+CPMEM_JANUSGRAPH_OUTAGE_TEST=1 cargo test --test api -- --exact --test-threads=1 \
+  janusgraph::a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself \
+  janusgraph::a_janusgraph_that_can_no_longer_read_is_not_ready
 
 step "Python client against a live cpmem"
 scripts/python-client-test.sh

@@ -278,6 +278,98 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
     assert_ne!(after["id"], before["id"]);
 }
 
+/// Runs `script` on the JanusGraph server itself, over its HTTP endpoint (as an operator's
+/// console would, not through cpmem): its status and its answer's message.
+async fn on_the_server(script: &str) -> (u16, String) {
+    let address = janusgraph_url()
+        .trim_start_matches("ws://")
+        .split('/')
+        .next()
+        .unwrap()
+        .to_owned();
+    let response = reqwest::Client::new()
+        .post(format!("http://{address}/"))
+        .timeout(Duration::from_secs(90))
+        .json(&serde_json::json!({ "gremlin": script }))
+        .send()
+        .await
+        .expect("JanusGraph's HTTP endpoint answers");
+    let status = response.status().as_u16();
+    let body: Value = response.json().await.unwrap_or_default();
+    (
+        status,
+        body["message"].as_str().unwrap_or_default().to_owned(),
+    )
+}
+
+/// A read of the storage, sent straight to the server.
+const STORAGE_READ: &str =
+    "g.V().has('schema_migration', 'migration_scope', 'schema').count().next()";
+
+/// Breaks the shared server's storage, so only with `CPMEM_JANUSGRAPH_OUTAGE_TEST=1`, and
+/// restarts the server after. An interrupt in BerkeleyJE's I/O invalidates its environment:
+/// every later read fails while `graph.isOpen()` still says true. The server's time limit
+/// stops a script that way (a 40 s read loop ended like this by hand, twice); here the script
+/// interrupts itself before its commit, which does the same at once. `/ready` must say 503
+/// then, so a load balancer or an operator sees what the robots would meet.
+#[tokio::test]
+async fn a_janusgraph_that_can_no_longer_read_is_not_ready() {
+    if !std::env::var("CPMEM_JANUSGRAPH_OUTAGE_TEST").is_ok_and(|v| v == "1") {
+        eprintln!(
+            "broken-storage test not run: set CPMEM_JANUSGRAPH_OUTAGE_TEST=1 (it restarts the server)"
+        );
+        return;
+    }
+    if !janusgraph_answers().await {
+        return;
+    }
+    let app = spawn_on("janusgraph").await;
+    assert_eq!(ready(&app).await.0, 200);
+    assert_eq!(on_the_server(STORAGE_READ).await.0, 200);
+
+    let audit_id = uuid::Uuid::new_v4();
+    let (status, message) = on_the_server(&format!(
+        "graph.addVertex(T.label, 'audit', 'ns', 'broken-storage-test', 'audit_id', '{audit_id}'); \
+         Thread.currentThread().interrupt(); graph.tx().commit(); 1"
+    ))
+    .await;
+    assert_eq!(status, 500, "the interrupted commit: {message}");
+    let (read, why) = on_the_server(STORAGE_READ).await;
+    assert_eq!(read, 500, "the storage still reads after the interrupt");
+    assert_eq!(
+        on_the_server("graph.isOpen()").await.0,
+        200,
+        "the graph says it is open"
+    );
+
+    let (status, body) = ready(&app).await;
+    assert_eq!(
+        status, 503,
+        "every read fails ({why}) but /ready said {body}"
+    );
+    assert_eq!(body["status"], "unavailable");
+    let (status, code, _) =
+        error_of(app.post_json("/v1/cps", Role::Robot, &sample_cp()).await).await;
+    assert_eq!(
+        (status, code.as_str()),
+        (503, "unavailable"),
+        "a write meanwhile"
+    );
+
+    run_script("stop").await;
+    run_script("start").await;
+    let mut recovered = false;
+    for _ in 0..60 {
+        if ready(&app).await.0 == 200 {
+            recovered = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+    assert!(recovered, "/ready stayed 503 after the restart");
+    app.create_cp(&sample_cp()).await;
+}
+
 /// Forwards a local port to the JanusGraph server until the returned handle is dropped
 /// (or aborted), which cuts every connection: an outage of this app's store alone,
 /// without stopping the server other tests share.

@@ -651,9 +651,21 @@ impl Store for JanusGraphStore {
     }
 
     async fn ping(&self) -> StoreResult<()> {
+        self.expect_open(scripts::PING).await
+    }
+}
+
+impl JanusGraphStore {
+    /// The cheapest round trip to the server (`graph.isOpen()`, no storage read): the floor
+    /// under every request, for the benches.
+    pub async fn round_trip(&self) -> StoreResult<()> {
+        self.expect_open(scripts::ROUND_TRIP).await
+    }
+
+    async fn expect_open(&self, script: &str) -> StoreResult<()> {
         let answer = self
             .gremlin
-            .run_plain(scripts::PING, std::time::Duration::from_secs(2))
+            .run_plain(script, std::time::Duration::from_secs(2))
             .await?;
         if answer.contains("true") {
             Ok(())

@@ -73,8 +73,13 @@ prelude_scripts! {
 
 /// Runs before any schema exists, so without the prelude's helpers and without bindings.
 pub const MIGRATIONS_APPLIED: &str = include_str!("scripts/migrations_applied.groovy");
-/// The cheapest round trip that proves the graph is open.
-pub const PING: &str = "graph.isOpen()";
+/// `/ready`'s probe: one indexed read, the cheapest request that proves the storage answers.
+/// `graph.isOpen()` alone stays true for a BerkeleyJE environment that a thread interrupt
+/// invalidated (a script stopped at the server's time limit), while every read fails.
+pub const PING: &str =
+    "g.V().has('schema_migration', 'migration_scope', 'schema').limit(1).toList(); graph.isOpen()";
+/// The cheapest round trip, for the benches' floor.
+pub const ROUND_TRIP: &str = "graph.isOpen()";
 
 #[cfg(test)]
 mod tests {
