@@ -287,17 +287,18 @@ const SHUTTING_DOWN: &[&str] = &[
 const COMMIT_FAILED: &str = "Could not commit transaction";
 
 /// Unique indexes on vertices that scripts look up and add only when absent (a namespace's
-/// robot and counter, a participant, a reward row, a lease...). A violation of one means the
-/// lookup missed a vertex that is there: another transaction added it in between, or a
-/// closing graph answered the lookup from a schema it had already dropped. Either way the
-/// script's transaction was rolled back and a re-run looks again; it is not the caller's
-/// conflict.
+/// robot and counter, a participant, a reward row, an imported round, a lease...). A
+/// violation of one means the lookup missed a vertex that is there: another transaction added
+/// it in between, or a closing graph (whose schema cache is already gone) answered wrongly.
+/// Either way the script's transaction was rolled back and a re-run looks again; it is not
+/// the caller's conflict.
 const LOOKED_UP_FIRST: &[&str] = &[
     "robotByNs",
     "counterByNs",
     "participantByName",
     "preloadByNs",
     "rewardByKey",
+    "episodeByImportKey",
     "leaseByName",
     "runById",
     "plotByName",
