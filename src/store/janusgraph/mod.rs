@@ -290,6 +290,11 @@ impl PatternStore for JanusGraphStore {
             .write(scripts::CP_CREATE, json!({ "cps": [entry] }))
             .await?;
         match results.first() {
+            // The id is new to this request: a CP holding the cp_num under it is this one,
+            // stored by a run whose commit failed on the way back, then re-run.
+            Some(CreateResult {
+                conflict: Some(existing),
+            }) if *existing == pattern.id.to_string() => Ok(pattern),
             Some(CreateResult {
                 conflict: Some(existing),
             }) => Err(rules::cp_num_taken(cp_num.unwrap_or_default(), existing)),
