@@ -282,8 +282,8 @@ const SHUTTING_DOWN: &[&str] = &[
     "\"this.txs\" is null",
 ];
 
-/// JanusGraph's message when storing a transaction's changes failed: as often a lost lock
-/// race (nothing stored) as a storage error part-way (some or all of it may be stored).
+/// JanusGraph's message when storing a transaction's changes failed: either a lost lock race
+/// (nothing stored) or a storage error part-way (some or all of it may be stored).
 const COMMIT_FAILED: &str = "Could not commit transaction";
 
 /// Unique indexes on vertices that scripts look up and add only when absent (a namespace's
