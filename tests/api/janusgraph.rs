@@ -128,6 +128,29 @@ async fn run_script(command: &'static str) {
         .expect("the script ran");
 }
 
+/// Whether the tests that restart the shared server may run: only with
+/// `CPMEM_JANUSGRAPH_OUTAGE_TEST=1` and a server that answers.
+async fn may_restart_the_server(test: &str) -> bool {
+    if !std::env::var("CPMEM_JANUSGRAPH_OUTAGE_TEST").is_ok_and(|v| v == "1") {
+        eprintln!(
+            "{test} test not run: set CPMEM_JANUSGRAPH_OUTAGE_TEST=1 (it restarts the server)"
+        );
+        return false;
+    }
+    janusgraph_answers().await
+}
+
+/// Whether `/ready` says 200 again within 30 s of a restart, without restarting the service.
+async fn ready_again(app: &TestApp) -> bool {
+    for _ in 0..60 {
+        if ready(app).await.0 == 200 {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+    false
+}
+
 /// Ticks as a robot sends them, every 50 ms until `stop`; the statuses, in order.
 fn tick_until(
     app: &TestApp,
@@ -192,13 +215,7 @@ fn write_until(
 /// that say whether they may have been applied, never a 500.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
-    if !std::env::var("CPMEM_JANUSGRAPH_OUTAGE_TEST").is_ok_and(|v| v == "1") {
-        eprintln!(
-            "outage test not run: set CPMEM_JANUSGRAPH_OUTAGE_TEST=1 (it restarts the server)"
-        );
-        return;
-    }
-    if !janusgraph_answers().await {
+    if !may_restart_the_server("outage").await {
         return;
     }
     let app = spawn_on("janusgraph").await;
@@ -252,15 +269,10 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
 
     run_script("start").await;
     // No restart of the service: its pool reconnects on its own.
-    let mut recovered = false;
-    for _ in 0..60 {
-        if ready(&app).await.0 == 200 {
-            recovered = true;
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(500)).await;
-    }
-    assert!(recovered, "/ready stayed 503 after JanusGraph came back");
+    assert!(
+        ready_again(&app).await,
+        "/ready stayed 503 after JanusGraph came back"
+    );
     stop_ticks.store(true, std::sync::atomic::Ordering::Relaxed);
     let ticks = ticks.await.unwrap();
     let failed: Vec<_> = ticks.iter().filter(|s| **s != 200).collect();
@@ -314,13 +326,7 @@ const STORAGE_READ: &str =
 /// then, so a load balancer or an operator sees what the robots would meet.
 #[tokio::test]
 async fn a_janusgraph_that_can_no_longer_read_is_not_ready() {
-    if !std::env::var("CPMEM_JANUSGRAPH_OUTAGE_TEST").is_ok_and(|v| v == "1") {
-        eprintln!(
-            "broken-storage test not run: set CPMEM_JANUSGRAPH_OUTAGE_TEST=1 (it restarts the server)"
-        );
-        return;
-    }
-    if !janusgraph_answers().await {
+    if !may_restart_the_server("broken-storage").await {
         return;
     }
     let app = spawn_on("janusgraph").await;
@@ -358,15 +364,10 @@ async fn a_janusgraph_that_can_no_longer_read_is_not_ready() {
 
     run_script("stop").await;
     run_script("start").await;
-    let mut recovered = false;
-    for _ in 0..60 {
-        if ready(&app).await.0 == 200 {
-            recovered = true;
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(500)).await;
-    }
-    assert!(recovered, "/ready stayed 503 after the restart");
+    assert!(
+        ready_again(&app).await,
+        "/ready stayed 503 after the restart"
+    );
     app.create_cp(&sample_cp()).await;
 }
 
