@@ -29,10 +29,6 @@ services:
       janusgraph.storage.berkeleyje.isolation-level: SERIALIZABLE
       # a write waits up to 5 s (not 500 ms) for a reader's range lock before it is retried
       janusgraph.storage.berkeleyje.ext.je.lock.timeout: "5 s"
-      # no time limit on a script: the limit interrupts the script's thread, and an interrupt
-      # in BerkeleyJE's I/O leaves it failing every read until a restart
-      # (scripts/janusgraph/janusgraph-server.yaml.in)
-      gremlinserver.evaluationTimeout: "0"
       # used by the cql template only: as scripts/cluster/janusgraph-cql.properties.in
       janusgraph.storage.hostname: cassandra-1,cassandra-2,cassandra-3
       janusgraph.storage.cql.replication-strategy-class: SimpleStrategy

@@ -17,7 +17,7 @@ use crate::store::{StoreError, StoreResult};
 
 /// Round trips that take longer than this count as an outage.
 const CALL_TIMEOUT: Duration = Duration::from_secs(15);
-/// Schema steps may build indexes (the servers cpmem configures set no limit of their own).
+/// Schema steps may build indexes; the server's own limit is 30 s.
 pub const MIGRATION_TIMEOUT: Duration = Duration::from_secs(45);
 /// Writes that lose a lock race (BerkeleyJE SERIALIZABLE) are re-run this many times.
 const ATTEMPTS: u32 = 12;
