@@ -140,6 +140,24 @@ async fn may_restart_the_server(test: &str) -> bool {
     janusgraph_answers().await
 }
 
+/// Restarts the server if the test holding it fails, so a failure that stopped or broke the
+/// server does not fail the tests after it too.
+struct RestartIfFailed;
+
+impl Drop for RestartIfFailed {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            for command in ["stop", "start"] {
+                // Not `janusgraph_script`: a panic while unwinding would abort the run.
+                let status = std::process::Command::new("scripts/janusgraph.sh")
+                    .arg(command)
+                    .status();
+                eprintln!("after the failure: scripts/janusgraph.sh {command}: {status:?}");
+            }
+        }
+    }
+}
+
 /// Whether `/ready` says 200 again within 30 s of a restart, without restarting the service.
 async fn ready_again(app: &TestApp) -> bool {
     for _ in 0..60 {
@@ -218,6 +236,7 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
     if !may_restart_the_server("outage").await {
         return;
     }
+    let _restart = RestartIfFailed;
     let app = spawn_on("janusgraph").await;
     let before = app.create_cp(&sample_cp()).await;
     let id = before["id"].as_str().unwrap().to_owned();
@@ -329,6 +348,7 @@ async fn a_janusgraph_that_can_no_longer_read_is_not_ready() {
     if !may_restart_the_server("broken-storage").await {
         return;
     }
+    let _restart = RestartIfFailed;
     let app = spawn_on("janusgraph").await;
     assert_eq!(ready(&app).await.0, 200);
     assert_eq!(on_the_server(STORAGE_READ).await.0, 200);

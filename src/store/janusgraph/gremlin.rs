@@ -149,6 +149,9 @@ impl Gremlin {
                          found a value it sets already stored ({m})"
                     )));
                 }
+                Err(Failure::Store(e @ StoreError::Internal { .. })) => {
+                    return Err(self.refused_unless_going_away(e).await);
+                }
                 Err(Failure::Store(e)) => return Err(e),
                 // Not re-run: a write that was applied must not be applied twice.
                 Err(Failure::NoAnswer(m)) if writes => return Err(StoreError::OutcomeUnknown(m)),
@@ -156,7 +159,7 @@ impl Gremlin {
                 Err(Failure::Inconsistent(m)) => {
                     inconsistent += 1;
                     if inconsistent == INCONSISTENT_RUNS {
-                        return Err(refused_script(&m));
+                        return Err(self.refused_unless_going_away(refused_script(&m)).await);
                     }
                     last = m;
                     tokio::time::sleep(Duration::from_millis(50 << inconsistent)).await;
@@ -173,6 +176,23 @@ impl Gremlin {
         Err(StoreError::Unavailable(format!(
             "JanusGraph refused the write {ATTEMPTS} times (contention or a failing store): {last}"
         )))
+    }
+
+    /// A script error is a bug (a 500) only while the server is well. A server going down
+    /// answers scripts with errors no list here foresees (the outage test met a declared
+    /// property key said to be missing, and once a 500 whose message was not kept): if the
+    /// probe `/ready` uses fails now, the error was the outage's, and says so as a 503.
+    async fn refused_unless_going_away(&self, refused: StoreError) -> StoreError {
+        match self
+            .eval(super::scripts::PING, None, Duration::from_secs(2))
+            .await
+        {
+            Ok(_) => refused,
+            Err(probe) => StoreError::Unavailable(format!(
+                "JanusGraph failed a script while it was going away ({refused}); then: {}",
+                probe.into_store_error()
+            )),
+        }
     }
 
     /// [`Gremlin::call`] for a script that writes: queued behind this process's other writes.
