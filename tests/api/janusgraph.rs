@@ -14,6 +14,16 @@ fn janusgraph_url() -> String {
     std::env::var("CPMEM_JANUSGRAPH_URL").unwrap_or_else(|_| "ws://127.0.0.1:8182/gremlin".into())
 }
 
+/// The server's `host:port`, from its `ws://host:port/gremlin` URL.
+fn janusgraph_address() -> String {
+    janusgraph_url()
+        .trim_start_matches("ws://")
+        .split('/')
+        .next()
+        .unwrap()
+        .to_owned()
+}
+
 /// Whether a JanusGraph server answers; panics instead under `CI=true`.
 async fn janusgraph_answers() -> bool {
     let url = janusgraph_url();
@@ -312,12 +322,7 @@ async fn a_janusgraph_outage_is_a_503_and_the_service_recovers_by_itself() {
 /// Runs `script` on the JanusGraph server itself, over its HTTP endpoint (as an operator's
 /// console would, not through cpmem): its status and its answer's message.
 async fn on_the_server(script: &str) -> (u16, String) {
-    let address = janusgraph_url()
-        .trim_start_matches("ws://")
-        .split('/')
-        .next()
-        .unwrap()
-        .to_owned();
+    let address = janusgraph_address();
     let response = reqwest::Client::new()
         .post(format!("http://{address}/"))
         .timeout(Duration::from_secs(90))
@@ -395,13 +400,7 @@ async fn a_janusgraph_that_can_no_longer_read_is_not_ready() {
 /// (or aborted), which cuts every connection: an outage of this app's store alone,
 /// without stopping the server other tests share.
 async fn proxy_to_janusgraph() -> (String, tokio::task::JoinHandle<()>) {
-    let upstream = janusgraph_url();
-    let target = upstream
-        .trim_start_matches("ws://")
-        .split('/')
-        .next()
-        .unwrap()
-        .to_owned();
+    let target = janusgraph_address();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let url = format!("ws://{}/gremlin", listener.local_addr().unwrap());
     let handle = tokio::spawn(async move {

@@ -183,15 +183,24 @@ impl Gremlin {
     /// property key said to be missing, and once a 500 whose message was not kept): if the
     /// probe `/ready` uses fails now, the error was the outage's, and says so as a 503.
     async fn refused_unless_going_away(&self, refused: StoreError) -> StoreError {
-        match self
-            .eval(super::scripts::PING, None, Duration::from_secs(2))
-            .await
-        {
-            Ok(_) => refused,
+        match self.expect_open(super::scripts::PING).await {
+            Ok(()) => refused,
             Err(probe) => StoreError::Unavailable(format!(
-                "JanusGraph failed a script while it was going away ({refused}); then: {}",
-                probe.into_store_error()
+                "JanusGraph failed a script while it was going away ({refused}); then: {probe}"
             )),
+        }
+    }
+
+    /// Runs a probe that answers `graph.isOpen()` (`/ready`'s, or the bare round trip):
+    /// `Ok` only if it ran and the graph says it is open.
+    pub async fn expect_open(&self, probe: &str) -> StoreResult<()> {
+        let answer = self.run_plain(probe, Duration::from_secs(2)).await?;
+        if answer.contains("true") {
+            Ok(())
+        } else {
+            Err(StoreError::Unavailable(format!(
+                "the graph is not open ({answer})"
+            )))
         }
     }
 

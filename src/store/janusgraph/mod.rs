@@ -656,7 +656,7 @@ impl Store for JanusGraphStore {
     }
 
     async fn ping(&self) -> StoreResult<()> {
-        self.expect_open(scripts::PING).await
+        self.gremlin.expect_open(scripts::PING).await
     }
 }
 
@@ -664,20 +664,6 @@ impl JanusGraphStore {
     /// The cheapest round trip to the server (`graph.isOpen()`, no storage read): the floor
     /// under every request, for the benches.
     pub async fn round_trip(&self) -> StoreResult<()> {
-        self.expect_open(scripts::ROUND_TRIP).await
-    }
-
-    async fn expect_open(&self, script: &str) -> StoreResult<()> {
-        let answer = self
-            .gremlin
-            .run_plain(script, std::time::Duration::from_secs(2))
-            .await?;
-        if answer.contains("true") {
-            Ok(())
-        } else {
-            Err(StoreError::Unavailable(format!(
-                "the graph is not open ({answer})"
-            )))
-        }
+        self.gremlin.expect_open(scripts::ROUND_TRIP).await
     }
 }
