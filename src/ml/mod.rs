@@ -2,6 +2,7 @@
 //! the blocking pool or a dedicated thread.
 
 pub mod encoder;
+pub(crate) mod fastmath;
 pub mod graph;
 pub mod plot;
 pub mod rgcn;

@@ -14,6 +14,8 @@ use std::sync::LazyLock;
 
 use rayon::prelude::*;
 
+use crate::ml::fastmath::exp_nonpositive;
+
 /// Rows handed to one rayon task by the row-wise passes: small enough to share a short batch
 /// between the cores, large enough that scheduling costs nothing next to the work.
 const ROWS_PER_TASK: usize = 16;
@@ -132,8 +134,10 @@ static ERF_SERIES: LazyLock<[f32; ERF_TERMS]> = LazyLock::new(|| {
     c
 });
 
-/// Lanes the GELU pass computes side by side, so the series' recurrence runs on whole vectors.
-const LANES: usize = 16;
+/// Lanes the GELU pass computes side by side: four AVX2 vectors, so four of the series'
+/// recurrences are in flight while each step waits on the last (16 lanes took 1.8 ns a value,
+/// 32 1.1 ns, 64 1.9 ns as registers ran out).
+const LANES: usize = 32;
 
 /// The exact (erf) GELU, `x · Φ(x)`, in place: within 1e-6 of the double-precision value
 /// (`gelu_is_within_a_millionth_of_the_exact_one`). Past `|x| = 4√2` erf is 1 to within 2e-8
@@ -185,11 +189,12 @@ fn gelu_block(x: &mut [f32; LANES], c: &[f32; ERF_TERMS]) {
         t[l] = (x[l] * std::f32::consts::FRAC_1_SQRT_2).clamp(-4.0, 4.0);
         s[l] = t[l] * t[l] * 0.125 - 1.0;
     }
-    // Clenshaw's recurrence, stable in single precision.
+    // Clenshaw's recurrence, stable in single precision; one fused multiply-add per step on
+    // CPUs that have them (all that the vector paths run on).
     let (mut b1, mut b2) = ([0f32; LANES], [0f32; LANES]);
     for &cj in c[1..].iter().rev() {
         for l in 0..LANES {
-            let b = 2.0 * s[l] * b1[l] - b2[l] + cj;
+            let b = (2.0 * s[l]).mul_add(b1[l], cj - b2[l]);
             b2[l] = b1[l];
             b1[l] = b;
         }
@@ -253,7 +258,7 @@ struct SentenceAttention<'a, B> {
 impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
     type Output = ();
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, simd: S) {
+    fn with_simd<S: pulp::Simd>(self, _: S) {
         let Self {
             rows,
             out,
@@ -264,26 +269,36 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
         } = self;
         let width = heads * head_dim;
         let len = rows.len() / (3 * width);
-        let mut scores = vec![0f32; len];
+        // A head's keys as columns (`[head_dim][padded]`), so one query's scores are whole
+        // vectors of keys: one dot product per key, each ending in a horizontal sum, took
+        // most of the attention's time.
+        let padded = len.next_multiple_of(KEY_LANES);
+        let mut keys = vec![0f32; head_dim * padded];
+        let mut scores = vec![0f32; padded];
         for h in 0..heads {
             let (q0, k0, v0) = (h * head_dim, width + h * head_dim, 2 * width + h * head_dim);
+            for j in 0..len {
+                for (d, &k) in rows[j * 3 * width + k0..][..head_dim].iter().enumerate() {
+                    keys[d * padded + j] = k;
+                }
+            }
             for i in 0..len {
                 let q = &rows[i * 3 * width + q0..][..head_dim];
+                key_scores(q, &keys, &mut scores);
+                let scores = &mut scores[..len];
                 let mut max = f32::NEG_INFINITY;
                 for (j, score) in scores.iter_mut().enumerate() {
-                    let k = &rows[j * 3 * width + k0..][..head_dim];
-                    *score = dot(simd, q, k) * scale + bias(h, j as isize - i as isize);
+                    *score = *score * scale + bias(h, j as isize - i as isize);
                     max = max.max(*score);
                 }
-                let mut sum = 0.0;
-                for score in &mut scores {
-                    *score = (*score - max).exp();
-                    sum += *score;
+                for score in scores.iter_mut() {
+                    *score = exp_nonpositive(*score - max);
                 }
+                let inv_sum = 1.0 / scores.iter().sum::<f32>();
                 let ctx = &mut out[i * width + h * head_dim..][..head_dim];
                 for (j, &p) in scores.iter().enumerate() {
                     let v = &rows[j * 3 * width + v0..][..head_dim];
-                    let p = p / sum;
+                    let p = p * inv_sum;
                     for (c, v) in ctx.iter_mut().zip(v) {
                         *c += p * v;
                     }
@@ -293,17 +308,41 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
     }
 }
 
-/// `a · b` in whole vectors of the CPU's width with fused multiply-adds where it has them.
+/// Keys one vector of scores covers.
+const KEY_LANES: usize = 8;
+
+/// `scores[j] = q · k_j` for the keys held as columns of `keys` (`[q.len()][scores.len()]`),
+/// [`KEY_LANES`] keys at a time; even and odd components sum apart, so two additions are in
+/// flight per vector of keys.
+#[allow(clippy::needless_range_loop)] // lane loops become vector operations, as in `gelu_block`
 #[inline(always)]
-fn dot<S: pulp::Simd>(simd: S, a: &[f32], b: &[f32]) -> f32 {
-    let (a_head, a_tail) = S::as_simd_f32s(a);
-    let (b_head, b_tail) = S::as_simd_f32s(b);
-    let mut acc = simd.splat_f32s(0.0);
-    for (&a, &b) in a_head.iter().zip(b_head) {
-        acc = simd.mul_add_e_f32s(a, b, acc);
+fn key_scores(q: &[f32], keys: &[f32], scores: &mut [f32]) {
+    let padded = scores.len();
+    for (block, out) in scores.chunks_exact_mut(KEY_LANES).enumerate() {
+        let column = |d: usize| -> &[f32; KEY_LANES] {
+            keys[d * padded + block * KEY_LANES..][..KEY_LANES]
+                .try_into()
+                .expect("KEY_LANES wide")
+        };
+        let (mut even, mut odd) = ([0f32; KEY_LANES], [0f32; KEY_LANES]);
+        let (pairs, rest) = q.as_chunks::<2>();
+        for (t, &[qa, qb]) in pairs.iter().enumerate() {
+            let (a, b) = (column(2 * t), column(2 * t + 1));
+            for l in 0..KEY_LANES {
+                even[l] += qa * a[l];
+                odd[l] += qb * b[l];
+            }
+        }
+        if let [qa] = rest {
+            let a = column(q.len() - 1);
+            for l in 0..KEY_LANES {
+                even[l] += qa * a[l];
+            }
+        }
+        for l in 0..KEY_LANES {
+            out[l] = even[l] + odd[l];
+        }
     }
-    let tail: f32 = a_tail.iter().zip(b_tail).map(|(a, b)| a * b).sum();
-    simd.reduce_sum_f32s(acc) + tail
 }
 
 /// Mean of each sentence's token rows, L2-normalised (sentence-transformers' mean `Pooling`
