@@ -429,6 +429,54 @@ mod tests {
         assert!(a[0] < 2.0 && a[0] > 1.0);
     }
 
+    /// The vectorised pass against the textbook formula, on shapes that leave remainders: an
+    /// odd head width, and sentences shorter and longer than one vector of keys.
+    #[test]
+    fn attention_matches_a_plain_softmax_per_head() {
+        let (heads, head_dim) = (2, 3);
+        let width = heads * head_dim;
+        let spans = spans([1, 5, 11]);
+        let tokens = spans.last().unwrap().end;
+        let qkv: Vec<f32> = (0..tokens * 3 * width)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) / 25.0)
+            .collect();
+        let bias = |h: usize, rel: isize| 0.1 * h as f32 - 0.05 * rel as f32;
+        let got = attention(&qkv, &spans, heads, bias);
+        let scale = 1.0 / (head_dim as f64).sqrt();
+        let at = |t: usize, part: usize, h: usize, d: usize| {
+            f64::from(qkv[t * 3 * width + part * width + h * head_dim + d])
+        };
+        for span in &spans {
+            for h in 0..heads {
+                for i in span.clone() {
+                    let scores: Vec<f64> = span
+                        .clone()
+                        .map(|j| {
+                            let dot: f64 =
+                                (0..head_dim).map(|d| at(i, 0, h, d) * at(j, 1, h, d)).sum();
+                            dot * scale + f64::from(bias(h, j as isize - i as isize))
+                        })
+                        .collect();
+                    let max = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    let weights: Vec<f64> = scores.iter().map(|s| (s - max).exp()).collect();
+                    let sum: f64 = weights.iter().sum();
+                    for d in 0..head_dim {
+                        let want: f64 = span
+                            .clone()
+                            .zip(&weights)
+                            .map(|(j, w)| w / sum * at(j, 2, h, d))
+                            .sum();
+                        let have = f64::from(got[i * width + h * head_dim + d]);
+                        assert!(
+                            (have - want).abs() < 1e-5,
+                            "token {i} head {h} channel {d}: {have} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn pooled_rows_are_unit_means() {
         let x = [2.0, 4.0, 4.0, 4.0, 1.0, 0.0];
