@@ -269,22 +269,23 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
         } = self;
         let width = heads * head_dim;
         let len = rows.len() / (3 * width);
-        // A head's keys as columns (`[head_dim][padded]`), so one query's scores are whole
-        // vectors of keys: one dot product per key, each ending in a horizontal sum, took
-        // most of the attention's time.
+        // The keys as columns (`[width][padded]`, head h's in rows h · head_dim ..), so one
+        // query's scores are whole vectors of keys: one dot product per key, each ending in a
+        // horizontal sum, took most of the attention's time.
         let padded = len.next_multiple_of(KEY_LANES);
-        let mut keys = vec![0f32; head_dim * padded];
+        let mut keys = vec![0f32; width * padded];
+        for (j, row) in rows.chunks_exact(3 * width).enumerate() {
+            for (column, &k) in keys.chunks_exact_mut(padded).zip(&row[width..2 * width]) {
+                column[j] = k;
+            }
+        }
         let mut scores = vec![0f32; padded];
         for h in 0..heads {
-            let (q0, k0, v0) = (h * head_dim, width + h * head_dim, 2 * width + h * head_dim);
-            for j in 0..len {
-                for (d, &k) in rows[j * 3 * width + k0..][..head_dim].iter().enumerate() {
-                    keys[d * padded + j] = k;
-                }
-            }
+            let (q0, v0) = (h * head_dim, 2 * width + h * head_dim);
+            let keys = &keys[h * head_dim * padded..][..head_dim * padded];
             for i in 0..len {
                 let q = &rows[i * 3 * width + q0..][..head_dim];
-                key_scores(q, &keys, &mut scores);
+                key_scores(q, keys, &mut scores);
                 let scores = &mut scores[..len];
                 let mut max = f32::NEG_INFINITY;
                 for (j, score) in scores.iter_mut().enumerate() {
@@ -296,10 +297,22 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
                 }
                 let inv_sum = 1.0 / scores.iter().sum::<f32>();
                 let ctx = &mut out[i * width + h * head_dim..][..head_dim];
-                for (j, &p) in scores.iter().enumerate() {
-                    let v = &rows[j * 3 * width + v0..][..head_dim];
+                let value = |j: usize| &rows[j * 3 * width + v0..][..head_dim];
+                // Four values a pass over the context: one load and store of it per four keys.
+                let (quads, rest) = scores.as_chunks::<4>();
+                for (t, p) in quads.iter().enumerate() {
+                    let p = p.map(|p| p * inv_sum);
+                    let v: [&[f32]; 4] = std::array::from_fn(|u| value(4 * t + u));
+                    for (c, ((a, b), (e, f))) in ctx
+                        .iter_mut()
+                        .zip(v[0].iter().zip(v[1]).zip(v[2].iter().zip(v[3])))
+                    {
+                        *c += (p[0] * a + p[1] * b) + (p[2] * e + p[3] * f);
+                    }
+                }
+                for (j, &p) in rest.iter().enumerate() {
                     let p = p * inv_sum;
-                    for (c, v) in ctx.iter_mut().zip(v) {
+                    for (c, v) in ctx.iter_mut().zip(value(4 * quads.len() + j)) {
                         *c += p * v;
                     }
                 }
