@@ -190,7 +190,8 @@ fn gelu_block(x: &mut [f32; LANES], c: &[f32; ERF_TERMS]) {
         s[l] = t[l] * t[l] * 0.125 - 1.0;
     }
     // Clenshaw's recurrence, stable in single precision; one fused multiply-add per step on
-    // CPUs that have them (all that the vector paths run on).
+    // CPUs that have them (all that the vector paths run on; elsewhere libm's `fmaf`, exact but
+    // slow).
     let (mut b1, mut b2) = ([0f32; LANES], [0f32; LANES]);
     for &cj in c[1..].iter().rev() {
         for l in 0..LANES {
@@ -270,8 +271,8 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
         let width = heads * head_dim;
         let len = rows.len() / (3 * width);
         // The keys as columns (`[width][padded]`, head h's in rows h · head_dim ..), so one
-        // query's scores are whole vectors of keys: one dot product per key, each ending in a
-        // horizontal sum, took most of the attention's time.
+        // query's scores come out as whole vectors of keys, not as one dot product per key,
+        // each ending in a horizontal sum.
         let padded = len.next_multiple_of(KEY_LANES);
         let mut keys = vec![0f32; width * padded];
         for (j, row) in rows.chunks_exact(3 * width).enumerate() {
