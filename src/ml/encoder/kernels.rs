@@ -135,8 +135,8 @@ static ERF_SERIES: LazyLock<[f32; ERF_TERMS]> = LazyLock::new(|| {
 });
 
 /// Lanes the GELU pass computes side by side: four AVX2 vectors, so four of the series'
-/// recurrences are in flight while each step waits on the last (16 lanes took 1.8 ns a value,
-/// 32 1.1 ns, 64 1.9 ns as registers ran out).
+/// recurrences are in flight while each step waits on the last (two left the multiply-adds
+/// waiting; eight ran out of registers and were slower).
 const LANES: usize = 32;
 
 /// The exact (erf) GELU, `x · Φ(x)`, in place: within 1e-6 of the double-precision value
