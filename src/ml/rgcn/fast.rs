@@ -14,6 +14,8 @@
 //!   product per slab rather than a rank-1 update per pair;
 //! - numbers too small to move a weight are flushed before they turn subnormal (slow);
 //! - the long products take four rows per load of a weight row (they are bound by loads);
+//! - layer 2 runs a weight slab at a time, its 8×8 matrix held in registers, and layer 1's
+//!   gradient is gathered by pair, so no add waits on another's store;
 //! - the passes run with AVX2 and FMA where the CPU has them;
 //! - all buffers are allocated once.
 
@@ -46,7 +48,7 @@ struct Pair {
 #[derive(Debug, Clone, Copy)]
 struct Message {
     src: usize,
-    slab: usize,
+    dst: usize,
     coef: f32,
 }
 
@@ -122,10 +124,13 @@ pub struct FastRgcn {
     /// Layer 1, CSR by destination: `(pair, coef)`.
     l1_start: Vec<usize>,
     l1: Vec<(usize, f32)>,
+    /// The same, CSR by pair: `(destination, coef)` in destination order.
+    users_start: Vec<usize>,
+    users: Vec<(usize, f32)>,
     /// Slabs that cp sources use, and each cp pair's index into them.
     cp_slabs: Vec<usize>,
     cp_slab_of_pair: Vec<usize>,
-    /// Layer 2, CSR by destination.
+    /// Layer 2's messages, CSR by weight slab.
     l2_start: Vec<usize>,
     l2: Vec<Message>,
     buf: Buffers,
@@ -186,7 +191,7 @@ impl FastRgcn {
         let pairs: Vec<Pair> = distinct.into_values().collect();
         let text_blocks = TextBlock::group(&pairs, &batch.text_features, dim);
         let mut l1_rows: Vec<Vec<(usize, f32)>> = vec![Vec::new(); n];
-        let mut l2_rows: Vec<Vec<Message>> = vec![Vec::new(); n];
+        let mut l2_rows: Vec<Vec<Message>> = vec![Vec::new(); SLABS];
         for &(src, dst, slab) in &msgs {
             let p = pair_ids[&order_key(source_of(src), slab)];
             let c = coef(dst, slab);
@@ -194,7 +199,7 @@ impl FastRgcn {
                 Some((_, w)) => *w += c,
                 None => l1_rows[dst].push((p, c)),
             }
-            l2_rows[dst].push(Message { src, slab, coef: c });
+            l2_rows[slab].push(Message { src, dst, coef: c });
         }
         let mut cp_slabs: Vec<usize> = pairs
             .iter()
@@ -207,7 +212,14 @@ impl FastRgcn {
             .iter()
             .map(|p| cp_slabs.binary_search(&p.slab).unwrap_or(usize::MAX))
             .collect();
+        let mut users_rows: Vec<Vec<(usize, f32)>> = vec![Vec::new(); pairs.len()];
+        for (dst, row) in l1_rows.iter().enumerate() {
+            for &(p, c) in row {
+                users_rows[p].push((dst, c));
+            }
+        }
         let (l1_start, l1) = csr(l1_rows);
+        let (users_start, users) = csr(users_rows);
         let (l2_start, l2) = csr(l2_rows);
         let npairs = pairs.len();
         let ncs = cp_slabs.len();
@@ -221,6 +233,8 @@ impl FastRgcn {
             text_blocks,
             l1_start,
             l1,
+            users_start,
+            users,
             cp_slabs,
             cp_slab_of_pair,
             l2_start,
@@ -262,7 +276,7 @@ impl FastRgcn {
     }
 
     #[inline(always)]
-    fn forward_with<K: LongRows>(&mut self, params: &Params, long_rows: K) -> Eval {
+    fn forward_with<K: Kernels>(&mut self, params: &Params, kernels: K) -> Eval {
         assert_eq!(params.dim, self.dim, "parameters for another encoder width");
         let d = self.dim;
         let b = &mut self.buf;
@@ -272,10 +286,10 @@ impl FastRgcn {
         for (k, &slab) in self.cp_slabs.iter().enumerate() {
             let w = &params.w1[slab * d * H..(slab + 1) * d * H];
             let m = &mut b.m_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H];
-            let first = long_rows.rows_times(std::array::from_fn(up), w);
+            let first = kernels.rows_times(std::array::from_fn(up), w);
             m[..ROWS * H].copy_from_slice(first.as_flattened());
             for f in ROWS..CP_FEATURES {
-                m[f * H..(f + 1) * H].copy_from_slice(&long_rows.row_times(up(f), w));
+                m[f * H..(f + 1) * H].copy_from_slice(&kernels.row_times(up(f), w));
             }
         }
         // Text pairs a block at a time: four sentences share each row of the slab they
@@ -288,18 +302,19 @@ impl FastRgcn {
             };
             let mut p = block.pairs.start;
             while p + ROWS <= block.pairs.end {
-                let out = long_rows.rows_times(std::array::from_fn(|r| sentence(p + r)), w);
+                let out = kernels.rows_times(std::array::from_fn(|r| sentence(p + r)), w);
                 b.p[p * H..(p + ROWS) * H].copy_from_slice(out.as_flattened());
                 p += ROWS;
             }
             for p in p..block.pairs.end {
-                b.p[p * H..(p + 1) * H].copy_from_slice(&long_rows.row_times(sentence(p), w));
+                b.p[p * H..(p + 1) * H].copy_from_slice(&kernels.row_times(sentence(p), w));
             }
         }
         for (p, pair) in self.pairs.iter().enumerate() {
             if let Source::Cp(c) = pair.source {
                 let k = self.cp_slab_of_pair[p];
-                let out = row_times(
+                let out = short_row_times(
+                    kernels,
                     &self.cp_feats[c],
                     &b.m_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
                 );
@@ -309,38 +324,51 @@ impl FastRgcn {
         for i in 0..self.n {
             let mut acc: [f32; H] = params.b1[..H].try_into().expect("b1 has 8 entries");
             for &(p, c) in &self.l1[self.l1_start[i]..self.l1_start[i + 1]] {
-                axpy(&mut acc, c, &b.p[p * H..(p + 1) * H]);
+                axpy(kernels, &mut acc, c, &b.p[p * H..(p + 1) * H]);
             }
             b.h1[i * H..(i + 1) * H].copy_from_slice(&acc);
             for (a, h) in b.a1[i * H..(i + 1) * H].iter_mut().zip(acc) {
                 *a = h.max(0.0);
             }
         }
-        for i in 0..self.n {
-            let mut acc: [f32; H] = params.b2[..H].try_into().expect("b2 has 8 entries");
-            for m in &self.l2[self.l2_start[i]..self.l2_start[i + 1]] {
-                let x = &b.a1[m.src * H..(m.src + 1) * H];
-                let w = &params.w2[m.slab * H * H..(m.slab + 1) * H * H];
-                let y = row_times(x, w);
-                axpy(&mut acc, m.coef, &y);
+        // Layer 2 a slab at a time, so the slab's 8×8 weights stay in registers. Each node
+        // gets at most one message a slab in the study graphs, so the adds into it are
+        // independent.
+        for h in b.h2.chunks_exact_mut(H) {
+            h.copy_from_slice(&params.b2[..H]);
+        }
+        for slab in 0..SLABS {
+            let w: [f32; H * H] = params.w2[slab * H * H..(slab + 1) * H * H]
+                .try_into()
+                .expect("8×8 slabs");
+            for m in &self.l2[self.l2_start[slab]..self.l2_start[slab + 1]] {
+                let y = short_row_times(kernels, &b.a1[m.src * H..(m.src + 1) * H], &w);
+                axpy(kernels, &mut b.h2[m.dst * H..(m.dst + 1) * H], m.coef, &y);
             }
-            b.h2[i * H..(i + 1) * H].copy_from_slice(&acc);
         }
         // Cross-entropy = ln Σ exp(z − max) − (z_label − max), in three passes so that the
         // exponentials are one loop over every node's logits (libm's expf, one at a time,
-        // was 5–8% of an epoch). The softmax is kept for the backward pass.
+        // was 5–8% of an epoch). The softmax is kept for the backward pass. The logits are
+        // computed padded to two registers.
+        let mut w3 = [[0f32; C_PADDED]; H];
+        for (row, w) in w3.iter_mut().zip(params.w3.chunks_exact(C)) {
+            row[..C].copy_from_slice(w);
+        }
+        let mut b3 = [0f32; C_PADDED];
+        b3[..C].copy_from_slice(&params.b3[..C]);
         let mut loss = 0f64;
         let mut correct = 0usize;
         for i in 0..self.n {
             let x = &b.h2[i * H..(i + 1) * H];
-            let mut z: [f32; C] = params.b3[..C].try_into().expect("b3 has 10 entries");
-            for (k, &xk) in x.iter().enumerate() {
-                for (zc, w) in z.iter_mut().zip(&params.w3[k * C..(k + 1) * C]) {
-                    *zc += xk * w;
+            let mut z = b3;
+            for (&xk, w) in x.iter().zip(&w3) {
+                for (zc, &w) in z.iter_mut().zip(w) {
+                    *zc = kernels.mul_add(xk, w, *zc);
                 }
             }
             let (arg, max) =
-                z.iter()
+                z[..C]
+                    .iter()
                     .enumerate()
                     .fold((0, f32::NEG_INFINITY), |(ai, am), (j, &v)| {
                         if v > am { (j, v) } else { (ai, am) }
@@ -357,13 +385,21 @@ impl FastRgcn {
         for v in b.z.iter_mut() {
             *v = exp_nonpositive(*v);
         }
-        for z in b.z.chunks_exact_mut(C) {
+        // Σ ln(sum) as the ln of their product, in f64 and a few hundred nodes at a time (each
+        // sum is at most 10): one libm ln per node was a tenth of the forward pass.
+        let mut sums_product = 1f64;
+        for (i, z) in b.z.chunks_exact_mut(C).enumerate() {
             let sum: f32 = z.iter().sum();
-            loss += f64::from(sum.ln());
+            sums_product *= f64::from(sum);
+            if i % 256 == 255 {
+                loss += sums_product.ln();
+                sums_product = 1.0;
+            }
             for e in z {
                 *e = below_to_zero(*e / sum, NEGLIGIBLE_PROBABILITY);
             }
         }
+        loss += sums_product.ln();
         Eval {
             loss: (loss / self.n as f64) as f32,
             accuracy: correct as f32 / self.n as f32,
@@ -381,7 +417,7 @@ impl FastRgcn {
     }
 
     #[inline(always)]
-    fn backward_with<K: LongRows>(&mut self, params: &Params, grads: &mut Params, long_rows: K) {
+    fn backward_with<K: Kernels>(&mut self, params: &Params, grads: &mut Params, kernels: K) {
         let d = self.dim;
         let n = self.n;
         let b = &mut self.buf;
@@ -415,13 +451,13 @@ impl FastRgcn {
             }
             for (row, &xk) in gw3.iter_mut().zip(x) {
                 for (g, v) in row.iter_mut().zip(dz) {
-                    *g += xk * v;
+                    *g = kernels.mul_add(xk, v, *g);
                 }
             }
             let mut dh = [0f32; H];
             for c in 0..C {
                 for k in 0..H {
-                    dh[k] += dz[c] * w3t[c][k];
+                    dh[k] = kernels.mul_add(dz[c], w3t[c][k], dh[k]);
                 }
             }
             b.dh2[i * H..(i + 1) * H].copy_from_slice(&dh);
@@ -440,43 +476,61 @@ impl FastRgcn {
                 }
             }
         }
-        b.da1.fill(0.0);
         let mut gb2 = [0f32; H];
-        for i in 0..n {
-            let dh: [f32; H] = b.dh2[i * H..(i + 1) * H].try_into().expect("8 channels");
+        for dh in b.dh2.chunks_exact(H) {
             for (g, v) in gb2.iter_mut().zip(dh) {
                 *g += v;
             }
-            for m in &self.l2[self.l2_start[i]..self.l2_start[i + 1]] {
-                let x: [f32; H] = b.a1[m.src * H..(m.src + 1) * H]
-                    .try_into()
-                    .expect("8 channels");
-                let gw = &mut grads.w2[m.slab * H * H..(m.slab + 1) * H * H];
-                for k in 0..H {
-                    axpy_slice(&mut gw[k * H..(k + 1) * H], m.coef * x[k], &dh);
-                }
-                // da = W · dh, as a row times Wᵀ (the forward's kernel).
-                let da = row_times(&dh, &w2t[m.slab]);
-                axpy_slice(&mut b.da1[m.src * H..(m.src + 1) * H], m.coef, &da);
-            }
         }
         grads.b2.copy_from_slice(&gb2);
-        // ReLU, then layer 1 into the pair products.
-        b.dp.fill(0.0);
-        let mut gb1 = [0f32; H];
-        for i in 0..n {
-            let mut dh = [0f32; H];
-            for k in 0..H {
-                if b.h1[i * H + k] > 0.0 {
-                    dh[k] = b.da1[i * H + k];
+        // A slab at a time, as in the forward pass: its gradient sums in registers, and its
+        // transposed weights stay in them.
+        b.da1.fill(0.0);
+        for (slab, wt) in w2t.iter().enumerate() {
+            let messages = &self.l2[self.l2_start[slab]..self.l2_start[slab + 1]];
+            let scaled_dh = |m: &Message| -> [f32; H] {
+                let dh: &[f32; H] = b.dh2[m.dst * H..(m.dst + 1) * H]
+                    .try_into()
+                    .expect("8 channels");
+                dh.map(|v| m.coef * v)
+            };
+            // dW_r = Σ coef · a1[src]ᵀ dh[dst].
+            let mut gw = [[0f32; H]; H];
+            for m in messages {
+                let dh = scaled_dh(m);
+                let x = &b.a1[m.src * H..(m.src + 1) * H];
+                for (row, &xk) in gw.iter_mut().zip(x) {
+                    for (g, v) in row.iter_mut().zip(dh) {
+                        *g = kernels.mul_add(xk, v, *g);
+                    }
                 }
             }
+            grads.w2[slab * H * H..(slab + 1) * H * H].copy_from_slice(gw.as_flattened());
+            // da1[src] += coef · dh[dst] · W_rᵀ, a row times Wᵀ (the forward's kernel).
+            for m in messages {
+                let da = short_row_times(kernels, &scaled_dh(m), wt);
+                for (a, v) in b.da1[m.src * H..(m.src + 1) * H].iter_mut().zip(da) {
+                    *a += v;
+                }
+            }
+        }
+        // ReLU (da1 becomes dL/dh1), then layer 1 into the pair products, gathered by pair so
+        // that no add waits on the last one's store.
+        for (d, &h) in b.da1.iter_mut().zip(&b.h1) {
+            *d = if h > 0.0 { *d } else { 0.0 };
+        }
+        let mut gb1 = [0f32; H];
+        for dh in b.da1.chunks_exact(H) {
             for (g, v) in gb1.iter_mut().zip(dh) {
                 *g += v;
             }
-            for &(p, c) in &self.l1[self.l1_start[i]..self.l1_start[i + 1]] {
-                axpy_slice(&mut b.dp[p * H..(p + 1) * H], c, &dh);
+        }
+        for (p, dp) in b.dp.chunks_exact_mut(H).enumerate() {
+            let mut acc = [0f32; H];
+            for &(i, c) in &self.users[self.users_start[p]..self.users_start[p + 1]] {
+                axpy(kernels, &mut acc, c, &b.da1[i * H..(i + 1) * H]);
             }
+            dp.copy_from_slice(&acc);
         }
         grads.b1.copy_from_slice(&gb1);
         // dW_slab = Tᵀ · dP, four input channels at a time (each dP row loaded once for four).
@@ -487,17 +541,14 @@ impl FastRgcn {
             let channel = |i: usize| &block.transposed[i * k..(i + 1) * k];
             let (quads, rest) = gw.as_chunks_mut::<{ ROWS * H }>();
             for (q, rows) in quads.iter_mut().enumerate() {
-                let sums = long_rows.rows_times(std::array::from_fn(|r| channel(q * ROWS + r)), dp);
+                let sums = kernels.rows_times(std::array::from_fn(|r| channel(q * ROWS + r)), dp);
                 for (g, v) in rows.iter_mut().zip(sums.as_flattened()) {
                     *g += v;
                 }
             }
             let done = quads.len() * ROWS;
             for (i, row) in rest.chunks_exact_mut(H).enumerate() {
-                for (g, v) in row
-                    .iter_mut()
-                    .zip(long_rows.row_times(channel(done + i), dp))
-                {
+                for (g, v) in row.iter_mut().zip(kernels.row_times(channel(done + i), dp)) {
                     *g += v;
                 }
             }
@@ -508,6 +559,7 @@ impl FastRgcn {
                 let g: [f32; H] = b.dp[p * H..(p + 1) * H].try_into().expect("8 channels");
                 let k = self.cp_slab_of_pair[p];
                 outer_add(
+                    kernels,
                     &mut b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
                     &self.cp_feats[c],
                     &g,
@@ -543,10 +595,13 @@ impl FastRgcn {
             for (((gw_row, w_row), up_row), dup_row) in rows {
                 let gw_row: &mut [f32; H] = gw_row.try_into().expect("rows of 8");
                 let dup_row: &mut [f32; H] = dup_row.try_into().expect("rows of 8");
-                for (g, v) in gw_row.iter_mut().zip(row_times(up_row, dm)) {
+                for (g, v) in gw_row.iter_mut().zip(short_row_times(kernels, up_row, dm)) {
                     *g += v;
                 }
-                for (g, v) in dup_row.iter_mut().zip(row_times(w_row, &dm_t)) {
+                for (g, v) in dup_row
+                    .iter_mut()
+                    .zip(short_row_times(kernels, w_row, &dm_t))
+                {
                     *g += v;
                 }
             }
@@ -562,7 +617,7 @@ impl FastRgcn {
 /// Runs `pass` compiled for AVX2 and FMA when the CPU has them (pulp checks once, at run
 /// time), else as built (SSE2 on x86-64). The passes are plain loops that LLVM vectorises;
 /// inlined into pulp's AVX2 function they get 8-wide registers, one per 8-channel row, and
-/// layer 1's long row products use fused multiply-adds. (A closure would not do: it stays a
+/// fused multiply-adds. (A closure would not do: it stays a
 /// function of its own, compiled without the features.)
 #[inline(always)]
 fn on_widest_simd<P: Pass>(pass: P) -> P::Output {
@@ -573,15 +628,15 @@ fn on_widest_simd<P: Pass>(pass: P) -> P::Output {
     pass.run(Portable)
 }
 
-/// One pass over the batch, given the kernel for layer 1's long row products.
+/// One pass over the batch, given the CPU's kernels.
 trait Pass {
     type Output;
-    fn run<K: LongRows>(self, long_rows: K) -> Self::Output;
+    fn run<K: Kernels>(self, kernels: K) -> Self::Output;
 }
 
 struct WithKernel<P, K>(P, K);
 
-impl<P: Pass, K: LongRows> pulp::NullaryFnOnce for WithKernel<P, K> {
+impl<P: Pass, K: Kernels> pulp::NullaryFnOnce for WithKernel<P, K> {
     type Output = P::Output;
     #[inline(always)]
     fn call(self) -> P::Output {
@@ -589,29 +644,38 @@ impl<P: Pass, K: LongRows> pulp::NullaryFnOnce for WithKernel<P, K> {
     }
 }
 
-/// Rows [`LongRows::rows_times`] takes at once.
+/// Rows [`Kernels::rows_times`] takes at once.
 const ROWS: usize = 4;
 
-/// `x · W` for `W` `[k][8]` with `k` from tens to hundreds: layer 1's products, most of an
-/// epoch.
-trait LongRows: Copy {
+/// The arithmetic that differs by CPU.
+trait Kernels: Copy {
+    /// `x · W` for `W` `[k][8]` with `k` from tens to hundreds: layer 1's products, most of
+    /// an epoch.
     fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H];
     /// [`Self::row_times`] of [`ROWS`] rows of one length against the same `W`.
     fn rows_times(self, xs: [&[f32]; ROWS], w: &[f32]) -> [[f32; H]; ROWS];
+    /// `a · b + c`, in one fused instruction where the CPU has one (the small products of
+    /// layer 2 and the classifier are bound by instruction count, not memory).
+    fn mul_add(self, a: f32, b: f32, c: f32) -> f32;
 }
 
 #[derive(Clone, Copy)]
 struct Portable;
 
-impl LongRows for Portable {
+impl Kernels for Portable {
     #[inline(always)]
     fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H] {
-        row_times(x, w)
+        short_row_times(self, x, w)
     }
 
     #[inline(always)]
     fn rows_times(self, xs: [&[f32]; ROWS], w: &[f32]) -> [[f32; H]; ROWS] {
-        xs.map(|x| row_times(x, w))
+        xs.map(|x| short_row_times(self, x, w))
+    }
+
+    #[inline(always)]
+    fn mul_add(self, a: f32, b: f32, c: f32) -> f32 {
+        a * b + c
     }
 }
 
@@ -621,7 +685,7 @@ impl LongRows for Portable {
 struct Fma(pulp::x86::V3);
 
 #[cfg(target_arch = "x86_64")]
-impl LongRows for Fma {
+impl Kernels for Fma {
     #[inline(always)]
     fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H] {
         use pulp::bytemuck::cast;
@@ -678,6 +742,12 @@ impl LongRows for Fma {
         }
         acc.map(|[even, odd]| cast(simd.add_f32x8(even, odd)))
     }
+
+    /// Inlined into the AVX2 + FMA function, loops of it vectorise to `vfmadd`.
+    #[inline(always)]
+    fn mul_add(self, a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
 }
 
 struct ForwardPass<'a> {
@@ -688,8 +758,8 @@ struct ForwardPass<'a> {
 impl Pass for ForwardPass<'_> {
     type Output = Eval;
     #[inline(always)]
-    fn run<K: LongRows>(self, long_rows: K) -> Eval {
-        self.net.forward_with(self.params, long_rows)
+    fn run<K: Kernels>(self, kernels: K) -> Eval {
+        self.net.forward_with(self.params, kernels)
     }
 }
 
@@ -702,8 +772,8 @@ struct BackwardPass<'a> {
 impl Pass for BackwardPass<'_> {
     type Output = ();
     #[inline(always)]
-    fn run<K: LongRows>(self, long_rows: K) {
-        self.net.backward_with(self.params, self.grads, long_rows);
+    fn run<K: Kernels>(self, kernels: K) {
+        self.net.backward_with(self.params, self.grads, kernels);
     }
 }
 
@@ -716,7 +786,7 @@ struct AdamStep<'a> {
 impl Pass for AdamStep<'_> {
     type Output = ();
     #[inline(always)]
-    fn run<K: LongRows>(self, _: K) {
+    fn run<K: Kernels>(self, _: K) {
         self.adam.step_inlined(self.params, self.grads);
     }
 }
@@ -732,9 +802,10 @@ fn csr<T>(rows: Vec<Vec<T>>) -> (Vec<usize>, Vec<T>) {
     (start, flat)
 }
 
-/// `x · W` for a row `x` of length `k` and `W` `[k][8]`.
+/// `x · W` for a row `x` of length `k` and `W` `[k][8]`, `k` a few: layer 2's products and
+/// the cp nodes'.
 #[inline(always)]
-fn row_times(x: &[f32], w: &[f32]) -> [f32; H] {
+fn short_row_times<K: Kernels>(kernels: K, x: &[f32], w: &[f32]) -> [f32; H] {
     // Vectorised along the 8 outputs (contiguous; across rows would need strided gathers,
     // measured 3x slower), with four independent accumulators so consecutive rows do not
     // wait on one add's latency.
@@ -746,44 +817,34 @@ fn row_times(x: &[f32], w: &[f32]) -> [f32; H] {
     for (xq, wq) in x4.iter().zip(w4) {
         for u in 0..4 {
             for j in 0..H {
-                acc[u][j] += xq[u] * wq[u][j];
+                acc[u][j] = kernels.mul_add(xq[u], wq[u][j], acc[u][j]);
             }
         }
     }
     for (&xi, wr) in x_rest.iter().zip(w_rest) {
         for j in 0..H {
-            acc[0][j] += xi * wr[j];
+            acc[0][j] = kernels.mul_add(xi, wr[j], acc[0][j]);
         }
     }
     std::array::from_fn(|j| (acc[0][j] + acc[1][j]) + (acc[2][j] + acc[3][j]))
 }
 
+/// `acc += c · x` for rows of 8.
 #[inline(always)]
-fn axpy(acc: &mut [f32; H], c: f32, x: &[f32]) {
+fn axpy<K: Kernels>(kernels: K, acc: &mut [f32], c: f32, x: &[f32]) {
+    let acc: &mut [f32; H] = acc.try_into().expect("rows of 8");
     let x: &[f32; H] = x.try_into().expect("rows of 8");
     for j in 0..H {
-        acc[j] += c * x[j];
-    }
-}
-
-#[inline(always)]
-fn axpy_slice(acc: &mut [f32], c: f32, x: &[f32; H]) {
-    let acc: &mut [f32; H] = acc.try_into().expect("rows of 8");
-    for j in 0..H {
-        acc[j] += c * x[j];
+        acc[j] = kernels.mul_add(c, x[j], acc[j]);
     }
 }
 
 /// `G += xᵀ g` for `G` `[len(x)][8]`.
 #[inline(always)]
-fn outer_add(gw: &mut [f32], x: &[f32], g: &[f32; H]) {
+fn outer_add<K: Kernels>(kernels: K, gw: &mut [f32], x: &[f32], g: &[f32; H]) {
     let (rows, _) = gw.as_chunks_mut::<H>();
     for (&xi, row) in x.iter().zip(rows) {
-        let (lo, hi) = row.split_at_mut(4);
-        for j in 0..4 {
-            lo[j] += xi * g[j];
-            hi[j] += xi * g[j + 4];
-        }
+        axpy(kernels, row, xi, g);
     }
 }
 
