@@ -52,47 +52,36 @@ struct Message {
     coef: f32,
 }
 
-/// One slab's text pairs (a contiguous run of pair ids) with their sentence vectors as the
-/// columns of a `[dim][len]` matrix, so `dW_slab = Tᵀ · dP` is one row product per input
-/// channel instead of one rank-1 update of the whole slab per pair.
+/// One slab's text pairs: a contiguous run of pair ids, and the sentence of each, so that
+/// `dW_slab = Tᵀ · dP` is one matrix product per slab instead of one rank-1 update of the
+/// whole slab per pair.
 struct TextBlock {
     slab: usize,
     pairs: std::ops::Range<usize>,
-    transposed: Vec<f32>,
+    sentences: Vec<usize>,
 }
 
 impl TextBlock {
     /// `pairs` must list text pairs first, grouped by slab.
-    fn group(pairs: &[Pair], text: &[f32], dim: usize) -> Vec<Self> {
-        let mut runs: Vec<(usize, std::ops::Range<usize>, Vec<usize>)> = Vec::new();
+    fn group(pairs: &[Pair]) -> Vec<Self> {
+        let mut blocks: Vec<Self> = Vec::new();
         for (p, pair) in pairs.iter().enumerate() {
             let Source::Text(sentence) = pair.source else {
                 break;
             };
-            match runs.last_mut() {
-                Some((slab, range, sentences)) if *slab == pair.slab => {
-                    range.end = p + 1;
-                    sentences.push(sentence);
+            match blocks.last_mut() {
+                Some(block) if block.slab == pair.slab => {
+                    block.pairs.end = p + 1;
+                    block.sentences.push(sentence);
                 }
-                _ => runs.push((pair.slab, p..p + 1, vec![sentence])),
+                _ => blocks.push(Self {
+                    slab: pair.slab,
+                    pairs: p..p + 1,
+                    sentences: vec![sentence],
+                }),
             }
         }
-        runs.into_iter()
-            .map(|(slab, pairs, sentences)| {
-                let k = sentences.len();
-                let mut transposed = vec![0.0; dim * k];
-                for (j, s) in sentences.into_iter().enumerate() {
-                    for (i, &x) in text[s * dim..(s + 1) * dim].iter().enumerate() {
-                        transposed[i * k + j] = x;
-                    }
-                }
-                Self {
-                    slab,
-                    pairs,
-                    transposed,
-                }
-            })
-            .collect()
+        blocks
     }
 }
 
@@ -189,7 +178,7 @@ impl FastRgcn {
         let pair_ids: std::collections::HashMap<_, usize> =
             distinct.keys().enumerate().map(|(i, k)| (*k, i)).collect();
         let pairs: Vec<Pair> = distinct.into_values().collect();
-        let text_blocks = TextBlock::group(&pairs, &batch.text_features, dim);
+        let text_blocks = TextBlock::group(&pairs);
         let mut l1_rows: Vec<Vec<(usize, f32)>> = vec![Vec::new(); n];
         let mut l2_rows: Vec<Vec<Message>> = vec![Vec::new(); SLABS];
         for &(src, dst, slab) in &msgs {
@@ -533,25 +522,14 @@ impl FastRgcn {
             dp.copy_from_slice(&acc);
         }
         grads.b1.copy_from_slice(&gb1);
-        // dW_slab = Tᵀ · dP, four input channels at a time (each dP row loaded once for four).
+        // dW_slab = Tᵀ · dP.
         for block in &self.text_blocks {
-            let k = block.pairs.len();
-            let dp = &b.dp[block.pairs.start * H..block.pairs.end * H];
-            let gw = &mut grads.w1[block.slab * d * H..(block.slab + 1) * d * H];
-            let channel = |i: usize| &block.transposed[i * k..(i + 1) * k];
-            let (quads, rest) = gw.as_chunks_mut::<{ ROWS * H }>();
-            for (q, rows) in quads.iter_mut().enumerate() {
-                let sums = kernels.rows_times(std::array::from_fn(|r| channel(q * ROWS + r)), dp);
-                for (g, v) in rows.iter_mut().zip(sums.as_flattened()) {
-                    *g += v;
-                }
-            }
-            let done = quads.len() * ROWS;
-            for (i, row) in rest.chunks_exact_mut(H).enumerate() {
-                for (g, v) in row.iter_mut().zip(kernels.row_times(channel(done + i), dp)) {
-                    *g += v;
-                }
-            }
+            kernels.add_outer_products(
+                &mut grads.w1[block.slab * d * H..(block.slab + 1) * d * H],
+                &self.text,
+                &block.sentences,
+                &b.dp[block.pairs.start * H..block.pairs.end * H],
+            );
         }
         b.dm_cp.fill(0.0);
         for (p, pair) in self.pairs.iter().enumerate() {
@@ -654,6 +632,9 @@ trait Kernels: Copy {
     fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H];
     /// [`Self::row_times`] of [`ROWS`] rows of one length against the same `W`.
     fn rows_times(self, xs: [&[f32]; ROWS], w: &[f32]) -> [[f32; H]; ROWS];
+    /// `G += Σ_j t_jᵀ g_j` for `G` `[dim][8]`, `t_j` row `sentences[j]` of `text` (`[_][dim]`)
+    /// and `g_j` row j of `g` (`[len(sentences)][8]`): a text block's weight gradient.
+    fn add_outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]);
     /// `a · b + c`, in one fused instruction where the CPU has one (the small products of
     /// layer 2 and the classifier are bound by instruction count, not memory).
     fn mul_add(self, a: f32, b: f32, c: f32) -> f32;
@@ -671,6 +652,19 @@ impl Kernels for Portable {
     #[inline(always)]
     fn rows_times(self, xs: [&[f32]; ROWS], w: &[f32]) -> [[f32; H]; ROWS] {
         xs.map(|x| short_row_times(self, x, w))
+    }
+
+    #[inline(always)]
+    fn add_outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]) {
+        let dim = gw.len() / H;
+        for (&s, g) in sentences.iter().zip(g.chunks_exact(H)) {
+            outer_add(
+                self,
+                gw,
+                &text[s * dim..(s + 1) * dim],
+                g.try_into().expect("rows of 8"),
+            );
+        }
     }
 
     #[inline(always)]
@@ -741,6 +735,38 @@ impl Kernels for Fma {
             }
         }
         acc.map(|[even, odd]| cast(simd.add_f32x8(even, odd)))
+    }
+
+    /// Eight input channels at a time, over the sentences: eight sums in registers, each
+    /// gaining one multiply-add per sentence, read from the sentence rows themselves (a
+    /// transposed copy per block was four times the text, and spilled the cache).
+    #[inline(always)]
+    fn add_outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]) {
+        use pulp::bytemuck::cast;
+        let simd = self.0;
+        let dim = gw.len() / H;
+        let (g_rows, _) = g.as_chunks::<H>();
+        let (gw_rows, _) = gw.as_chunks_mut::<H>();
+        let (tiles, rest) = gw_rows.as_chunks_mut::<8>();
+        for (t, tile) in tiles.iter_mut().enumerate() {
+            let mut acc = [simd.splat_f32x8(0.0); 8];
+            for (&s, &g) in sentences.iter().zip(g_rows) {
+                let start = s * dim + t * 8;
+                let x: &[f32; 8] = text[start..start + 8].try_into().expect("8 channels");
+                let g = cast(g);
+                for (a, &xq) in acc.iter_mut().zip(x) {
+                    *a = simd.mul_add_f32x8(simd.splat_f32x8(xq), g, *a);
+                }
+            }
+            for (row, a) in tile.iter_mut().zip(acc) {
+                *row = cast(simd.add_f32x8(cast(*row), a));
+            }
+        }
+        let done = tiles.len() * 8;
+        for (&s, g) in sentences.iter().zip(g_rows) {
+            let x = &text[s * dim + done..(s + 1) * dim];
+            outer_add(self, rest.as_flattened_mut(), x, g);
+        }
     }
 
     /// Inlined into the AVX2 + FMA function, loops of it vectorise to `vfmadd`.
@@ -938,8 +964,19 @@ impl Adam {
 mod tests {
     use super::*;
 
-    /// The passes are one source compiled twice; only the long-row kernel differs in
-    /// arithmetic (fused multiply-adds), so it is what must agree.
+    /// Uniform in [−0.5, 0.5), seeded.
+    fn uniform() -> impl FnMut() -> f32 {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+        }
+    }
+
+    /// The passes are one source compiled twice; the kernels differ in arithmetic (fused
+    /// multiply-adds) and in the order of their sums, so they are what must agree.
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_fma_kernels_agree_with_the_portable_ones() {
@@ -947,13 +984,7 @@ mod tests {
             eprintln!("no AVX2 + FMA on this CPU: the portable kernel is the only one used");
             return;
         };
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
-        };
+        let mut next = uniform();
         for len in [0, 1, 5, 7, 8, 9, 15, 63, 384] {
             let x: Vec<f32> = (0..len).map(|_| next()).collect();
             let w: Vec<f32> = (0..len * H).map(|_| next()).collect();
@@ -981,6 +1012,49 @@ mod tests {
                         portable[j],
                         fused[j]
                     );
+                }
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_fma_outer_products_agree_with_the_portable_ones() {
+        let Some(avx2) = pulp::x86::V3::try_new() else {
+            eprintln!("no AVX2 + FMA on this CPU: the portable kernel is the only one used");
+            return;
+        };
+        let mut next = uniform();
+        // Widths with and without a remainder of channels; blocks of one and of several
+        // sentences, some repeated.
+        for dim in [3, 8, 13, 384] {
+            let text: Vec<f32> = (0..5 * dim).map(|_| next()).collect();
+            for sentences in [vec![2], vec![0, 4, 1], vec![3, 3, 0, 1, 2, 4, 4, 0, 2]] {
+                let g: Vec<f32> = (0..sentences.len() * H).map(|_| next()).collect();
+                let start: Vec<f32> = (0..dim * H).map(|_| next()).collect();
+                let mut portable = start.clone();
+                Portable.add_outer_products(&mut portable, &text, &sentences, &g);
+                let mut fused = start.clone();
+                avx2.vectorize(|| Fma(avx2).add_outer_products(&mut fused, &text, &sentences, &g));
+                for i in 0..dim {
+                    for c in 0..H {
+                        let exact: f64 = f64::from(start[i * H + c])
+                            + sentences
+                                .iter()
+                                .enumerate()
+                                .map(|(j, &s)| {
+                                    f64::from(text[s * dim + i]) * f64::from(g[j * H + c])
+                                })
+                                .sum::<f64>();
+                        for (kernel, got) in
+                            [("portable", portable[i * H + c]), ("fma", fused[i * H + c])]
+                        {
+                            assert!(
+                                (f64::from(got) - exact).abs() <= 1e-6,
+                                "{kernel}, dim {dim}, {sentences:?}, channel {i} output {c}: {got} vs {exact}"
+                            );
+                        }
+                    }
                 }
             }
         }
