@@ -203,12 +203,15 @@ fn max_rel_diff(a: &[f32], b: &[f32]) -> f32 {
 
 /// The hand-written backward pass gives burn autodiff's gradients, for every parameter, on
 /// the study graphs in both wirings (all 19 relations, cp and text inputs, mean aggregation).
+/// The study CPs are taken three times over, so that layer 2 runs over more than one range of
+/// nodes (`L2_RANGE` in `fast.rs`).
 #[test]
 fn fast_gradients_equal_burn_autodiff() {
     let study = study_patterns();
-    let refs: Vec<&PatternContent> = study.iter().collect();
+    let refs: Vec<&PatternContent> = study.iter().chain(&study).chain(&study).collect();
     for wiring in [Wiring::Correct, Wiring::Notebook] {
         let batch = GraphBatch::build(&refs, &HashEmbedder(24), wiring).unwrap();
+        assert!(batch.nodes.len() > 2048, "{} nodes", batch.nodes.len());
         // Some training first, so ReLUs are mixed and nothing is at its initial symmetry.
         let mut params = Params::init(24, 7);
         let mut net = FastRgcn::new(&batch);

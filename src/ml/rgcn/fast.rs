@@ -52,6 +52,17 @@ struct Message {
     coef: f32,
 }
 
+/// Layer 2's messages into one range of [`L2_RANGE`] nodes through one weight slab: a slab at
+/// a time, so its 8×8 matrix stays in registers, and a range at a time, so that on large
+/// batches the node rows it reads and writes (32 bytes a node each) stay in cache.
+struct L2Run {
+    slab: usize,
+    messages: std::ops::Range<usize>,
+}
+
+/// Nodes per [`L2Run`]: four arrays of their rows take 256 KB, half a Zen 3 core's L2.
+const L2_RANGE: usize = 2048;
+
 /// One slab's text pairs: a contiguous run of pair ids, and the sentence of each, so that
 /// `dW_slab = Tᵀ · dP` is one matrix product per slab instead of one rank-1 update of the
 /// whole slab per pair.
@@ -119,8 +130,8 @@ pub struct FastRgcn {
     /// Slabs that cp sources use, and each cp pair's index into them.
     cp_slabs: Vec<usize>,
     cp_slab_of_pair: Vec<usize>,
-    /// Layer 2's messages, CSR by weight slab.
-    l2_start: Vec<usize>,
+    /// Layer 2's messages, in runs.
+    l2_runs: Vec<L2Run>,
     l2: Vec<Message>,
     buf: Buffers,
 }
@@ -180,7 +191,7 @@ impl FastRgcn {
         let pairs: Vec<Pair> = distinct.into_values().collect();
         let text_blocks = TextBlock::group(&pairs);
         let mut l1_rows: Vec<Vec<(usize, f32)>> = vec![Vec::new(); n];
-        let mut l2_rows: Vec<Vec<Message>> = vec![Vec::new(); SLABS];
+        let mut l2_keyed = Vec::with_capacity(msgs.len());
         for &(src, dst, slab) in &msgs {
             let p = pair_ids[&order_key(source_of(src), slab)];
             let c = coef(dst, slab);
@@ -188,8 +199,20 @@ impl FastRgcn {
                 Some((_, w)) => *w += c,
                 None => l1_rows[dst].push((p, c)),
             }
-            l2_rows[slab].push(Message { src, dst, coef: c });
+            l2_keyed.push(((dst / L2_RANGE, slab), Message { src, dst, coef: c }));
         }
+        l2_keyed.sort_by_key(|&(key, _)| key);
+        let mut l2_runs = Vec::new();
+        let mut start = 0;
+        for run in l2_keyed.chunk_by(|a, b| a.0 == b.0) {
+            let (_, slab) = run[0].0;
+            l2_runs.push(L2Run {
+                slab,
+                messages: start..start + run.len(),
+            });
+            start += run.len();
+        }
+        let l2 = l2_keyed.into_iter().map(|(_, m)| m).collect();
         let mut cp_slabs: Vec<usize> = pairs
             .iter()
             .filter(|p| matches!(p.source, Source::Cp(_)))
@@ -209,7 +232,6 @@ impl FastRgcn {
         }
         let (l1_start, l1) = csr(l1_rows);
         let (users_start, users) = csr(users_rows);
-        let (l2_start, l2) = csr(l2_rows);
         let npairs = pairs.len();
         let ncs = cp_slabs.len();
         Self {
@@ -226,7 +248,7 @@ impl FastRgcn {
             users,
             cp_slabs,
             cp_slab_of_pair,
-            l2_start,
+            l2_runs,
             l2,
             buf: Buffers {
                 m_cp: vec![0.0; ncs * CP_FEATURES * H],
@@ -320,17 +342,16 @@ impl FastRgcn {
                 *a = h.max(0.0);
             }
         }
-        // Layer 2 a slab at a time, so the slab's 8×8 weights stay in registers. Each node
-        // gets at most one message a slab in the study graphs, so the adds into it are
-        // independent.
+        // Layer 2 a run at a time. Each node gets at most one message a slab in the study
+        // graphs, so the adds into it are independent.
         for h in b.h2.chunks_exact_mut(H) {
             h.copy_from_slice(&params.b2[..H]);
         }
-        for slab in 0..SLABS {
-            let w: [f32; H * H] = params.w2[slab * H * H..(slab + 1) * H * H]
+        for run in &self.l2_runs {
+            let w: [f32; H * H] = params.w2[run.slab * H * H..(run.slab + 1) * H * H]
                 .try_into()
                 .expect("8×8 slabs");
-            for m in &self.l2[self.l2_start[slab]..self.l2_start[slab + 1]] {
+            for m in &self.l2[run.messages.clone()] {
                 let y = short_row_times(kernels, &b.a1[m.src * H..(m.src + 1) * H], &w);
                 axpy(kernels, &mut b.h2[m.dst * H..(m.dst + 1) * H], m.coef, &y);
             }
@@ -472,11 +493,12 @@ impl FastRgcn {
             }
         }
         grads.b2.copy_from_slice(&gb2);
-        // A slab at a time, as in the forward pass: its gradient sums in registers, and its
-        // transposed weights stay in them.
+        // A run at a time, as in the forward pass: the slab's gradient sums in registers, and
+        // its transposed weights stay in them.
         b.da1.fill(0.0);
-        for (slab, wt) in w2t.iter().enumerate() {
-            let messages = &self.l2[self.l2_start[slab]..self.l2_start[slab + 1]];
+        for run in &self.l2_runs {
+            let (slab, wt) = (run.slab, &w2t[run.slab]);
+            let messages = &self.l2[run.messages.clone()];
             let scaled_dh = |m: &Message| -> [f32; H] {
                 let dh: &[f32; H] = b.dh2[m.dst * H..(m.dst + 1) * H]
                     .try_into()
@@ -494,7 +516,12 @@ impl FastRgcn {
                     }
                 }
             }
-            grads.w2[slab * H * H..(slab + 1) * H * H].copy_from_slice(gw.as_flattened());
+            for (g, v) in grads.w2[slab * H * H..(slab + 1) * H * H]
+                .iter_mut()
+                .zip(gw.as_flattened())
+            {
+                *g += v;
+            }
             // da1[src] += coef · dh[dst] · W_rᵀ, a row times Wᵀ (the forward's kernel).
             for m in messages {
                 let da = short_row_times(kernels, &scaled_dh(m), wt);
