@@ -1002,15 +1002,23 @@ mod tests {
         }
     }
 
+    /// The CPU's AVX2 + FMA, or `None` (said on stderr) where the portable kernels are the
+    /// only ones used, so there is nothing to compare.
+    #[cfg(target_arch = "x86_64")]
+    fn fma_cpu() -> Option<pulp::x86::V3> {
+        let avx2 = pulp::x86::V3::try_new();
+        if avx2.is_none() {
+            eprintln!("no AVX2 + FMA on this CPU: the portable kernels are the only ones used");
+        }
+        avx2
+    }
+
     /// The passes are one source compiled twice; the kernels differ in arithmetic (fused
     /// multiply-adds) and in the order of their sums, so they are what must agree.
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_fma_kernels_agree_with_the_portable_ones() {
-        let Some(avx2) = pulp::x86::V3::try_new() else {
-            eprintln!("no AVX2 + FMA on this CPU: the portable kernel is the only one used");
-            return;
-        };
+        let Some(avx2) = fma_cpu() else { return };
         let mut next = uniform();
         for len in [0, 1, 5, 7, 8, 9, 15, 63, 384] {
             let x: Vec<f32> = (0..len).map(|_| next()).collect();
@@ -1047,10 +1055,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_fma_outer_products_agree_with_the_portable_ones() {
-        let Some(avx2) = pulp::x86::V3::try_new() else {
-            eprintln!("no AVX2 + FMA on this CPU: the portable kernel is the only one used");
-            return;
-        };
+        let Some(avx2) = fma_cpu() else { return };
         let mut next = uniform();
         // Widths with and without a remainder of channels; blocks of one and of several
         // sentences, some repeated.
