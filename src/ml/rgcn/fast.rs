@@ -13,9 +13,11 @@
 //! - each slab's text pairs are one block, so layer 1's weight gradient is a matrix
 //!   product per slab rather than a rank-1 update per pair;
 //! - numbers too small to move a weight are flushed before they turn subnormal (slow);
-//! - the long products take four rows per load of a weight row (they are bound by loads);
-//! - layer 2 runs a weight slab at a time, its 8×8 matrix held in registers, and layer 1's
-//!   gradient is gathered by pair, so no add waits on another's store;
+//! - the long products are bound by loads: the forward pass takes four sentences per load of
+//!   a weight row, the weight gradient eight input channels per load of a gradient row;
+//! - layer 2 runs a weight slab at a time, its 8×8 matrix held in registers (in runs of
+//!   destination nodes, for the cache), and layer 1's gradient is gathered by pair, so no
+//!   add waits on another's store;
 //! - the passes run with AVX2 and FMA where the CPU has them;
 //! - all buffers are allocated once.
 
@@ -60,7 +62,8 @@ struct L2Run {
     messages: std::ops::Range<usize>,
 }
 
-/// Nodes per [`L2Run`]: four arrays of their rows take 256 KB, half a Zen 3 core's L2.
+/// Nodes per [`L2Run`]: their rows are 64 KB an array, and a pass touches two or three arrays,
+/// well within a core's L2 (512 KB on the Zen 3 machines these figures come from).
 const L2_RANGE: usize = 2048;
 
 /// One slab's text pairs: a contiguous run of pair ids, and the sentence of each, so that
@@ -396,7 +399,8 @@ impl FastRgcn {
             *v = exp_nonpositive(*v);
         }
         // Σ ln(sum) as the ln of their product, in f64 and a few hundred nodes at a time (each
-        // sum is at most 10): one libm ln per node was a tenth of the forward pass.
+        // sum is 1 to 10): libm's ln is a call per value, and this loop would otherwise
+        // vectorise only around it.
         let mut sums_product = 1f64;
         for (i, z) in b.z.chunks_exact_mut(C).enumerate() {
             let sum: f32 = z.iter().sum();
@@ -622,8 +626,8 @@ impl FastRgcn {
 /// Runs `pass` compiled for AVX2 and FMA when the CPU has them (pulp checks once, at run
 /// time), else as built (SSE2 on x86-64). The passes are plain loops that LLVM vectorises;
 /// inlined into pulp's AVX2 function they get 8-wide registers, one per 8-channel row, and
-/// fused multiply-adds. (A closure would not do: it stays a
-/// function of its own, compiled without the features.)
+/// fused multiply-adds. (A closure would not do: it stays a function of its own, compiled
+/// without the features.)
 #[inline(always)]
 fn on_widest_simd<P: Pass>(pass: P) -> P::Output {
     #[cfg(target_arch = "x86_64")]
@@ -765,8 +769,9 @@ impl Kernels for Fma {
     }
 
     /// Eight input channels at a time, over the sentences: eight sums in registers, each
-    /// gaining one multiply-add per sentence, read from the sentence rows themselves (a
-    /// transposed copy per block was four times the text, and spilled the cache).
+    /// gaining one multiply-add per sentence, read from the sentence rows themselves (not
+    /// from a transposed copy per block: those were nearly five times the text, and more than
+    /// a core's L2).
     #[inline(always)]
     fn add_outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]) {
         use pulp::bytemuck::cast;
