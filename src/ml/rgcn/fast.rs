@@ -1059,7 +1059,7 @@ mod tests {
 
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_fma_outer_products_agree_with_the_portable_ones() {
+    fn both_outer_product_kernels_match_an_f64_sum() {
         let Some(avx2) = fma_cpu() else { return };
         let mut next = uniform();
         // Widths with and without a remainder of channels; blocks of one and of several
