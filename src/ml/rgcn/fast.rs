@@ -503,6 +503,8 @@ impl FastRgcn {
         for run in &self.l2_runs {
             let (slab, wt) = (run.slab, &w2t[run.slab]);
             let messages = &self.l2[run.messages.clone()];
+            // Computed in both loops below rather than kept: a multiply per message, where
+            // keeping it would be a store and a load.
             let scaled_dh = |m: &Message| -> [f32; H] {
                 let dh: &[f32; H] = b.dh2[m.dst * H..(m.dst + 1) * H]
                     .try_into()
@@ -860,8 +862,8 @@ fn csr<T>(rows: Vec<Vec<T>>) -> (Vec<usize>, Vec<T>) {
     (start, flat)
 }
 
-/// `x · W` for a row `x` of length `k` and `W` `[k][8]`, `k` a few: layer 2's products and
-/// the cp nodes'.
+/// `x · W` for a row `x` of length `k` and `W` `[k][8]`: the passes call it for the short
+/// products (layer 2's, the cp nodes'), and [`Portable`] for the long ones too.
 #[inline(always)]
 fn short_row_times<K: Kernels>(kernels: K, x: &[f32], w: &[f32]) -> [f32; H] {
     // Vectorised along the 8 outputs (contiguous; across rows would need strided gathers,
