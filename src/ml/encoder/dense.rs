@@ -15,10 +15,7 @@
 //! fused multiply-adds. The blocks are sized so a task's packed rows stay in L2 and its
 //! share of one weight panel in L1 while it is used for all of the task's rows.
 
-use burn::tensor::Tensor;
 use rayon::prelude::*;
-
-use super::EncoderError;
 
 /// Output columns of one weight panel: two 8-lane vectors.
 const NR: usize = 16;
@@ -57,28 +54,17 @@ pub(crate) struct Dense {
 }
 
 impl Dense {
-    /// # Shapes
-    /// - weight: `[d_in, d_out]` (burn's `Linear` layout)
-    /// - bias: `[d_out]`
-    pub fn new(weight: Tensor<2>, bias: Vec<f32>) -> Result<Self, EncoderError> {
-        let [d_in, d_out] = weight.dims();
-        assert_eq!(d_out, bias.len(), "one bias per output");
-        let w = weight
-            .into_data()
-            .try_into_vec::<f32>()
-            .map_err(|e| EncoderError::Output(format!("{e:?}")))?;
-        Ok(Self::from_rows(&w, d_in, bias))
-    }
-
-    /// From `W` row-major `[d_in][d_out]`.
-    fn from_rows(w: &[f32], d_in: usize, bias: Vec<f32>) -> Self {
+    /// From `W` as PyTorch stores it, row-major `[d_out][d_in]`.
+    pub fn from_out_rows(w: &[f32], d_in: usize, bias: Vec<f32>) -> Self {
         let d_out = bias.len();
-        assert_eq!(w.len(), d_in * d_out);
+        assert_eq!(w.len(), d_in * d_out, "one bias per output");
         let n_panels = d_out.div_ceil(NR);
         let mut panels = vec![Lanes([0.0; NR]); n_panels * d_in];
-        for (k, row) in w.chunks_exact(d_out).enumerate() {
-            for (p, cols) in row.chunks(NR).enumerate() {
-                panels[p * d_in + k].0[..cols.len()].copy_from_slice(cols);
+        // Output `o` is lane `o % NR` of every row of panel `o / NR`.
+        for (o, column) in w.chunks_exact(d_in).enumerate() {
+            let panel = &mut panels[o / NR * d_in..][..d_in];
+            for (row, &v) in panel.iter_mut().zip(column) {
+                row.0[o % NR] = v;
             }
         }
         Self { panels, bias, d_in }
@@ -300,9 +286,9 @@ mod tests {
             (100, 9, 65),
         ] {
             let x = numbers(rows * d_in, 3);
-            let w = numbers(d_in * d_out, 5);
+            let w = numbers(d_out * d_in, 5);
             let bias = numbers(d_out, 7);
-            let dense = Dense::from_rows(&w, d_in, bias.clone());
+            let dense = Dense::from_out_rows(&w, d_in, bias.clone());
             for act in [Activation::None, Activation::Gelu] {
                 let got = dense.forward(&x, act);
                 assert_eq!(got.len(), rows * d_out);
@@ -310,7 +296,7 @@ mod tests {
                     for j in 0..d_out {
                         let mut want: f64 = bias[j].into();
                         for k in 0..d_in {
-                            want += f64::from(x[i * d_in + k]) * f64::from(w[k * d_out + j]);
+                            want += f64::from(x[i * d_in + k]) * f64::from(w[j * d_in + k]);
                         }
                         if act == Activation::Gelu {
                             want *= 0.5 * (1.0 + libm::erf(want / std::f64::consts::SQRT_2));

@@ -1,5 +1,5 @@
-//! The encoder's forward pass over packed sentences, from the weights of a loaded
-//! [`BertModel`] (MiniLM) or [`MpnetModel`].
+//! The encoder's forward pass over packed sentences, from the tensors of a BERT (MiniLM) or
+//! MPNet `model.safetensors` ([`super::weights`]).
 //!
 //! Why by hand: run as burn modules a batch is padded to its longest sentence, each dense
 //! layer is a batched product of one small matrix per sentence, and bias, GELU, masking,
@@ -11,19 +11,17 @@
 //! Both models are post-LayerNorm transformers with the same layer; they differ only in their
 //! embeddings (BERT adds a token-type row, MPNet counts positions from `pad_token_id + 1`) and
 //! in MPNet's relative-position bias on the attention scores. The unit tests hold the pass to
-//! [`BertModel::forward`] and [`MpnetModel::forward`] on the same weights, padded batches
-//! included.
+//! [`super::BertModel::forward`] and [`super::MpnetModel::forward`] on the same tensors, loaded
+//! into the burn modules by burn's store, padded batches included.
 
 use std::ops::Range;
-
-use burn::nn::{LayerNorm, Linear};
-use burn::tensor::Tensor;
 
 use super::EncoderError;
 use super::dense::{Activation, Dense};
 use super::kernels::{self, Norm};
-use super::model::{BertConfig, BertModel};
-use super::mpnet::{MpnetConfig, MpnetModel, relative_bucket};
+use super::model::BertConfig;
+use super::mpnet::{MpnetConfig, relative_bucket};
+use super::weights::Tensors;
 
 struct Layer {
     /// Query, key and value as one `[hidden, 3 · hidden]` product.
@@ -35,32 +33,79 @@ struct Layer {
     norm_2: Norm,
 }
 
-/// The linear and norm modules of one post-LN layer, whatever the model calls them.
-struct LayerWeights<'a> {
-    q: &'a Linear,
-    k: &'a Linear,
-    v: &'a Linear,
-    output: &'a Linear,
-    norm_1: &'a LayerNorm,
-    inner: &'a Linear,
-    outer: &'a Linear,
-    norm_2: &'a LayerNorm,
+/// Where one post-LN layer's linear and norm modules sit under `encoder.layer.{i}`, whatever
+/// the model calls them.
+struct LayerNames {
+    q: &'static str,
+    k: &'static str,
+    v: &'static str,
+    output: &'static str,
+    norm_1: &'static str,
+    inner: &'static str,
+    outer: &'static str,
+    norm_2: &'static str,
+}
+
+const BERT_LAYER: LayerNames = LayerNames {
+    q: "attention.self.query",
+    k: "attention.self.key",
+    v: "attention.self.value",
+    output: "attention.output.dense",
+    norm_1: "attention.output.LayerNorm",
+    inner: "intermediate.dense",
+    outer: "output.dense",
+    norm_2: "output.LayerNorm",
+};
+
+const MPNET_LAYER: LayerNames = LayerNames {
+    q: "attention.attn.q",
+    k: "attention.attn.k",
+    v: "attention.attn.v",
+    output: "attention.attn.o",
+    norm_1: "attention.LayerNorm",
+    inner: "intermediate.dense",
+    outer: "output.dense",
+    norm_2: "output.LayerNorm",
+};
+
+/// The sizes every layer shares.
+#[derive(Clone, Copy)]
+struct LayerShape {
+    hidden: usize,
+    intermediate: usize,
+    eps: f64,
 }
 
 impl Layer {
-    fn new(w: LayerWeights<'_>, eps: f64) -> Result<Self, EncoderError> {
-        let weight = Tensor::cat(
-            vec![w.q.weight.val(), w.k.weight.val(), w.v.weight.val()],
-            1,
-        );
-        let qkv_bias = [bias(w.q)?, bias(w.k)?, bias(w.v)?].concat();
+    /// `scratch` holds each weight as the file has it, before it is packed.
+    fn new(
+        t: &impl Tensors,
+        layer: usize,
+        names: &LayerNames,
+        shape: LayerShape,
+        scratch: &mut Vec<f32>,
+    ) -> Result<Self, String> {
+        let LayerShape {
+            hidden: d,
+            intermediate,
+            eps,
+        } = shape;
+        let name = |module: &str| format!("encoder.layer.{layer}.{module}");
+        // PyTorch's `[out][in]` weights of q, k and v, one after the other, are the
+        // `[3 · hidden][hidden]` weight of the joint product.
+        scratch.clear();
+        let mut qkv_bias = Vec::with_capacity(3 * d);
+        for module in [names.q, names.k, names.v] {
+            t.read_into(&format!("{}.weight", name(module)), &[d, d], scratch)?;
+            t.read_into(&format!("{}.bias", name(module)), &[d], &mut qkv_bias)?;
+        }
         Ok(Self {
-            qkv: Dense::new(weight, qkv_bias)?,
-            output: dense(w.output)?,
-            norm_1: norm(w.norm_1, eps)?,
-            inner: dense(w.inner)?,
-            outer: dense(w.outer)?,
-            norm_2: norm(w.norm_2, eps)?,
+            qkv: Dense::from_out_rows(scratch, d, qkv_bias),
+            output: dense(t, &name(names.output), [d, d], scratch)?,
+            norm_1: norm(t, &name(names.norm_1), d, eps)?,
+            inner: dense(t, &name(names.inner), [d, intermediate], scratch)?,
+            outer: dense(t, &name(names.outer), [intermediate, d], scratch)?,
+            norm_2: norm(t, &name(names.norm_2), d, eps)?,
         })
     }
 }
@@ -115,113 +160,100 @@ pub(crate) struct FastEncoder {
     heads: usize,
 }
 
-fn values<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, EncoderError> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .map_err(|e| EncoderError::Output(format!("{e:?}")))
-}
-
-fn norm(n: &LayerNorm, eps: f64) -> Result<Norm, EncoderError> {
-    let gamma = values(n.gamma.val())?;
-    let beta = match &n.beta {
-        Some(b) => values(b.val())?,
-        None => vec![0.0; gamma.len()],
-    };
+/// `{prefix}.weight` and `{prefix}.bias` of a LayerNorm over `d` values.
+fn norm(t: &impl Tensors, prefix: &str, d: usize, eps: f64) -> Result<Norm, String> {
     Ok(Norm {
-        gamma,
-        beta,
+        gamma: t.get(&format!("{prefix}.weight"), &[d])?,
+        beta: t.get(&format!("{prefix}.bias"), &[d])?,
         eps: eps as f32,
     })
 }
 
-fn bias(l: &Linear) -> Result<Vec<f32>, EncoderError> {
-    match &l.bias {
-        Some(b) => values(b.val()),
-        None => Ok(vec![0.0; l.weight.dims()[1]]),
-    }
+/// The linear layer `{prefix}` from `d_in` to `d_out` values, its weight read through
+/// `scratch`.
+fn dense(
+    t: &impl Tensors,
+    prefix: &str,
+    [d_in, d_out]: [usize; 2],
+    scratch: &mut Vec<f32>,
+) -> Result<Dense, String> {
+    scratch.clear();
+    t.read_into(&format!("{prefix}.weight"), &[d_out, d_in], scratch)?;
+    let bias = t.get(&format!("{prefix}.bias"), &[d_out])?;
+    Ok(Dense::from_out_rows(scratch, d_in, bias))
 }
 
-fn dense(l: &Linear) -> Result<Dense, EncoderError> {
-    Dense::new(l.weight.val(), bias(l)?)
+/// One buffer for every weight before it is packed, not a fresh one each (whose pages would
+/// each fault on first use).
+fn layers(
+    t: &impl Tensors,
+    count: usize,
+    names: &LayerNames,
+    shape: LayerShape,
+) -> Result<Vec<Layer>, String> {
+    let mut scratch = Vec::new();
+    (0..count)
+        .map(|i| Layer::new(t, i, names, shape, &mut scratch))
+        .collect()
 }
 
 impl FastEncoder {
-    pub fn bert(model: &BertModel, config: &BertConfig) -> Result<Self, EncoderError> {
-        let e = &model.embeddings;
-        let eps = config.layer_norm_eps;
+    /// A BERT model (MiniLM) from its tensors, under Hugging Face's names.
+    pub fn bert(t: &impl Tensors, config: &BertConfig) -> Result<Self, String> {
         let hidden = config.hidden_size;
-        let layers = model
-            .encoder
-            .layers
-            .iter()
-            .map(|l| {
-                let weights = LayerWeights {
-                    q: &l.mha.query,
-                    k: &l.mha.key,
-                    v: &l.mha.value,
-                    output: &l.mha.output,
-                    norm_1: &l.norm_1,
-                    inner: &l.pwff.linear_inner,
-                    outer: &l.pwff.linear_outer,
-                    norm_2: &l.norm_2,
-                };
-                Layer::new(weights, eps)
-            })
-            .collect::<Result<Vec<_>, EncoderError>>()?;
-        let mut token_type = values(e.token_type_embeddings.weight.val())?;
+        let shape = LayerShape {
+            hidden,
+            intermediate: config.intermediate_size,
+            eps: config.layer_norm_eps,
+        };
+        let token_types = [config.type_vocab_size, hidden];
+        let mut token_type = t.get("embeddings.token_type_embeddings.weight", &token_types)?;
         token_type.truncate(hidden);
+        let (words, positions) = (
+            [config.vocab_size, hidden],
+            [config.max_position_embeddings, hidden],
+        );
         Ok(Self {
-            word: values(e.word_embeddings.weight.val())?,
-            position: values(e.position_embeddings.weight.val())?,
+            word: t.get("embeddings.word_embeddings.weight", &words)?,
+            position: t.get("embeddings.position_embeddings.weight", &positions)?,
             token_type: Some(token_type),
-            norm: norm(&e.layer_norm, eps)?,
-            layers,
+            norm: norm(t, "embeddings.LayerNorm", hidden, config.layer_norm_eps)?,
+            layers: layers(t, config.num_hidden_layers, &BERT_LAYER, shape)?,
             relative: None,
             hidden,
             heads: config.num_attention_heads,
         })
     }
 
-    pub fn mpnet(model: &MpnetModel, config: &MpnetConfig) -> Result<Self, EncoderError> {
-        let e = &model.embeddings;
-        let eps = config.layer_norm_eps;
+    /// An MPNet model from its tensors, under Hugging Face's names.
+    pub fn mpnet(t: &impl Tensors, config: &MpnetConfig) -> Result<Self, String> {
         let (hidden, heads) = (config.hidden_size, config.num_attention_heads);
-        let layers = model
-            .encoder
-            .layer
-            .iter()
-            .map(|l| {
-                let attn = &l.attention.attn;
-                let weights = LayerWeights {
-                    q: &attn.q,
-                    k: &attn.k,
-                    v: &attn.v,
-                    output: &attn.o,
-                    norm_1: &l.attention.layer_norm,
-                    inner: &l.intermediate.dense,
-                    outer: &l.output.dense,
-                    norm_2: &l.output.layer_norm,
-                };
-                Layer::new(weights, eps)
-            })
-            .collect::<Result<Vec<_>, EncoderError>>()?;
+        let shape = LayerShape {
+            hidden,
+            intermediate: config.intermediate_size,
+            eps: config.layer_norm_eps,
+        };
         // Real tokens take the rows from pad_token_id + 1 on, as in `MpnetEmbeddings`.
-        let mut position = values(e.position_embeddings.weight.val())?;
+        let positions = [config.max_position_embeddings, hidden];
+        let mut position = t.get("embeddings.position_embeddings.weight", &positions)?;
         position.drain(..(config.pad_token_id + 1) * hidden);
-        let table = values(model.encoder.relative_attention_bias.weight.val())?;
-        let relative = RelativeBias::new(
-            &table,
-            config.relative_attention_num_buckets,
-            heads,
-            config.max_tokens(),
-        );
+        let buckets = config.relative_attention_num_buckets;
+        let table = t.get("encoder.relative_attention_bias.weight", &[buckets, heads])?;
         Ok(Self {
-            word: values(e.word_embeddings.weight.val())?,
+            word: t.get(
+                "embeddings.word_embeddings.weight",
+                &[config.vocab_size, hidden],
+            )?,
             position,
             token_type: None,
-            norm: norm(&e.layer_norm, eps)?,
-            layers,
-            relative: Some(relative),
+            norm: norm(t, "embeddings.LayerNorm", hidden, config.layer_norm_eps)?,
+            layers: layers(t, config.num_hidden_layers, &MPNET_LAYER, shape)?,
+            relative: Some(RelativeBias::new(
+                &table,
+                buckets,
+                heads,
+                config.max_tokens(),
+            )),
             hidden,
             heads,
         })
@@ -273,8 +305,10 @@ impl FastEncoder {
 
 #[cfg(test)]
 mod tests {
-    use burn::tensor::{Bool, Device, Int, TensorData};
+    use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 
+    use super::super::loader::reference;
+    use super::super::weights::tests::RandomTensors;
     use super::super::{pooling, tokenize};
     use super::*;
 
@@ -317,25 +351,30 @@ mod tests {
         }
     }
 
+    // Each constructor draws its tensors from `RandomTensors`, and burn's store loads the
+    // burn module from the same tensors, written out as a file: so a name, shape or layout the
+    // constructor gets wrong shows as well as a wrong pass. The store's check that it filled
+    // every parameter means the constructor asked for all of them.
+
     #[test]
     fn packed_pass_matches_the_burn_module_on_a_padded_batch() {
         let device = crate::ml::cpu_device();
-        device.seed(11);
         let config = super::super::model::tests::tiny_config();
-        let model = config.init(&device);
-        let fast = FastEncoder::bert(&model, &config).unwrap();
+        let tensors = RandomTensors::new(11);
+        let fast = FastEncoder::bert(&tensors, &config).unwrap();
+        let model = reference::bert(tensors.to_safetensors(), &config, &device);
         assert_packed_matches_padded(&fast, |ids, pad| model.forward(ids, pad), 0, &device);
     }
 
     #[test]
     fn packed_mpnet_pass_matches_the_burn_module_on_a_padded_batch() {
         let device = crate::ml::cpu_device();
-        device.seed(13);
         let config = super::super::mpnet::tests::tiny_config();
-        // burn draws the bias table from N(0, 1) like any embedding: large enough next to
-        // the scores that a wrong bucket or direction shows.
-        let model = config.init(&device);
-        let fast = FastEncoder::mpnet(&model, &config).unwrap();
+        // The bias table drawn from [−1, 1): large enough next to the scores that a wrong
+        // bucket or direction shows.
+        let tensors = RandomTensors::new(13);
+        let fast = FastEncoder::mpnet(&tensors, &config).unwrap();
+        let model = reference::mpnet(tensors.to_safetensors(), &config, &device);
         let pad_id = config.pad_token_id as u32;
         assert_packed_matches_padded(&fast, |ids, pad| model.forward(ids, pad), pad_id, &device);
     }

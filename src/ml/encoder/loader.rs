@@ -4,15 +4,14 @@
 use std::fs;
 use std::path::Path;
 
-use burn::store::{KeyRemapper, PyTorchToBurnAdapter, SafetensorsStore};
-use burn::tensor::Device;
 use serde::Deserialize;
 
-use super::backbone::Backbone;
 use super::error::EncoderError;
+use super::fast::FastEncoder;
 use super::model::BertConfig;
 use super::mpnet::MpnetConfig;
 use super::tokenize::SentenceTokenizer;
+use super::weights::SafetensorsFile;
 
 pub(crate) const CONFIG: &str = "config.json";
 pub(crate) const WEIGHTS: &str = "model.safetensors";
@@ -21,28 +20,17 @@ const SENTENCE_CONFIG: &str = "sentence_bert_config.json";
 const MODULES: &str = "modules.json";
 const POOLING: &str = "1_Pooling/config.json";
 
-/// Hugging Face BERT names → burn `TransformerEncoder` names, applied in this order. The
-/// adapter then transposes Linear weights and renames LayerNorm weight/bias to gamma/beta.
-const KEY_REMAPS: [(&str, &str); 9] = [
-    (r"^bert\.", ""),
-    (r"^encoder\.layer\.(\d+)\.", "encoder.layers.$1."),
-    (r"\.attention\.self\.(query|key|value)\.", ".mha.$1."),
-    (r"\.attention\.output\.dense\.", ".mha.output."),
-    (r"\.attention\.output\.LayerNorm\.", ".norm_1."),
-    (r"\.intermediate\.dense\.", ".pwff.linear_inner."),
-    (r"(layers\.\d+)\.output\.dense\.", "$1.pwff.linear_outer."),
-    (r"(layers\.\d+)\.output\.LayerNorm\.", "$1.norm_2."),
-    (r"^embeddings\.LayerNorm\.", "embeddings.layer_norm."),
-];
-
-/// Hugging Face MPNet names → [`super::mpnet`]'s, which mirror them but for this one.
-const MPNET_KEY_REMAPS: [(&str, &str); 1] = [(r"\.LayerNorm\.", ".layer_norm.")];
-
 /// Everything `SentenceEncoder` is made of.
 pub(crate) struct LoadedModel {
-    pub model: Backbone,
+    pub model: FastEncoder,
     pub dim: usize,
     pub tokenizer: SentenceTokenizer,
+}
+
+/// The architecture a `config.json` describes.
+enum Architecture {
+    Bert(BertConfig),
+    Mpnet(MpnetConfig),
 }
 
 /// Which architecture a `config.json` describes; BERT when it does not say.
@@ -135,38 +123,29 @@ pub(crate) fn check_files(dir: &Path) -> Result<(), EncoderError> {
     Ok(())
 }
 
-pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderError> {
+pub(crate) fn load(dir: &Path) -> Result<LoadedModel, EncoderError> {
     check_files(dir)?;
     let invalid = |e: String| EncoderError::unavailable(dir, format!("{CONFIG}: {e}"));
-    // (model, hidden size, longest input the position table allows)
-    let (mut model, dim, max_positions, remaps) =
-        match read_json::<ModelType>(dir, CONFIG)?.model_type.as_deref() {
-            Some("mpnet") => {
-                let config: MpnetConfig = read_json(dir, CONFIG)?;
-                config.validate().map_err(invalid)?;
-                let (dim, max_positions) = (config.hidden_size, config.max_tokens());
-                let model = Backbone::Mpnet {
-                    model: config.init(device),
-                    config,
-                };
-                (model, dim, max_positions, &MPNET_KEY_REMAPS[..])
-            }
-            Some("bert") | None => {
-                let config: BertConfig = read_json(dir, CONFIG)?;
-                config.validate().map_err(invalid)?;
-                let (dim, max_positions) = (config.hidden_size, config.max_position_embeddings);
-                let model = Backbone::Bert {
-                    model: config.init(device),
-                    config,
-                };
-                (model, dim, max_positions, &KEY_REMAPS[..])
-            }
-            Some(other) => {
-                return Err(invalid(format!(
-                    "model_type {other:?} is not supported (\"bert\" or \"mpnet\")"
-                )));
-            }
-        };
+    let architecture = match read_json::<ModelType>(dir, CONFIG)?.model_type.as_deref() {
+        Some("mpnet") => Architecture::Mpnet(read_json(dir, CONFIG)?),
+        Some("bert") | None => Architecture::Bert(read_json(dir, CONFIG)?),
+        Some(other) => {
+            return Err(invalid(format!(
+                "model_type {other:?} is not supported (\"bert\" or \"mpnet\")"
+            )));
+        }
+    };
+    // (hidden size, longest input the position table allows)
+    let (dim, max_positions) = match &architecture {
+        Architecture::Bert(config) => {
+            config.validate().map_err(invalid)?;
+            (config.hidden_size, config.max_position_embeddings)
+        }
+        Architecture::Mpnet(config) => {
+            config.validate().map_err(invalid)?;
+            (config.hidden_size, config.max_tokens())
+        }
+    };
     check_pipeline(dir)?;
 
     // sentence-transformers truncates at max_seq_length (256 for MiniLM, 384 for MPNet), not
@@ -180,33 +159,75 @@ pub(crate) fn load(dir: &Path, device: &Device) -> Result<LoadedModel, EncoderEr
     let tokenizer = SentenceTokenizer::from_file(&dir.join(TOKENIZER), max_len)
         .map_err(|e| EncoderError::unavailable(dir, format!("{TOKENIZER}: {e}")))?;
 
-    let remapper = KeyRemapper::from_patterns(remaps.to_vec())
-        .expect("the key remap patterns are valid regexes");
-    // Partial: the file also holds `embeddings.position_ids` and the unused pooler; that every
-    // parameter of the model was found is checked below instead.
-    let mut store = SafetensorsStore::from_file(dir.join(WEIGHTS))
-        .with_from_adapter(PyTorchToBurnAdapter)
-        .remap(remapper)
-        .allow_partial(true);
-    let result = model
-        .load_from(&mut store)
-        .map_err(|e| EncoderError::unavailable(dir, format!("{WEIGHTS}: {e}")))?;
-    if !result.errors.is_empty() || !result.missing.is_empty() {
-        let missing: Vec<&str> = result.missing.iter().map(|(k, _)| k.as_str()).collect();
-        return Err(EncoderError::unavailable(
-            dir,
-            format!(
-                "{WEIGHTS} does not fit config.json: {} errors ({:?}), missing {:?}",
-                result.errors.len(),
-                result.errors.first(),
-                missing
-            ),
-        ));
+    let weights = |e: String| EncoderError::unavailable(dir, format!("{WEIGHTS}: {e}"));
+    let tensors = SafetensorsFile::open(&dir.join(WEIGHTS)).map_err(weights)?;
+    // Tensors the pass does not use (`embeddings.position_ids`, the pooler) are left alone;
+    // every one it needs must be there, of the shape config.json gives it.
+    let model = match &architecture {
+        Architecture::Bert(config) => FastEncoder::bert(&tensors, config),
+        Architecture::Mpnet(config) => FastEncoder::mpnet(&tensors, config),
     }
-    tracing::debug!(applied = result.applied.len(), unused = ?result.unused, "encoder weights loaded");
+    .map_err(weights)?;
     Ok(LoadedModel {
         model,
         dim,
         tokenizer,
     })
+}
+
+/// burn's own way in: a burn module filled through burn's store from a `model.safetensors`.
+/// [`super::fast`]'s tests hold the packed pass, and the names and layouts this loader reads,
+/// to it.
+#[cfg(test)]
+pub(crate) mod reference {
+    use burn::store::{KeyRemapper, ModuleSnapshot, PyTorchToBurnAdapter, SafetensorsStore};
+    use burn::tensor::Device;
+
+    use super::super::model::{BertConfig, BertModel};
+    use super::super::mpnet::{MpnetConfig, MpnetModel};
+
+    /// Hugging Face BERT names → burn `TransformerEncoder` names, applied in this order. The
+    /// adapter then transposes Linear weights and renames LayerNorm weight/bias to gamma/beta.
+    const KEY_REMAPS: [(&str, &str); 9] = [
+        (r"^bert\.", ""),
+        (r"^encoder\.layer\.(\d+)\.", "encoder.layers.$1."),
+        (r"\.attention\.self\.(query|key|value)\.", ".mha.$1."),
+        (r"\.attention\.output\.dense\.", ".mha.output."),
+        (r"\.attention\.output\.LayerNorm\.", ".norm_1."),
+        (r"\.intermediate\.dense\.", ".pwff.linear_inner."),
+        (r"(layers\.\d+)\.output\.dense\.", "$1.pwff.linear_outer."),
+        (r"(layers\.\d+)\.output\.LayerNorm\.", "$1.norm_2."),
+        (r"^embeddings\.LayerNorm\.", "embeddings.layer_norm."),
+    ];
+
+    /// Hugging Face MPNet names → [`super::super::mpnet`]'s, which mirror them but for this one.
+    const MPNET_KEY_REMAPS: [(&str, &str); 1] = [(r"\.LayerNorm\.", ".layer_norm.")];
+
+    /// Every parameter of `model` from `file`; none may be left at its random init.
+    fn fill(model: &mut impl ModuleSnapshot, file: Vec<u8>, remaps: &[(&str, &str)]) {
+        let remapper = KeyRemapper::from_patterns(remaps.to_vec()).unwrap();
+        let mut store = SafetensorsStore::from_bytes(Some(file))
+            .with_from_adapter(PyTorchToBurnAdapter)
+            .remap(remapper)
+            .allow_partial(true);
+        let result = model.load_from(&mut store).unwrap();
+        assert!(result.errors.is_empty(), "{:?}", result.errors);
+        assert!(
+            result.missing.is_empty(),
+            "not in the file: {:?}",
+            result.missing
+        );
+    }
+
+    pub fn bert(file: Vec<u8>, config: &BertConfig, device: &Device) -> BertModel {
+        let mut model = config.init(device);
+        fill(&mut model, file, &KEY_REMAPS);
+        model
+    }
+
+    pub fn mpnet(file: Vec<u8>, config: &MpnetConfig, device: &Device) -> MpnetModel {
+        let mut model = config.init(device);
+        fill(&mut model, file, &MPNET_KEY_REMAPS);
+        model
+    }
 }

@@ -1,6 +1,6 @@
 //! Sentence encoder: `all-MiniLM-L6-v2` or `all-mpnet-base-v2` (any BERT or MPNet
-//! sentence-transformers model with mean pooling and normalisation) run in burn on the CPU
-//! from the model's own files.
+//! sentence-transformers model with mean pooling and normalisation) run on the CPU from the
+//! model's own files, by a pass of our own that the tests hold to burn modules.
 //!
 //! ```no_run
 //! use cpmem::ml::encoder::{CachedEncoder, SentenceEncoder, node_sentence};
@@ -10,7 +10,6 @@
 //! # Ok::<(), cpmem::ml::encoder::EncoderError>(())
 //! ```
 
-mod backbone;
 mod cache;
 mod dense;
 mod error;
@@ -25,12 +24,12 @@ mod mpnet;
 mod pooling; // the burn modules' pooling, the reference for `fast`'s tests
 mod sentence;
 mod tokenize;
+mod weights;
 
 use std::path::{Path, PathBuf};
 
 use crate::domain::Encoder;
 
-use backbone::Backbone;
 use fast::FastEncoder;
 
 pub use cache::{CacheStats, CachedEncoder};
@@ -105,8 +104,7 @@ impl SentenceEncoder {
     /// Any problem with the folder is [`EncoderError::ModelUnavailable`], whose message names
     /// the fetch command.
     pub fn load(dir: &Path) -> Result<Self, EncoderError> {
-        let device = crate::ml::cpu_device();
-        let loaded = loader::load(dir, &device)?;
+        let loaded = loader::load(dir)?;
         // The folder name is the model's name, as sentence-transformers reports local models.
         let name = std::fs::canonicalize(dir)
             .ok()
@@ -114,10 +112,7 @@ impl SentenceEncoder {
             .unwrap_or_else(|| dir.display().to_string());
         Ok(Self {
             dim: loaded.dim,
-            model: match loaded.model {
-                Backbone::Bert { model, config } => FastEncoder::bert(&model, &config)?,
-                Backbone::Mpnet { model, config } => FastEncoder::mpnet(&model, &config)?,
-            },
+            model: loaded.model,
             tokenizer: loaded.tokenizer,
             name,
             batch_size: DEFAULT_BATCH_SIZE,

@@ -60,7 +60,7 @@ impl BertConfig {
         Ok(())
     }
 
-    /// A model with random weights; `loader` then overwrites every parameter from the file.
+    /// A model with random weights, for burn's store to fill (the tests' reference).
     pub fn init(&self, device: &Device) -> BertModel {
         let embeddings = BertEmbeddings {
             word_embeddings: EmbeddingConfig::new(self.vocab_size, self.hidden_size).init(device),

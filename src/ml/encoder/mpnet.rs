@@ -71,7 +71,7 @@ impl MpnetConfig {
         self.max_position_embeddings - self.pad_token_id - 1
     }
 
-    /// A model with random weights; the loader then overwrites every parameter from the file.
+    /// A model with random weights, for burn's store to fill (the tests' reference).
     pub fn init(&self, device: &Device) -> MpnetModel {
         let hidden = self.hidden_size;
         let norm = || {
