@@ -18,6 +18,11 @@ use std::time::Instant;
 use cpmem::domain::Encoder;
 use cpmem::ml::encoder::{CachedEncoder, SentenceEncoder, encoder_dir, model_dir_from_env};
 
+// The service's allocator (`src/main.rs`), so the figures are the service's: under glibc's a
+// batch's large buffers can be mapped afresh, and faulted in, on every forward pass.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 const REFERENCE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../shared/fixtures/minilm-reference.json"
