@@ -55,8 +55,8 @@ fn phase(phase: RunPhase) -> RunProgress {
 }
 
 impl Trainer for RgcnTrainer {
-    /// The model's files, not the model: this runs in a request, and loading takes a
-    /// second or more (the first run loads it on the training thread).
+    /// The model's files, not the model: this runs in a request, and loading reads the whole
+    /// model file (the first run loads it on the training thread).
     fn check(&self, encoder: Encoder) -> Result<(), String> {
         if self
             .encoders
