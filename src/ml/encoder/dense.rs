@@ -57,7 +57,7 @@ impl Dense {
     /// From `W` as PyTorch stores it, row-major `[d_out][d_in]`.
     pub fn from_out_rows(w: &[f32], d_in: usize, bias: Vec<f32>) -> Self {
         let d_out = bias.len();
-        assert_eq!(w.len(), d_in * d_out, "one bias per output");
+        assert_eq!(w.len(), d_in * d_out, "a weight per input and output");
         let n_panels = d_out.div_ceil(NR);
         let mut panels = vec![Lanes([0.0; NR]); n_panels * d_in];
         // Output `o` is lane `o % NR` of every row of panel `o / NR`.

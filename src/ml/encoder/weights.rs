@@ -3,8 +3,9 @@
 //!
 //! Why not burn's store: it fills a burn module, transposing every linear weight on the way,
 //! which the packed pass then copied out and packed again: three fresh copies of the model.
-//! Read here, each tensor goes from the file into the packed layout through one buffer. The unit tests of [`super::fast`] load a burn module
-//! through burn's store from the same tensors and hold the pass to it.
+//! Read here, each tensor goes from the file into the packed layout through one buffer. The
+//! unit tests of [`super::fast`] load a burn module through burn's store from the same
+//! tensors and hold the pass to it.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
