@@ -76,6 +76,16 @@ struct LayerShape {
     eps: f64,
 }
 
+impl LayerShape {
+    fn new(hidden: usize, intermediate: usize, eps: f64) -> Self {
+        Self {
+            hidden,
+            intermediate,
+            eps,
+        }
+    }
+}
+
 impl Layer {
     /// `scratch` holds each weight as the file has it, before it is packed.
     fn new(
@@ -183,42 +193,42 @@ fn dense(
     Ok(Dense::from_out_rows(scratch, d_in, bias))
 }
 
-/// One buffer for every weight before it is packed, not a fresh one each (whose pages would
-/// each fault on first use).
-fn layers(
+/// What both models read alike: the word table, the embeddings' LayerNorm and `count` layers.
+/// One buffer takes every layer weight before it is packed, not a fresh one each (whose pages
+/// would each fault on first use).
+fn common(
     t: &impl Tensors,
-    count: usize,
     names: &LayerNames,
+    vocab: usize,
+    count: usize,
     shape: LayerShape,
-) -> Result<Vec<Layer>, String> {
+) -> Result<(Vec<f32>, Norm, Vec<Layer>), String> {
+    let word = t.get("embeddings.word_embeddings.weight", &[vocab, shape.hidden])?;
+    let norm = norm(t, "embeddings.LayerNorm", shape.hidden, shape.eps)?;
     let mut scratch = Vec::new();
-    (0..count)
+    let layers = (0..count)
         .map(|i| Layer::new(t, i, names, shape, &mut scratch))
-        .collect()
+        .collect::<Result<_, _>>()?;
+    Ok((word, norm, layers))
 }
 
 impl FastEncoder {
     /// A BERT model (MiniLM) from its tensors, under Hugging Face's names.
     pub fn bert(t: &impl Tensors, config: &BertConfig) -> Result<Self, String> {
         let hidden = config.hidden_size;
-        let shape = LayerShape {
-            hidden,
-            intermediate: config.intermediate_size,
-            eps: config.layer_norm_eps,
-        };
+        let shape = LayerShape::new(hidden, config.intermediate_size, config.layer_norm_eps);
+        let (vocab, count) = (config.vocab_size, config.num_hidden_layers);
+        let (word, norm, layers) = common(t, &BERT_LAYER, vocab, count, shape)?;
+        let positions = [config.max_position_embeddings, hidden];
         let token_types = [config.type_vocab_size, hidden];
         let mut token_type = t.get("embeddings.token_type_embeddings.weight", &token_types)?;
         token_type.truncate(hidden);
-        let (words, positions) = (
-            [config.vocab_size, hidden],
-            [config.max_position_embeddings, hidden],
-        );
         Ok(Self {
-            word: t.get("embeddings.word_embeddings.weight", &words)?,
+            word,
             position: t.get("embeddings.position_embeddings.weight", &positions)?,
             token_type: Some(token_type),
-            norm: norm(t, "embeddings.LayerNorm", hidden, config.layer_norm_eps)?,
-            layers: layers(t, config.num_hidden_layers, &BERT_LAYER, shape)?,
+            norm,
+            layers,
             relative: None,
             hidden,
             heads: config.num_attention_heads,
@@ -228,32 +238,23 @@ impl FastEncoder {
     /// An MPNet model from its tensors, under Hugging Face's names.
     pub fn mpnet(t: &impl Tensors, config: &MpnetConfig) -> Result<Self, String> {
         let (hidden, heads) = (config.hidden_size, config.num_attention_heads);
-        let shape = LayerShape {
-            hidden,
-            intermediate: config.intermediate_size,
-            eps: config.layer_norm_eps,
-        };
+        let shape = LayerShape::new(hidden, config.intermediate_size, config.layer_norm_eps);
+        let (vocab, count) = (config.vocab_size, config.num_hidden_layers);
+        let (word, norm, layers) = common(t, &MPNET_LAYER, vocab, count, shape)?;
         // Real tokens take the rows from pad_token_id + 1 on, as in `MpnetEmbeddings`.
         let positions = [config.max_position_embeddings, hidden];
         let mut position = t.get("embeddings.position_embeddings.weight", &positions)?;
         position.drain(..(config.pad_token_id + 1) * hidden);
         let buckets = config.relative_attention_num_buckets;
         let table = t.get("encoder.relative_attention_bias.weight", &[buckets, heads])?;
+        let relative = RelativeBias::new(&table, buckets, heads, config.max_tokens());
         Ok(Self {
-            word: t.get(
-                "embeddings.word_embeddings.weight",
-                &[config.vocab_size, hidden],
-            )?,
+            word,
             position,
             token_type: None,
-            norm: norm(t, "embeddings.LayerNorm", hidden, config.layer_norm_eps)?,
-            layers: layers(t, config.num_hidden_layers, &MPNET_LAYER, shape)?,
-            relative: Some(RelativeBias::new(
-                &table,
-                buckets,
-                heads,
-                config.max_tokens(),
-            )),
+            norm,
+            layers,
+            relative: Some(relative),
             hidden,
             heads,
         })
