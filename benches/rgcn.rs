@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use cpmem::domain::{Action, Condition, Outcome, PatternContent, Step, Text};
 use cpmem::ml::graph::{GraphBatch, Wiring};
-use cpmem::ml::rgcn::{FastRgcn, Params, TrainOptions, train};
+use cpmem::ml::rgcn::{FastRgcn, Params, TrainOptions, train_on};
 
 const REFERENCE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -135,42 +135,46 @@ fn main() {
     let reference = reference_runs();
     let seeds = env_list("RGCN_BENCH_SEEDS", &[0, 1, 2]);
 
-    println!("2000 epochs on the 209 study CPs (D = 384), one thread:");
-    for wiring in [Wiring::Correct, Wiring::Notebook] {
-        let batch = GraphBatch::build(&refs, &encoder, wiring).expect("study batch");
-        for &seed in &seeds {
-            let options = TrainOptions {
-                seed,
-                ..TrainOptions::default()
-            };
-            let cpu = thread_cpu_seconds();
-            let trained = train(&batch, &options, &mut |_, _| ControlFlow::Continue(()))
+    for threads in [1, 2] {
+        println!("2000 epochs on the 209 study CPs (D = 384), {threads} thread(s):");
+        for wiring in [Wiring::Correct, Wiring::Notebook] {
+            let batch = GraphBatch::build(&refs, &encoder, wiring).expect("study batch");
+            for &seed in &seeds {
+                let options = TrainOptions {
+                    seed,
+                    ..TrainOptions::default()
+                };
+                let cpu = thread_cpu_seconds();
+                let trained = train_on(&batch, &options, threads, &mut |_, _| {
+                    ControlFlow::Continue(())
+                })
                 .expect("not cancelled");
-            let cpu = thread_cpu_seconds() - cpu;
-            let at = |e: usize| trained.curve[e - 1];
-            let reference_line = reference
-                .iter()
-                .find(|r| r.0 == wiring.as_str() && r.1 == seed)
-                .map_or_else(String::new, |r| {
-                    format!(
-                        " | PyG {:.1} s (loss {:.4} acc {:.4}) → {:.0}x faster",
-                        r.2,
-                        r.3,
-                        r.4,
-                        r.2 / trained.seconds
-                    )
-                });
-            println!(
-                "  {:<8} seed {seed}: {:.3} s wall, {cpu:.3} s CPU  loss@1/100/500/1000/2000 {:.4} {:.4} {:.4} {:.4} {:.4}  acc@2000 {:.4}{reference_line}",
-                wiring.as_str(),
-                trained.seconds,
-                at(1).loss,
-                at(100).loss,
-                at(500).loss,
-                at(1000).loss,
-                at(2000).loss,
-                at(2000).accuracy,
-            );
+                let cpu = thread_cpu_seconds() - cpu;
+                let at = |e: usize| trained.curve[e - 1];
+                let reference_line = reference
+                    .iter()
+                    .find(|r| r.0 == wiring.as_str() && r.1 == seed)
+                    .map_or_else(String::new, |r| {
+                        format!(
+                            " | PyG {:.1} s (loss {:.4} acc {:.4}) → {:.0}x faster",
+                            r.2,
+                            r.3,
+                            r.4,
+                            r.2 / trained.seconds
+                        )
+                    });
+                println!(
+                    "  {:<8} seed {seed}: {:.3} s wall, {cpu:.3} s CPU (this thread)  loss@1/100/500/1000/2000 {:.4} {:.4} {:.4} {:.4} {:.4}  acc@2000 {:.4}{reference_line}",
+                    wiring.as_str(),
+                    trained.seconds,
+                    at(1).loss,
+                    at(100).loss,
+                    at(500).loss,
+                    at(1000).loss,
+                    at(2000).loss,
+                    at(2000).accuracy,
+                );
+            }
         }
     }
 

@@ -13,7 +13,7 @@ use cpmem::domain::{Action, Condition, Outcome, PatternContent, Step, Text};
 use cpmem::ml::cpu_device;
 use cpmem::ml::graph::{Edge, GraphBatch, NodeInput, Wiring};
 use cpmem::ml::rgcn::{
-    BatchTensors, FastRgcn, Params, RgcnModule, TrainOptions, parameter_count, train,
+    BatchTensors, FastRgcn, Params, RgcnModule, TrainOptions, parameter_count, train, train_on,
 };
 use cps::{HashEmbedder, encoder, study_patterns};
 
@@ -203,15 +203,15 @@ fn max_rel_diff(a: &[f32], b: &[f32]) -> f32 {
 
 /// The hand-written backward pass gives burn autodiff's gradients, for every parameter, on
 /// the study graphs in both wirings (all 19 relations, cp and text inputs, mean aggregation).
-/// The study CPs are taken three times over, so that layer 2 runs over more than one range of
-/// nodes (`L2_RANGE` in `fast.rs`).
+/// The study CPs are taken five times over, so that in each of the two shares of the batch
+/// layer 2 runs over more than one range of nodes (`L2_RANGE` in `fast/mod.rs`).
 #[test]
 fn fast_gradients_equal_burn_autodiff() {
     let study = study_patterns();
-    let refs: Vec<&PatternContent> = study.iter().chain(&study).chain(&study).collect();
+    let refs: Vec<&PatternContent> = std::iter::repeat_n(&study, 5).flatten().collect();
     for wiring in [Wiring::Correct, Wiring::Notebook] {
         let batch = GraphBatch::build(&refs, &HashEmbedder(24), wiring).unwrap();
-        assert!(batch.nodes.len() > 2048, "{} nodes", batch.nodes.len());
+        assert!(batch.nodes.len() > 2 * 2048, "{} nodes", batch.nodes.len());
         // Some training first, so ReLUs are mixed and nothing is at its initial symmetry.
         let mut params = Params::init(24, 7);
         let mut net = FastRgcn::new(&batch);
@@ -265,6 +265,52 @@ fn fast_gradients_equal_burn_autodiff() {
         for (name, fast, burn) in checks {
             let diff = max_rel_diff(fast, &burn);
             assert!(diff < 1e-4, "{wiring:?} {name}: relative difference {diff}");
+        }
+    }
+}
+
+/// Two threads run the same operations on every value as one, so they must give the same
+/// bits: losses, weights and embeddings. On the study graphs, on two hand-made ones (whose
+/// shares are lopsided), and stopped half-way.
+#[test]
+fn two_threads_train_to_the_same_bits_as_one() {
+    let study = study_patterns();
+    let (a, b) = (hand_made(2, 1500, true), hand_made(4, 3000, false));
+    let batches = [study.iter().collect::<Vec<_>>(), vec![&a, &b], vec![&a]];
+    let options = TrainOptions {
+        epochs: 300,
+        seed: 3,
+        ..TrainOptions::default()
+    };
+    for (i, refs) in batches.iter().enumerate() {
+        let batch = GraphBatch::build(refs, &HashEmbedder(40), Wiring::Correct).unwrap();
+        let run = |threads| {
+            train_on(&batch, &options, threads, &mut |_, _| {
+                ControlFlow::Continue(())
+            })
+            .expect("not stopped")
+        };
+        let (one, two) = (run(1), run(2));
+        assert_eq!(one.curve, two.curve, "batch {i}: the losses");
+        assert_eq!(one.params, two.params, "batch {i}: the weights");
+        assert_eq!(one.embeddings, two.embeddings, "batch {i}: the embeddings");
+        assert!(one.last().loss < one.curve[0].loss, "batch {i}: it learns");
+        for threads in [1, 2] {
+            let mut seen = 0;
+            let stopped = train_on(&batch, &options, threads, &mut |epoch, eval| {
+                seen = epoch;
+                assert_eq!(eval, one.curve[epoch - 1], "batch {i}, {threads} threads");
+                if epoch == 150 {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            });
+            assert!(stopped.is_none(), "batch {i}, {threads} threads: stopped");
+            assert_eq!(
+                seen, 150,
+                "batch {i}, {threads} threads: no epoch after the stop"
+            );
         }
     }
 }

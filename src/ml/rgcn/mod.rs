@@ -61,31 +61,52 @@ impl Trained {
     }
 }
 
-/// Trains one model on the whole batch. `on_epoch` sees each epoch (from 1) and may stop the
-/// run by returning `Break`, in which case the result is `None`.
+/// Trains one model on the whole batch, on one thread. `on_epoch` sees each epoch (from 1)
+/// and may stop the run by returning `Break`, in which case the result is `None`.
 pub fn train(
     batch: &GraphBatch,
     options: &TrainOptions,
     on_epoch: &mut dyn FnMut(usize, Eval) -> ControlFlow<()>,
 ) -> Option<Trained> {
+    train_on(batch, options, 1, on_epoch)
+}
+
+/// [`train`] on `threads` cores (one or two; more are not used). The result is the same
+/// whatever the number.
+pub fn train_on(
+    batch: &GraphBatch,
+    options: &TrainOptions,
+    threads: usize,
+    on_epoch: &mut dyn FnMut(usize, Eval) -> ControlFlow<()>,
+) -> Option<Trained> {
     let mut net = FastRgcn::new(batch);
     let mut params = Params::init(batch.dim, options.seed);
-    let mut grads = params.zeros_like();
-    let mut adam = Adam::new(&params, options.lr);
     let mut curve = Vec::with_capacity(options.epochs);
-    let start = Instant::now();
-    for epoch in 1..=options.epochs {
-        let eval = net.forward(&params);
-        net.backward(&params, &mut grads);
-        adam.step(&mut params, &grads);
+    let mut record = |epoch: usize, eval: Eval| {
         curve.push(eval);
-        if on_epoch(epoch, eval).is_break() {
+        on_epoch(epoch, eval)
+    };
+    let start = Instant::now();
+    if threads >= 2 {
+        let flow = net.train_on_two_threads(&mut params, options.lr, options.epochs, &mut record);
+        if flow.is_break() {
             return None;
+        }
+    } else {
+        let mut grads = params.zeros_like();
+        let mut adam = Adam::new(&params, options.lr);
+        for epoch in 1..=options.epochs {
+            let eval = net.forward(&params);
+            net.backward(&params, &mut grads);
+            adam.step(&mut params, &grads);
+            if record(epoch, eval).is_break() {
+                return None;
+            }
         }
     }
     let seconds = start.elapsed().as_secs_f64();
     net.forward(&params);
-    let embeddings = graph_embeddings(batch, net.layer2());
+    let embeddings = graph_embeddings(batch, &net.layer2());
     Some(Trained {
         seed: options.seed,
         params,

@@ -1,0 +1,192 @@
+//! One training on two cores: each thread runs one share's phases (see `mod.rs`), and they
+//! meet twice an epoch, after the pair products and after the nodes.
+//!
+//! The threads do what [`FastRgcn::forward`], [`FastRgcn::backward`] and [`Adam::step`] do
+//! in turn, each value computed by the same operations in the same order, so a training
+//! gives the same bits on one thread or two (`tests/rgcn.rs` holds them to it).
+
+use std::hint::spin_loop;
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use super::adam::{Adam, Part};
+use super::kernels::{Kernels, Pass, on_widest_simd};
+use super::{
+    CP_SHARE, Eval, FastRgcn, Handoff, Inputs, Share, add_node_sums, evaluate, read, write,
+};
+use crate::ml::rgcn::params::Params;
+
+impl FastRgcn {
+    /// `epochs` epochs of training from `params` with Adam at `lr`, the second share on a
+    /// thread of its own. `on_epoch` sees each epoch (from 1) and may stop the training by
+    /// returning `Break`, which this returns then.
+    pub fn train_on_two_threads(
+        &mut self,
+        params: &mut Params,
+        lr: f32,
+        epochs: usize,
+        on_epoch: &mut dyn FnMut(usize, Eval) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
+        let Self {
+            inputs,
+            shares: [first, second],
+            handoff,
+        } = self;
+        let barrier = SpinBarrier::default();
+        let stop = AtomicBool::new(false);
+        // Each thread steps its own copy: its slabs, and the small arrays both keep alike.
+        let mut second_params = params.clone();
+        let flow = std::thread::scope(|scope| {
+            scope.spawn(|| {
+                let _guard = BreakOnPanic(&barrier);
+                on_widest_simd(ShareEpochs {
+                    share: second,
+                    me: 1,
+                    inputs,
+                    handoff,
+                    params: &mut second_params,
+                    lr,
+                    epochs,
+                    barrier: &barrier,
+                    stop: &stop,
+                    on_epoch: None,
+                })
+            });
+            let _guard = BreakOnPanic(&barrier);
+            on_widest_simd(ShareEpochs {
+                share: first,
+                me: 0,
+                inputs,
+                handoff,
+                params,
+                lr,
+                epochs,
+                barrier: &barrier,
+                stop: &stop,
+                on_epoch: Some(on_epoch),
+            })
+        });
+        let slab = params.w1.len() / super::SLABS;
+        for &s in &second.slabs {
+            let r = s * slab..(s + 1) * slab;
+            params.w1[r.clone()].copy_from_slice(&second_params.w1[r]);
+        }
+        const { assert!(CP_SHARE == 1, "the second thread's share steps W_up") };
+        params.w_up.copy_from_slice(&second_params.w_up);
+        flow
+    }
+}
+
+/// One thread's epochs: its share's phases, with the meetings between them.
+struct ShareEpochs<'a> {
+    share: &'a mut Share,
+    me: usize,
+    inputs: &'a Inputs,
+    handoff: &'a [Handoff; 2],
+    params: &'a mut Params,
+    lr: f32,
+    epochs: usize,
+    barrier: &'a SpinBarrier,
+    stop: &'a AtomicBool,
+    /// The first thread's: it reports the epochs and decides when to stop.
+    on_epoch: Option<&'a mut dyn FnMut(usize, Eval) -> ControlFlow<()>>,
+}
+
+impl Pass for ShareEpochs<'_> {
+    type Output = ControlFlow<()>;
+
+    #[inline(always)]
+    fn run<K: Kernels>(mut self, kernels: K) -> ControlFlow<()> {
+        let (share, me, inputs, handoff) = (self.share, self.me, self.inputs, self.handoff);
+        let mut grads = self.params.zeros_like();
+        let mut adam = Adam::new(self.params, self.lr);
+        let slabs = share.slabs.clone();
+        let part = Part::Share {
+            slabs: &slabs,
+            w_up: me == CP_SHARE,
+        };
+        for epoch in 1..=self.epochs {
+            share.pair_forward(inputs, self.params, &mut write(&handoff[me].p), kernels);
+            self.barrier.wait();
+            if self.stop.load(Ordering::Acquire) {
+                return ControlFlow::Break(());
+            }
+            {
+                let p = [read(&handoff[0].p), read(&handoff[1].p)];
+                let mut sums = write(&handoff[me].sums);
+                share.node_forward(self.params, [&p[0], &p[1]], &mut sums, kernels);
+                let inv_n = 1.0 / inputs.n as f32;
+                let mut da1 = write(&handoff[me].da1);
+                share.node_backward(self.params, inv_n, &mut da1, &mut sums, kernels);
+            }
+            self.barrier.wait();
+            let eval = {
+                let da1 = [read(&handoff[0].da1), read(&handoff[1].da1)];
+                share.pair_backward(inputs, self.params, [&da1[0], &da1[1]], &mut grads, kernels);
+                let sums = [read(&handoff[0].sums), read(&handoff[1].sums)];
+                add_node_sums(&sums, &mut grads);
+                evaluate(inputs.n, &sums)
+            };
+            adam.step_inlined(self.params, &grads, part);
+            if let Some(on_epoch) = self.on_epoch.as_mut()
+                && on_epoch(epoch, eval).is_break()
+            {
+                if epoch < self.epochs {
+                    // The other thread is on its way to the next meeting: meet it there.
+                    self.stop.store(true, Ordering::Release);
+                    self.barrier.wait();
+                }
+                return ControlFlow::Break(());
+            }
+        }
+        ControlFlow::Continue(())
+    }
+}
+
+/// Two threads meeting, spinning while they wait: a phase takes tens of microseconds, about
+/// what a sleeping thread takes to be woken. After [`SPINS`] it yields its core instead, in
+/// case the other thread is not running.
+#[derive(Default)]
+struct SpinBarrier {
+    arrived: AtomicUsize,
+    generation: AtomicUsize,
+    broken: AtomicBool,
+}
+
+const SPINS: u32 = 1 << 14;
+
+impl SpinBarrier {
+    fn wait(&self) {
+        let generation = self.generation.load(Ordering::Acquire);
+        if self.arrived.fetch_add(1, Ordering::AcqRel) == 1 {
+            self.arrived.store(0, Ordering::Relaxed);
+            self.generation
+                .store(generation.wrapping_add(1), Ordering::Release);
+            return;
+        }
+        let mut spins = 0;
+        while self.generation.load(Ordering::Acquire) == generation {
+            assert!(
+                !self.broken.load(Ordering::Relaxed),
+                "the other training thread panicked"
+            );
+            if spins < SPINS {
+                spins += 1;
+                spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
+        }
+    }
+}
+
+/// Breaks the barrier when its thread panics, so that the other stops waiting at it.
+struct BreakOnPanic<'a>(&'a SpinBarrier);
+
+impl Drop for BreakOnPanic<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.broken.store(true, Ordering::Relaxed);
+        }
+    }
+}
