@@ -40,17 +40,22 @@ impl Adam {
     }
 
     pub fn step(&mut self, params: &mut Params, grads: &Params) {
+        self.step_part(params, grads, Part::All);
+    }
+
+    pub(super) fn step_part(&mut self, params: &mut Params, grads: &Params, part: Part<'_>) {
         on_widest_simd(AdamStep {
             adam: self,
             params,
             grads,
+            part,
         });
     }
 
     /// One step of the arrays in `part`. Every update is element by element, so a share's
     /// part comes out bit for bit as the whole step would have it.
     #[inline(always)]
-    pub(super) fn step_inlined(&mut self, params: &mut Params, grads: &Params, part: Part<'_>) {
+    fn step_inlined(&mut self, params: &mut Params, grads: &Params, part: Part<'_>) {
         self.t += 1;
         let bc1 = 1.0 - Self::BETA1.powi(self.t);
         let bc2 = 1.0 - Self::BETA2.powi(self.t);
@@ -114,12 +119,13 @@ struct AdamStep<'a> {
     adam: &'a mut Adam,
     params: &'a mut Params,
     grads: &'a Params,
+    part: Part<'a>,
 }
 
 impl Pass for AdamStep<'_> {
     type Output = ();
     #[inline(always)]
     fn run<K: Kernels>(self, _: K) {
-        self.adam.step_inlined(self.params, self.grads, Part::All);
+        self.adam.step_inlined(self.params, self.grads, self.part);
     }
 }

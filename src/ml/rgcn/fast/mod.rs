@@ -426,11 +426,6 @@ impl FastRgcn {
 
     /// Forward pass: loss (mean cross-entropy over all nodes) and accuracy.
     pub fn forward(&mut self, params: &Params) -> Eval {
-        on_widest_simd(ForwardPass { net: self, params })
-    }
-
-    #[inline(always)]
-    fn forward_with<K: Kernels>(&mut self, params: &Params, kernels: K) -> Eval {
         assert_eq!(
             params.dim, self.inputs.dim,
             "parameters for another encoder width"
@@ -441,11 +436,11 @@ impl FastRgcn {
             handoff,
         } = self;
         for (share, h) in shares.iter_mut().zip(handoff.iter()) {
-            share.pair_forward(inputs, params, &mut write(&h.p), kernels);
+            share.pair_forward(inputs, params, &mut write(&h.p));
         }
         let p = [read(&handoff[0].p), read(&handoff[1].p)];
         for (share, h) in shares.iter_mut().zip(handoff.iter()) {
-            share.node_forward(params, [&p[0], &p[1]], &mut write(&h.sums), kernels);
+            share.node_forward(params, [&p[0], &p[1]], &mut write(&h.sums));
         }
         evaluate(inputs.n, &[read(&handoff[0].sums), read(&handoff[1].sums)])
     }
@@ -453,32 +448,18 @@ impl FastRgcn {
     /// Backward pass after [`Self::forward`] with the same `params`: writes dLoss/dθ into
     /// `grads` (overwriting it).
     pub fn backward(&mut self, params: &Params, grads: &mut Params) {
-        on_widest_simd(BackwardPass {
-            net: self,
-            params,
-            grads,
-        });
-    }
-
-    #[inline(always)]
-    fn backward_with<K: Kernels>(&mut self, params: &Params, grads: &mut Params, kernels: K) {
         let Self {
             inputs,
             shares,
             handoff,
         } = self;
         for (share, h) in shares.iter_mut().zip(handoff.iter()) {
-            share.node_backward(
-                params,
-                1.0 / inputs.n as f32,
-                &mut write(&h.da1),
-                &mut write(&h.sums),
-                kernels,
-            );
+            let inv_n = 1.0 / inputs.n as f32;
+            share.node_backward(params, inv_n, &mut write(&h.da1), &mut write(&h.sums));
         }
         let da1 = [read(&handoff[0].da1), read(&handoff[1].da1)];
         for share in shares.iter_mut() {
-            share.pair_backward(inputs, params, [&da1[0], &da1[1]], grads, kernels);
+            share.pair_backward(inputs, params, [&da1[0], &da1[1]], grads);
         }
         add_node_sums(&[read(&handoff[0].sums), read(&handoff[1].sums)], grads);
     }
@@ -603,8 +584,60 @@ impl Share {
     }
 
     /// Phase 1: this share's pair products, into `p`.
+    fn pair_forward(&mut self, inputs: &Inputs, params: &Params, p: &mut [f32]) {
+        on_widest_simd(PairForward {
+            share: self,
+            inputs,
+            params,
+            p,
+        });
+    }
+
+    /// Phase 2, forward: this share's nodes through both layers and the classifier, from both
+    /// shares' pair products; the loss and hits into `sums`.
+    fn node_forward(&mut self, params: &Params, p: [&[f32]; 2], sums: &mut NodeSums) {
+        on_widest_simd(NodeForward {
+            share: self,
+            params,
+            p,
+            sums,
+        });
+    }
+
+    /// Phase 2, backward, after [`Self::node_forward`]: this share's nodes back to layer 1's
+    /// output (`da1`, after the ReLU), and the gradients of the arrays every node adds to
+    /// into `sums`. `inv_n` is one over the batch's nodes.
+    fn node_backward(&mut self, params: &Params, inv_n: f32, da1: &mut [f32], sums: &mut NodeSums) {
+        on_widest_simd(NodeBackward {
+            share: self,
+            params,
+            inv_n,
+            da1,
+            sums,
+        });
+    }
+
+    /// Phase 3: layer 1's gradient into this share's pair products, from both shares' nodes,
+    /// and from them the gradient of this share's slabs (and of `W_up`, for [`CP_SHARE`]),
+    /// written into `grads`.
+    fn pair_backward(
+        &mut self,
+        inputs: &Inputs,
+        params: &Params,
+        da1: [&[f32]; 2],
+        grads: &mut Params,
+    ) {
+        on_widest_simd(PairBackward {
+            share: self,
+            inputs,
+            params,
+            da1,
+            grads,
+        });
+    }
+
     #[inline(always)]
-    fn pair_forward<K: Kernels>(
+    fn pair_forward_with<K: Kernels>(
         &mut self,
         inputs: &Inputs,
         params: &Params,
@@ -656,10 +689,8 @@ impl Share {
         }
     }
 
-    /// Phase 2, forward: this share's nodes through both layers and the classifier, from both
-    /// shares' pair products; the loss and hits into `sums`.
     #[inline(always)]
-    fn node_forward<K: Kernels>(
+    fn node_forward_with<K: Kernels>(
         &mut self,
         params: &Params,
         p: [&[f32]; 2],
@@ -751,11 +782,8 @@ impl Share {
         sums.correct = correct;
     }
 
-    /// Phase 2, backward, after [`Self::node_forward`]: this share's nodes back to layer 1's
-    /// output (`da1`, after the ReLU), and the gradients of the arrays every node adds to
-    /// into `sums`. `inv_n` is one over the batch's nodes.
     #[inline(always)]
-    fn node_backward<K: Kernels>(
+    fn node_backward_with<K: Kernels>(
         &mut self,
         params: &Params,
         inv_n: f32,
@@ -876,11 +904,8 @@ impl Share {
         sums.b1 = gb1;
     }
 
-    /// Phase 3: layer 1's gradient into this share's pair products, from both shares' nodes,
-    /// and from them the gradient of this share's slabs (and of `W_up`, for [`CP_SHARE`]),
-    /// written into `grads`.
     #[inline(always)]
-    fn pair_backward<K: Kernels>(
+    fn pair_backward_with<K: Kernels>(
         &mut self,
         inputs: &Inputs,
         params: &Params,
@@ -974,30 +999,68 @@ impl Share {
     }
 }
 
-struct ForwardPass<'a> {
-    net: &'a mut FastRgcn,
+/// Each phase is compiled for the CPU's kernels as a function of its own: with all of them
+/// inlined into one loop, the text blocks' gradient took 42–47 µs an epoch on two threads
+/// instead of 25–30.
+struct PairForward<'a> {
+    share: &'a mut Share,
+    inputs: &'a Inputs,
     params: &'a Params,
+    p: &'a mut [f32],
 }
 
-impl Pass for ForwardPass<'_> {
-    type Output = Eval;
-    #[inline(always)]
-    fn run<K: Kernels>(self, kernels: K) -> Eval {
-        self.net.forward_with(self.params, kernels)
-    }
-}
-
-struct BackwardPass<'a> {
-    net: &'a mut FastRgcn,
-    params: &'a Params,
-    grads: &'a mut Params,
-}
-
-impl Pass for BackwardPass<'_> {
+impl Pass for PairForward<'_> {
     type Output = ();
     #[inline(always)]
     fn run<K: Kernels>(self, kernels: K) {
-        self.net.backward_with(self.params, self.grads, kernels);
+        (self.share).pair_forward_with(self.inputs, self.params, self.p, kernels);
+    }
+}
+
+struct NodeForward<'a> {
+    share: &'a mut Share,
+    params: &'a Params,
+    p: [&'a [f32]; 2],
+    sums: &'a mut NodeSums,
+}
+
+impl Pass for NodeForward<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<K: Kernels>(self, kernels: K) {
+        (self.share).node_forward_with(self.params, self.p, self.sums, kernels);
+    }
+}
+
+struct NodeBackward<'a> {
+    share: &'a mut Share,
+    params: &'a Params,
+    inv_n: f32,
+    da1: &'a mut [f32],
+    sums: &'a mut NodeSums,
+}
+
+impl Pass for NodeBackward<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<K: Kernels>(self, kernels: K) {
+        (self.share).node_backward_with(self.params, self.inv_n, self.da1, self.sums, kernels);
+    }
+}
+
+struct PairBackward<'a> {
+    share: &'a mut Share,
+    inputs: &'a Inputs,
+    params: &'a Params,
+    da1: [&'a [f32]; 2],
+    grads: &'a mut Params,
+}
+
+impl Pass for PairBackward<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<K: Kernels>(self, kernels: K) {
+        (self.share).pair_backward_with(self.inputs, self.params, self.da1, self.grads, kernels);
     }
 }
 

@@ -10,7 +10,6 @@ use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use super::adam::{Adam, Part};
-use super::kernels::{Kernels, Pass, on_widest_simd};
 use super::{
     CP_SHARE, Eval, FastRgcn, Handoff, Inputs, Share, add_node_sums, evaluate, read, write,
 };
@@ -39,7 +38,7 @@ impl FastRgcn {
         let flow = std::thread::scope(|scope| {
             scope.spawn(|| {
                 let _guard = BreakOnPanic(&barrier);
-                on_widest_simd(ShareEpochs {
+                ShareEpochs {
                     share: second,
                     me: 1,
                     inputs,
@@ -50,10 +49,11 @@ impl FastRgcn {
                     barrier: &barrier,
                     stop: &stop,
                     on_epoch: None,
-                })
+                }
+                .run()
             });
             let _guard = BreakOnPanic(&barrier);
-            on_widest_simd(ShareEpochs {
+            ShareEpochs {
                 share: first,
                 me: 0,
                 inputs,
@@ -64,7 +64,8 @@ impl FastRgcn {
                 barrier: &barrier,
                 stop: &stop,
                 on_epoch: Some(on_epoch),
-            })
+            }
+            .run()
         });
         let slab = params.w1.len() / super::SLABS;
         for &s in &second.slabs {
@@ -92,11 +93,8 @@ struct ShareEpochs<'a> {
     on_epoch: Option<&'a mut dyn FnMut(usize, Eval) -> ControlFlow<()>>,
 }
 
-impl Pass for ShareEpochs<'_> {
-    type Output = ControlFlow<()>;
-
-    #[inline(always)]
-    fn run<K: Kernels>(mut self, kernels: K) -> ControlFlow<()> {
+impl ShareEpochs<'_> {
+    fn run(mut self) -> ControlFlow<()> {
         let (share, me, inputs, handoff) = (self.share, self.me, self.inputs, self.handoff);
         let mut grads = self.params.zeros_like();
         let mut adam = Adam::new(self.params, self.lr);
@@ -105,8 +103,9 @@ impl Pass for ShareEpochs<'_> {
             slabs: &slabs,
             w_up: me == CP_SHARE,
         };
+        let inv_n = 1.0 / inputs.n as f32;
         for epoch in 1..=self.epochs {
-            share.pair_forward(inputs, self.params, &mut write(&handoff[me].p), kernels);
+            share.pair_forward(inputs, self.params, &mut write(&handoff[me].p));
             self.barrier.wait();
             if self.stop.load(Ordering::Acquire) {
                 return ControlFlow::Break(());
@@ -114,20 +113,19 @@ impl Pass for ShareEpochs<'_> {
             {
                 let p = [read(&handoff[0].p), read(&handoff[1].p)];
                 let mut sums = write(&handoff[me].sums);
-                share.node_forward(self.params, [&p[0], &p[1]], &mut sums, kernels);
-                let inv_n = 1.0 / inputs.n as f32;
+                share.node_forward(self.params, [&p[0], &p[1]], &mut sums);
                 let mut da1 = write(&handoff[me].da1);
-                share.node_backward(self.params, inv_n, &mut da1, &mut sums, kernels);
+                share.node_backward(self.params, inv_n, &mut da1, &mut sums);
             }
             self.barrier.wait();
             let eval = {
                 let da1 = [read(&handoff[0].da1), read(&handoff[1].da1)];
-                share.pair_backward(inputs, self.params, [&da1[0], &da1[1]], &mut grads, kernels);
+                share.pair_backward(inputs, self.params, [&da1[0], &da1[1]], &mut grads);
                 let sums = [read(&handoff[0].sums), read(&handoff[1].sums)];
                 add_node_sums(&sums, &mut grads);
                 evaluate(inputs.n, &sums)
             };
-            adam.step_inlined(self.params, &grads, part);
+            adam.step_part(self.params, &grads, part);
             if let Some(on_epoch) = self.on_epoch.as_mut()
                 && on_epoch(epoch, eval).is_break()
             {
