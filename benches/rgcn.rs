@@ -179,7 +179,7 @@ fn main() {
     }
 
     println!(
-        "time per epoch (forward + backward + Adam) on synthetic CPs from the study vocabulary:"
+        "time per epoch (forward + backward + Adam, one thread, then a training on two) on synthetic CPs from the study vocabulary:"
     );
     let mut scales = vec![1];
     scales.extend(env_list("RGCN_BENCH_SCALES", &[10, 100]));
@@ -217,14 +217,21 @@ fn main() {
         let per_epoch = start.elapsed().as_secs_f64() / epochs as f64;
         let cpu_per_epoch = (thread_cpu_seconds() - cpu) / epochs as f64;
         let [forward, backward, step] = phases.map(|s| s / epochs as f64 * 1e3);
+        let options = TrainOptions {
+            epochs,
+            ..TrainOptions::default()
+        };
+        let two = train_on(&batch, &options, 2, &mut |_, _| ControlFlow::Continue(()))
+            .expect("not cancelled");
         println!(
-            "  {scale:>4}x: {:>6} CPs {:>7} nodes {:>5} distinct sentences {:>6} layer-1 products: {:>8.3} ms/epoch wall (forward {forward:.3}, backward {backward:.3}, Adam {step:.3}), {:>8.3} ms CPU ({epochs} epochs; graph build + encoding {build:.2} s)",
+            "  {scale:>4}x: {:>6} CPs {:>7} nodes {:>5} distinct sentences {:>6} layer-1 products: {:>8.3} ms/epoch wall (forward {forward:.3}, backward {backward:.3}, Adam {step:.3}), {:>8.3} ms CPU; {:.3} ms/epoch on two threads ({epochs} epochs; graph build + encoding {build:.2} s)",
             batch.graphs(),
             batch.nodes.len(),
             batch.sentences.len(),
             net.input_products(),
             per_epoch * 1e3,
-            cpu_per_epoch * 1e3
+            cpu_per_epoch * 1e3,
+            two.seconds / epochs as f64 * 1e3,
         );
     }
 }

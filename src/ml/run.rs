@@ -17,7 +17,7 @@ use crate::domain::{Encoder, Pattern, PatternContent, recipe};
 use crate::ml::encoder::EncoderError;
 use crate::ml::graph::{GraphBatch, TextEmbedder, Wiring, action_sentence, situation_sentence};
 use crate::ml::plot;
-use crate::ml::rgcn::{Eval, TrainOptions, Trained, parameter_count, train};
+use crate::ml::rgcn::{Eval, TrainOptions, Trained, parameter_count, train_on};
 use crate::ml::selection::{
     ClusterSummary, CpFacts, consensus_pick, kmeans, paper_pick, summarize, tsne,
 };
@@ -50,8 +50,9 @@ impl Default for TrainConfig {
     }
 }
 
-/// The seeded trainings, on as many threads as there are cores (each training is
-/// single-threaded and they share nothing but the batch), in seed order. Progress reaches
+/// The seeded trainings, on as many threads as there are cores (they share nothing but the
+/// batch), in seed order; with at least twice as many cores as trainings, each training
+/// takes two (the same result, sooner). Progress reaches
 /// `progress` on the calling thread, so the trainings of one run interleave there. Each
 /// training stops at its next epoch once `cancel` is set, and a cancel set by then, even
 /// after the last epoch, cancels the run. The threads inherit the caller's scheduling policy
@@ -71,9 +72,9 @@ fn train_in_parallel(
     cancel: &AtomicBool,
 ) -> Result<(Vec<Trained>, Layout), RunError> {
     let trainings = seeds.len();
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(trainings);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = cores.min(trainings);
+    let threads_per_training = if cores >= 2 * threads { 2 } else { 1 };
     let next = AtomicUsize::new(0);
     let (sender, events) = mpsc::channel();
     let mut layout = None;
@@ -96,22 +97,23 @@ fn train_in_parallel(
                             seed,
                         };
                         let epochs = config.epochs;
-                        let result = train(batch, &options, &mut |epoch, eval| {
-                            // The receiver lives until every worker has ended.
-                            let _ = sender.send(Progress::Epoch {
-                                training,
-                                trainings,
-                                seed,
-                                epoch,
-                                epochs,
-                                eval,
+                        let result =
+                            train_on(batch, &options, threads_per_training, &mut |epoch, eval| {
+                                // The receiver lives until every worker has ended.
+                                let _ = sender.send(Progress::Epoch {
+                                    training,
+                                    trainings,
+                                    seed,
+                                    epoch,
+                                    epochs,
+                                    eval,
+                                });
+                                if cancel.load(Ordering::Relaxed) {
+                                    std::ops::ControlFlow::Break(())
+                                } else {
+                                    std::ops::ControlFlow::Continue(())
+                                }
                             });
-                            if cancel.load(Ordering::Relaxed) {
-                                std::ops::ControlFlow::Break(())
-                            } else {
-                                std::ops::ControlFlow::Continue(())
-                            }
-                        });
                         if let Some(t) = &result {
                             let _ = sender.send(Progress::TrainingDone {
                                 training,
