@@ -3,7 +3,7 @@
 //! ReLU; RGCN(8 → 8); linear 8 → 10; cross-entropy over all nodes; Adam, lr 1e-3.
 //!
 //! Training runs on [`FastRgcn`], a hand-written pass checked against the burn module
-//! [`RgcnModule`] (see `fast.rs` for why); weights are saved through the burn module.
+//! [`RgcnModule`] (see `fast/mod.rs` for why); weights are saved through the burn module.
 
 mod fast;
 mod params;

@@ -1000,8 +1000,8 @@ impl Share {
 }
 
 /// Each phase is compiled for the CPU's kernels as a function of its own: with all of them
-/// inlined into one loop, the text blocks' gradient took 42–47 µs an epoch on two threads
-/// instead of 25–30.
+/// inlined into one loop, the text blocks' gradient ran far slower on two threads (README,
+/// "One training on two cores").
 struct PairForward<'a> {
     share: &'a mut Share,
     inputs: &'a Inputs,
