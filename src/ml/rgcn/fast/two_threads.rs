@@ -188,3 +188,52 @@ impl Drop for BreakOnPanic<'_> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::panic::{AssertUnwindSafe, catch_unwind};
+
+    use super::*;
+
+    /// Between two meetings each thread adds one; after a meeting, both must see every add
+    /// made before it and none made after it.
+    #[test]
+    fn the_barrier_keeps_two_threads_in_step() {
+        let barrier = SpinBarrier::default();
+        let count = AtomicUsize::new(0);
+        let side = || {
+            for round in 1..=10_000 {
+                count.fetch_add(1, Ordering::Relaxed);
+                barrier.wait();
+                assert_eq!(
+                    count.load(Ordering::Relaxed),
+                    2 * round,
+                    "after meeting {round}"
+                );
+                barrier.wait();
+            }
+        };
+        std::thread::scope(|scope| {
+            scope.spawn(side);
+            side();
+        });
+    }
+
+    #[test]
+    fn a_panic_on_one_side_breaks_the_barrier_for_the_other() {
+        let barrier = SpinBarrier::default();
+        let waited = std::thread::scope(|scope| {
+            let other = scope.spawn(|| {
+                let _guard = BreakOnPanic(&barrier);
+                panic!("the other thread's panic, on purpose");
+            });
+            let waited = catch_unwind(AssertUnwindSafe(|| barrier.wait()));
+            assert!(other.join().is_err());
+            waited
+        });
+        assert!(
+            waited.is_err(),
+            "the wait ended by a panic, not by a meeting"
+        );
+    }
+}
