@@ -436,11 +436,19 @@ impl FastRgcn {
             handoff,
         } = self;
         for (share, h) in shares.iter_mut().zip(handoff.iter()) {
-            share.pair_forward(inputs, params, &mut write(&h.p));
+            share.run(PairForward {
+                inputs,
+                params,
+                p: &mut write(&h.p),
+            });
         }
         let p = [read(&handoff[0].p), read(&handoff[1].p)];
         for (share, h) in shares.iter_mut().zip(handoff.iter()) {
-            share.node_forward(params, [&p[0], &p[1]], &mut write(&h.sums));
+            share.run(NodeForward {
+                params,
+                p: [&p[0], &p[1]],
+                sums: &mut write(&h.sums),
+            });
         }
         evaluate(inputs.n, &[read(&handoff[0].sums), read(&handoff[1].sums)])
     }
@@ -455,11 +463,21 @@ impl FastRgcn {
         } = self;
         for (share, h) in shares.iter_mut().zip(handoff.iter()) {
             let inv_n = 1.0 / inputs.n as f32;
-            share.node_backward(params, inv_n, &mut write(&h.da1), &mut write(&h.sums));
+            share.run(NodeBackward {
+                params,
+                inv_n,
+                da1: &mut write(&h.da1),
+                sums: &mut write(&h.sums),
+            });
         }
         let da1 = [read(&handoff[0].da1), read(&handoff[1].da1)];
         for share in shares.iter_mut() {
-            share.pair_backward(inputs, params, [&da1[0], &da1[1]], grads);
+            share.run(PairBackward {
+                inputs,
+                params,
+                da1: [&da1[0], &da1[1]],
+                grads,
+            });
         }
         add_node_sums(&[read(&handoff[0].sums), read(&handoff[1].sums)], grads);
     }
@@ -583,73 +601,46 @@ impl Share {
         }
     }
 
-    /// Phase 1: this share's pair products, into `p`.
-    fn pair_forward(&mut self, inputs: &Inputs, params: &Params, p: &mut [f32]) {
-        on_widest_simd(PairForward {
-            share: self,
-            inputs,
-            params,
-            p,
-        });
+    /// Runs `phase` with the CPU's kernels, compiled as a function of its own: with all the
+    /// phases inlined into one loop, the text blocks' gradient ran far slower on two threads
+    /// (README, "One training on two cores").
+    fn run<P: Phase>(&mut self, phase: P) {
+        on_widest_simd(InPhase(self, phase));
     }
+}
 
-    /// Phase 2, forward: this share's nodes through both layers and the classifier, from both
-    /// shares' pair products; the loss and hits into `sums`.
-    fn node_forward(&mut self, params: &Params, p: [&[f32]; 2], sums: &mut NodeSums) {
-        on_widest_simd(NodeForward {
-            share: self,
-            params,
-            p,
-            sums,
-        });
-    }
+/// One phase of one share: its arguments, and in `run` its body.
+trait Phase {
+    fn run<K: Kernels>(self, share: &mut Share, kernels: K);
+}
 
-    /// Phase 2, backward, after [`Self::node_forward`]: this share's nodes back to layer 1's
-    /// output (`da1`, after the ReLU), and the gradients of the arrays every node adds to
-    /// into `sums`. `inv_n` is one over the batch's nodes.
-    fn node_backward(&mut self, params: &Params, inv_n: f32, da1: &mut [f32], sums: &mut NodeSums) {
-        on_widest_simd(NodeBackward {
-            share: self,
-            params,
-            inv_n,
-            da1,
-            sums,
-        });
-    }
+struct InPhase<'a, P>(&'a mut Share, P);
 
-    /// Phase 3: layer 1's gradient into this share's pair products, from both shares' nodes,
-    /// and from them the gradient of this share's slabs (and of `W_up`, for [`CP_SHARE`]),
-    /// written into `grads`.
-    fn pair_backward(
-        &mut self,
-        inputs: &Inputs,
-        params: &Params,
-        da1: [&[f32]; 2],
-        grads: &mut Params,
-    ) {
-        on_widest_simd(PairBackward {
-            share: self,
-            inputs,
-            params,
-            da1,
-            grads,
-        });
-    }
-
+impl<P: Phase> Pass for InPhase<'_, P> {
+    type Output = ();
     #[inline(always)]
-    fn pair_forward_with<K: Kernels>(
-        &mut self,
-        inputs: &Inputs,
-        params: &Params,
-        p: &mut [f32],
-        kernels: K,
-    ) {
+    fn run<K: Kernels>(self, kernels: K) {
+        self.1.run(self.0, kernels);
+    }
+}
+
+/// Phase 1: this share's pair products, into `p`.
+struct PairForward<'a> {
+    inputs: &'a Inputs,
+    params: &'a Params,
+    p: &'a mut [f32],
+}
+
+impl Phase for PairForward<'_> {
+    #[inline(always)]
+    fn run<K: Kernels>(self, share: &mut Share, kernels: K) {
+        let Self { inputs, params, p } = self;
         let d = inputs.dim;
-        let b = &mut self.buf;
+        let b = &mut share.buf;
         // W_up · W_r for the slabs cp nodes send through.
         const { assert!(CP_FEATURES >= ROWS) };
         let up = |f: usize| &params.w_up[f * d..(f + 1) * d];
-        for (k, &slab) in self.cp_slabs.iter().enumerate() {
+        for (k, &slab) in share.cp_slabs.iter().enumerate() {
             let w = &params.w1[slab * d * H..(slab + 1) * d * H];
             let m = &mut b.m_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H];
             let first = kernels.rows_times(std::array::from_fn(up), w);
@@ -660,9 +651,9 @@ impl Share {
         }
         // Text pairs a block at a time: four sentences share each row of the slab they
         // go through, so a row is loaded once for four products.
-        for block in &self.text_blocks {
+        for block in &share.text_blocks {
             let w = &params.w1[block.slab * d * H..(block.slab + 1) * d * H];
-            let sentence = |q: usize| match self.pairs[q].source {
+            let sentence = |q: usize| match share.pairs[q].source {
                 Source::Text(s) => &inputs.text[s * d..(s + 1) * d],
                 Source::Cp(_) => unreachable!("text blocks hold text pairs only"),
             };
@@ -676,9 +667,9 @@ impl Share {
                 p[q * H..(q + 1) * H].copy_from_slice(&kernels.row_times(sentence(q), w));
             }
         }
-        for (q, pair) in self.pairs.iter().enumerate() {
+        for (q, pair) in share.pairs.iter().enumerate() {
             if let Source::Cp(c) = pair.source {
-                let k = self.cp_slab_of_pair[q];
+                let k = share.cp_slab_of_pair[q];
                 let out = short_row_times(
                     kernels,
                     &inputs.cp_feats[c],
@@ -688,20 +679,25 @@ impl Share {
             }
         }
     }
+}
 
+/// Phase 2, forward: this share's nodes through both layers and the classifier, from both
+/// shares' pair products; the loss and hits into `sums`.
+struct NodeForward<'a> {
+    params: &'a Params,
+    p: [&'a [f32]; 2],
+    sums: &'a mut NodeSums,
+}
+
+impl Phase for NodeForward<'_> {
     #[inline(always)]
-    fn node_forward_with<K: Kernels>(
-        &mut self,
-        params: &Params,
-        p: [&[f32]; 2],
-        sums: &mut NodeSums,
-        kernels: K,
-    ) {
-        let n = self.nodes.len();
-        let b = &mut self.buf;
+    fn run<K: Kernels>(self, share: &mut Share, kernels: K) {
+        let Self { params, p, sums } = self;
+        let n = share.nodes.len();
+        let b = &mut share.buf;
         for i in 0..n {
             let mut acc: [f32; H] = params.b1[..H].try_into().expect("b1 has 8 entries");
-            for link in &self.l1[self.l1_start[i]..self.l1_start[i + 1]] {
+            for link in &share.l1[share.l1_start[i]..share.l1_start[i + 1]] {
                 axpy(kernels, &mut acc, link.coef, link.of(&p));
             }
             b.h1[i * H..(i + 1) * H].copy_from_slice(&acc);
@@ -714,11 +710,11 @@ impl Share {
         for h in b.h2.chunks_exact_mut(H) {
             h.copy_from_slice(&params.b2[..H]);
         }
-        for run in &self.l2_runs {
+        for run in &share.l2_runs {
             let w: [f32; H * H] = params.w2[run.slab * H * H..(run.slab + 1) * H * H]
                 .try_into()
                 .expect("8×8 slabs");
-            for m in &self.l2[run.messages.clone()] {
+            for m in &share.l2[run.messages.clone()] {
                 let y = short_row_times(kernels, &b.a1[m.src * H..(m.src + 1) * H], &w);
                 axpy(kernels, &mut b.h2[m.dst * H..(m.dst + 1) * H], m.coef, &y);
             }
@@ -750,7 +746,7 @@ impl Share {
                     .fold((0, f32::NEG_INFINITY), |(ai, am), (j, &v)| {
                         if v > am { (j, v) } else { (ai, am) }
                     });
-            let label = self.labels[i];
+            let label = share.labels[i];
             loss -= f64::from(z[label] - max);
             if arg == label {
                 correct += 1;
@@ -781,25 +777,36 @@ impl Share {
         sums.loss = loss;
         sums.correct = correct;
     }
+}
 
+/// Phase 2, backward, after [`NodeForward`]: this share's nodes back to layer 1's output
+/// (`da1`, after the ReLU), and the gradients of the arrays every node adds to into `sums`.
+/// `inv_n` is one over the batch's nodes.
+struct NodeBackward<'a> {
+    params: &'a Params,
+    inv_n: f32,
+    da1: &'a mut [f32],
+    sums: &'a mut NodeSums,
+}
+
+impl Phase for NodeBackward<'_> {
     #[inline(always)]
-    fn node_backward_with<K: Kernels>(
-        &mut self,
-        params: &Params,
-        inv_n: f32,
-        da1: &mut [f32],
-        sums: &mut NodeSums,
-        kernels: K,
-    ) {
-        let n = self.nodes.len();
-        let b = &mut self.buf;
+    fn run<K: Kernels>(self, share: &mut Share, kernels: K) {
+        let Self {
+            params,
+            inv_n,
+            da1,
+            sums,
+        } = self;
+        let n = share.nodes.len();
+        let b = &mut share.buf;
         // Softmax cross-entropy: dz = (softmax − onehot) / n, from the forward's softmax.
         for i in 0..n {
             let z = &mut b.z[i * C..(i + 1) * C];
             for v in z.iter_mut() {
                 *v *= inv_n;
             }
-            z[self.labels[i]] -= inv_n;
+            z[share.labels[i]] -= inv_n;
         }
         // Classifier (with Wᵀ so the products are row operations).
         let mut w3t = [[0f32; H]; C];
@@ -855,9 +862,9 @@ impl Share {
         // its transposed weights stay in them.
         sums.w2.fill(0.0);
         da1.fill(0.0);
-        for run in &self.l2_runs {
+        for run in &share.l2_runs {
             let (slab, wt) = (run.slab, &w2t[run.slab]);
-            let messages = &self.l2[run.messages.clone()];
+            let messages = &share.l2[run.messages.clone()];
             // Computed in both loops below rather than kept: a multiply per message, where
             // keeping it would be a store and a load.
             let scaled_dh = |m: &Message| -> [f32; H] {
@@ -903,31 +910,42 @@ impl Share {
         }
         sums.b1 = gb1;
     }
+}
 
+/// Phase 3: layer 1's gradient into this share's pair products, from both shares' nodes, and
+/// from them the gradient of this share's slabs (and of `W_up`, for [`CP_SHARE`]), written
+/// into `grads`.
+struct PairBackward<'a> {
+    inputs: &'a Inputs,
+    params: &'a Params,
+    da1: [&'a [f32]; 2],
+    grads: &'a mut Params,
+}
+
+impl Phase for PairBackward<'_> {
     #[inline(always)]
-    fn pair_backward_with<K: Kernels>(
-        &mut self,
-        inputs: &Inputs,
-        params: &Params,
-        da1: [&[f32]; 2],
-        grads: &mut Params,
-        kernels: K,
-    ) {
+    fn run<K: Kernels>(self, share: &mut Share, kernels: K) {
+        let Self {
+            inputs,
+            params,
+            da1,
+            grads,
+        } = self;
         let d = inputs.dim;
-        let b = &mut self.buf;
+        let b = &mut share.buf;
         // Gathered by pair, so that no add waits on the last one's store.
         for (q, dp) in b.dp.chunks_exact_mut(H).enumerate() {
             let mut acc = [0f32; H];
-            for link in &self.users[self.users_start[q]..self.users_start[q + 1]] {
+            for link in &share.users[share.users_start[q]..share.users_start[q + 1]] {
                 axpy(kernels, &mut acc, link.coef, link.of(&da1));
             }
             dp.copy_from_slice(&acc);
         }
-        for &slab in &self.slabs {
+        for &slab in &share.slabs {
             grads.w1[slab * d * H..(slab + 1) * d * H].fill(0.0);
         }
         // dW_slab = Tᵀ · dP.
-        for block in &self.text_blocks {
+        for block in &share.text_blocks {
             kernels.add_outer_products(
                 &mut grads.w1[block.slab * d * H..(block.slab + 1) * d * H],
                 &inputs.text,
@@ -939,10 +957,10 @@ impl Share {
             return;
         }
         b.dm_cp.fill(0.0);
-        for (q, pair) in self.pairs.iter().enumerate() {
+        for (q, pair) in share.pairs.iter().enumerate() {
             if let Source::Cp(c) = pair.source {
                 let g: [f32; H] = b.dp[q * H..(q + 1) * H].try_into().expect("8 channels");
-                let k = self.cp_slab_of_pair[q];
+                let k = share.cp_slab_of_pair[q];
                 outer_add(
                     kernels,
                     &mut b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H],
@@ -961,7 +979,7 @@ impl Share {
             }
         }
         b.dup_t.fill(0.0);
-        for (k, &slab) in self.cp_slabs.iter().enumerate() {
+        for (k, &slab) in share.cp_slabs.iter().enumerate() {
             let dm = &b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H];
             // dM_rᵀ, `[8][8]` with the features padded to a register.
             let mut dm_t = [0f32; H * H];
@@ -996,71 +1014,6 @@ impl Share {
                 grads.w_up[f * d + i] = g;
             }
         }
-    }
-}
-
-/// Each phase is compiled for the CPU's kernels as a function of its own: with all of them
-/// inlined into one loop, the text blocks' gradient ran far slower on two threads (README,
-/// "One training on two cores").
-struct PairForward<'a> {
-    share: &'a mut Share,
-    inputs: &'a Inputs,
-    params: &'a Params,
-    p: &'a mut [f32],
-}
-
-impl Pass for PairForward<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn run<K: Kernels>(self, kernels: K) {
-        (self.share).pair_forward_with(self.inputs, self.params, self.p, kernels);
-    }
-}
-
-struct NodeForward<'a> {
-    share: &'a mut Share,
-    params: &'a Params,
-    p: [&'a [f32]; 2],
-    sums: &'a mut NodeSums,
-}
-
-impl Pass for NodeForward<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn run<K: Kernels>(self, kernels: K) {
-        (self.share).node_forward_with(self.params, self.p, self.sums, kernels);
-    }
-}
-
-struct NodeBackward<'a> {
-    share: &'a mut Share,
-    params: &'a Params,
-    inv_n: f32,
-    da1: &'a mut [f32],
-    sums: &'a mut NodeSums,
-}
-
-impl Pass for NodeBackward<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn run<K: Kernels>(self, kernels: K) {
-        (self.share).node_backward_with(self.params, self.inv_n, self.da1, self.sums, kernels);
-    }
-}
-
-struct PairBackward<'a> {
-    share: &'a mut Share,
-    inputs: &'a Inputs,
-    params: &'a Params,
-    da1: [&'a [f32]; 2],
-    grads: &'a mut Params,
-}
-
-impl Pass for PairBackward<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn run<K: Kernels>(self, kernels: K) {
-        (self.share).pair_backward_with(self.inputs, self.params, self.da1, self.grads, kernels);
     }
 }
 

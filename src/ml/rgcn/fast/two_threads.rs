@@ -11,7 +11,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use super::adam::{Adam, Part};
 use super::{
-    CP_SHARE, Eval, FastRgcn, Handoff, Inputs, Share, add_node_sums, evaluate, read, write,
+    CP_SHARE, Eval, FastRgcn, Handoff, Inputs, NodeBackward, NodeForward, PairBackward,
+    PairForward, Share, add_node_sums, evaluate, read, write,
 };
 use crate::ml::rgcn::params::Params;
 
@@ -105,7 +106,11 @@ impl ShareEpochs<'_> {
         };
         let inv_n = 1.0 / inputs.n as f32;
         for epoch in 1..=self.epochs {
-            share.pair_forward(inputs, self.params, &mut write(&handoff[me].p));
+            share.run(PairForward {
+                inputs,
+                params: self.params,
+                p: &mut write(&handoff[me].p),
+            });
             self.barrier.wait();
             if self.stop.load(Ordering::Acquire) {
                 return ControlFlow::Break(());
@@ -113,14 +118,28 @@ impl ShareEpochs<'_> {
             {
                 let p = [read(&handoff[0].p), read(&handoff[1].p)];
                 let mut sums = write(&handoff[me].sums);
-                share.node_forward(self.params, [&p[0], &p[1]], &mut sums);
+                share.run(NodeForward {
+                    params: self.params,
+                    p: [&p[0], &p[1]],
+                    sums: &mut sums,
+                });
                 let mut da1 = write(&handoff[me].da1);
-                share.node_backward(self.params, inv_n, &mut da1, &mut sums);
+                share.run(NodeBackward {
+                    params: self.params,
+                    inv_n,
+                    da1: &mut da1,
+                    sums: &mut sums,
+                });
             }
             self.barrier.wait();
             let eval = {
                 let da1 = [read(&handoff[0].da1), read(&handoff[1].da1)];
-                share.pair_backward(inputs, self.params, [&da1[0], &da1[1]], &mut grads);
+                share.run(PairBackward {
+                    inputs,
+                    params: self.params,
+                    da1: [&da1[0], &da1[1]],
+                    grads: &mut grads,
+                });
                 let sums = [read(&handoff[0].sums), read(&handoff[1].sums)];
                 add_node_sums(&sums, &mut grads);
                 evaluate(inputs.n, &sums)
