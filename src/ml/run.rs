@@ -52,11 +52,11 @@ impl Default for TrainConfig {
 
 /// The seeded trainings, on as many threads as there are cores (they share nothing but the
 /// batch), in seed order; with at least twice as many cores as trainings, each training
-/// takes two (the same result, sooner). Progress reaches
-/// `progress` on the calling thread, so the trainings of one run interleave there. Each
-/// training stops at its next epoch once `cancel` is set, and a cancel set by then, even
-/// after the last epoch, cancels the run. The threads inherit the caller's scheduling policy
-/// (the service's idle priority).
+/// takes two (the same result, sooner). Progress reaches `progress` on the calling thread,
+/// so the trainings of one run interleave there. Each training stops at its next epoch once
+/// `cancel` is set, and a cancel set by then, even after the last epoch, cancels the run.
+/// The threads, and a training's second thread, inherit the caller's scheduling policy (the
+/// service's idle priority).
 ///
 /// The worker that ends training 0 also lays out its embeddings for the t-SNE plot (~0.3 s
 /// on the study CPs) before it takes the next training: with more trainings than cores the

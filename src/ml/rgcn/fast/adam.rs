@@ -9,7 +9,6 @@ use crate::ml::rgcn::params::{Params, SLABS};
 
 /// Adam with PyTorch's defaults (β = 0.9, 0.999, ε = 1e-8, no weight decay), as the
 /// reference run used.
-#[derive(Clone)]
 pub struct Adam {
     lr: f32,
     t: i32,

@@ -192,13 +192,13 @@ struct Share {
     /// Slabs that cp sources use, and each cp pair's index into them.
     cp_slabs: Vec<usize>,
     cp_slab_of_pair: Vec<usize>,
-    /// The nodes each pair's product goes to, in node order: `(node, coef)`.
+    /// The nodes (of either share) each pair's product goes to, in node order.
     users_start: Vec<usize>,
     users: Vec<Link>,
     /// This share's nodes (of the batch), and their labels.
     nodes: Range<usize>,
     labels: Vec<usize>,
-    /// Layer 1, CSR by node: `(pair, coef)`.
+    /// Layer 1, CSR by node: the pairs (of either share) each node sums.
     l1_start: Vec<usize>,
     l1: Vec<Link>,
     /// Layer 2's messages, in runs.
@@ -230,9 +230,10 @@ fn write<T>(lock: &RwLock<T>) -> RwLockWriteGuard<'_, T> {
 }
 
 /// Which share does each weight slab: [`CP_SHARE`] those cp nodes send through, the rest
-/// longest first to the share with less work so far. A slab's work, in text pairs: its text
-/// products (forward and gradient), its Adam step (as much as ~8 text pairs) and, for a cp
-/// slab, its pass through `W_up` (~24) and its cp products (~1/20 of a text pair each).
+/// longest first to the share with less work so far. A slab's work is counted in text pairs
+/// (its text products, forward and gradient), rated from the one-thread phase times: its
+/// Adam step as ~8, and for a cp slab its pass through `W_up` as ~24 and each cp product as
+/// 1/20.
 fn share_out_slabs(pairs: &[Pair]) -> [usize; SLABS] {
     let mut text = [0usize; SLABS];
     let mut cp = [0usize; SLABS];

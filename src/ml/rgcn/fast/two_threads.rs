@@ -14,12 +14,12 @@ use super::{
     CP_SHARE, Eval, FastRgcn, Handoff, Inputs, NodeBackward, NodeForward, PairBackward,
     PairForward, Share, add_node_sums, evaluate, read, write,
 };
-use crate::ml::rgcn::params::Params;
+use crate::ml::rgcn::params::{Params, SLABS};
 
 impl FastRgcn {
     /// `epochs` epochs of training from `params` with Adam at `lr`, the second share on a
-    /// thread of its own. `on_epoch` sees each epoch (from 1) and may stop the training by
-    /// returning `Break`, which this returns then.
+    /// thread of its own; the trained weights are left in `params`. `on_epoch` sees each
+    /// epoch (from 1) and may stop the training by returning `Break`, which this returns then.
     pub fn train_on_two_threads(
         &mut self,
         params: &mut Params,
@@ -68,7 +68,7 @@ impl FastRgcn {
             }
             .run()
         });
-        let slab = params.w1.len() / super::SLABS;
+        let slab = params.w1.len() / SLABS;
         for &s in &second.slabs {
             let r = s * slab..(s + 1) * slab;
             params.w1[r.clone()].copy_from_slice(&second_params.w1[r]);
