@@ -270,8 +270,8 @@ fn fast_gradients_equal_burn_autodiff() {
 }
 
 /// Two threads run the same operations on every value as one, so they must give the same
-/// bits: losses, weights and embeddings. On the study graphs, on two hand-made ones (whose
-/// shares are lopsided), and stopped half-way.
+/// bits: losses, weights and embeddings. On the study graphs, on two hand-made ones, on one
+/// (so that a share has no nodes), and stopped half-way.
 #[test]
 fn two_threads_train_to_the_same_bits_as_one() {
     let study = study_patterns();
