@@ -8,6 +8,8 @@
 use std::hint::spin_loop;
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Condvar, Mutex, PoisonError};
+use std::time::{Duration, Instant};
 
 use super::adam::{Adam, Part};
 use super::{
@@ -160,39 +162,60 @@ impl ShareEpochs<'_> {
     }
 }
 
-/// Two threads meeting, spinning while they wait: a phase takes tens of microseconds, about
-/// what a sleeping thread takes to be woken. After [`SPINS`] it yields its core instead, in
-/// case the other thread is not running.
+/// Two threads meeting. A waiting thread spins for up to [`SPIN`]: a phase takes tens of
+/// microseconds, about what a sleeping thread takes to be woken. Then it sleeps until the
+/// other arrives, so that a thread whose partner is not running gives its core up (yielding
+/// instead made a training ten times slower with both cores busy elsewhere).
 #[derive(Default)]
 struct SpinBarrier {
     arrived: AtomicUsize,
     generation: AtomicUsize,
     broken: AtomicBool,
+    sleepers: AtomicUsize,
+    lock: Mutex<()>,
+    woken: Condvar,
 }
 
-const SPINS: u32 = 1 << 14;
+const SPIN: Duration = Duration::from_micros(50);
 
 impl SpinBarrier {
     fn wait(&self) {
-        let generation = self.generation.load(Ordering::Acquire);
+        let generation = self.generation.load(Ordering::SeqCst);
         if self.arrived.fetch_add(1, Ordering::AcqRel) == 1 {
             self.arrived.store(0, Ordering::Relaxed);
             self.generation
-                .store(generation.wrapping_add(1), Ordering::Release);
+                .store(generation.wrapping_add(1), Ordering::SeqCst);
+            // A sleeper counted itself before it last looked at the generation, so either it
+            // saw the new one or it is counted here.
+            if self.sleepers.load(Ordering::SeqCst) > 0 {
+                let _lock = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
+                self.woken.notify_all();
+            }
             return;
         }
-        let mut spins = 0;
+        let start = Instant::now();
+        let mut spins = 0u32;
         while self.generation.load(Ordering::Acquire) == generation {
             assert!(
-                !self.broken.load(Ordering::Relaxed),
+                !self.broken.load(Ordering::SeqCst),
                 "the other training thread panicked"
             );
-            if spins < SPINS {
-                spins += 1;
+            spins = spins.wrapping_add(1);
+            if !spins.is_multiple_of(64) || start.elapsed() < SPIN {
                 spin_loop();
-            } else {
-                std::thread::yield_now();
+                continue;
             }
+            let mut lock = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
+            self.sleepers.fetch_add(1, Ordering::SeqCst);
+            while self.generation.load(Ordering::SeqCst) == generation
+                && !self.broken.load(Ordering::SeqCst)
+            {
+                lock = self
+                    .woken
+                    .wait(lock)
+                    .unwrap_or_else(PoisonError::into_inner);
+            }
+            self.sleepers.fetch_sub(1, Ordering::SeqCst);
         }
     }
 }
@@ -203,7 +226,10 @@ struct BreakOnPanic<'a>(&'a SpinBarrier);
 impl Drop for BreakOnPanic<'_> {
     fn drop(&mut self) {
         if std::thread::panicking() {
-            self.0.broken.store(true, Ordering::Relaxed);
+            let barrier = self.0;
+            barrier.broken.store(true, Ordering::SeqCst);
+            let _lock = barrier.lock.lock().unwrap_or_else(PoisonError::into_inner);
+            barrier.woken.notify_all();
         }
     }
 }
