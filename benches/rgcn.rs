@@ -151,6 +151,9 @@ fn main() {
                 .expect("not cancelled");
                 let cpu = thread_cpu_seconds() - cpu;
                 let at = |e: usize| trained.curve[e - 1];
+                let alone = trained
+                    .alone_from
+                    .map_or_else(String::new, |e| format!(" (alone from epoch {e})"));
                 let reference_line = reference
                     .iter()
                     .find(|r| r.0 == wiring.as_str() && r.1 == seed)
@@ -164,7 +167,7 @@ fn main() {
                         )
                     });
                 println!(
-                    "  {:<8} seed {seed}: {:.3} s wall, {cpu:.3} s CPU (this thread)  loss@1/100/500/1000/2000 {:.4} {:.4} {:.4} {:.4} {:.4}  acc@2000 {:.4}{reference_line}",
+                    "  {:<8} seed {seed}: {:.3} s wall{alone}, {cpu:.3} s CPU (this thread)  loss@1/100/500/1000/2000 {:.4} {:.4} {:.4} {:.4} {:.4}  acc@2000 {:.4}{reference_line}",
                     wiring.as_str(),
                     trained.seconds,
                     at(1).loss,

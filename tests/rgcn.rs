@@ -271,7 +271,7 @@ fn fast_gradients_equal_burn_autodiff() {
 
 /// Two threads run the same operations on every value as one, so they must give the same
 /// bits: losses, weights and embeddings. On the study graphs, on two hand-made ones, on one
-/// (so that a share has no nodes), and stopped half-way.
+/// (so that a share has no nodes), stopped half-way, and gone on alone half-way.
 #[test]
 fn two_threads_train_to_the_same_bits_as_one() {
     let study = study_patterns();
@@ -312,6 +312,26 @@ fn two_threads_train_to_the_same_bits_as_one() {
                 "batch {i}, {threads} threads: no epoch after the stop"
             );
         }
+        // The first thread dawdling in `on_epoch` keeps the second waiting long enough to
+        // sleep at most meetings, as a busy machine would: the training goes on alone.
+        let dawdled = train_on(&batch, &options, 2, &mut |epoch, _| {
+            if (101..=130).contains(&epoch) {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            ControlFlow::Continue(())
+        })
+        .expect("not stopped");
+        let alone_from = dawdled.alone_from.expect("went on alone");
+        assert!(
+            alone_from <= 201,
+            "batch {i}: alone from epoch {alone_from}"
+        );
+        assert_eq!(one.curve, dawdled.curve, "batch {i}, alone: the losses");
+        assert_eq!(one.params, dawdled.params, "batch {i}, alone: the weights");
+        assert_eq!(
+            one.embeddings, dawdled.embeddings,
+            "batch {i}, alone: the embeddings"
+        );
     }
 }
 

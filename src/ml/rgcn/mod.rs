@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-pub use fast::{Adam, Eval, FastRgcn};
+pub use fast::{Adam, Ended, Eval, FastRgcn};
 pub use params::{HIDDEN, Params, ROOT, SLABS, parameter_count};
 pub use reference::{BatchTensors, RelationTensors, RgcnModule};
 
@@ -50,6 +50,9 @@ pub struct Trained {
     pub embeddings: Vec<[f32; HIDDEN]>,
     /// Wall time of the epochs alone.
     pub seconds: f64,
+    /// The epoch from which a training begun on two threads went on on one, because its
+    /// second thread kept not running (the machine was busy elsewhere).
+    pub alone_from: Option<usize>,
 }
 
 impl Trained {
@@ -81,27 +84,31 @@ pub fn train_on(
 ) -> Option<Trained> {
     let mut net = FastRgcn::new(batch);
     let mut params = Params::init(batch.dim, options.seed);
+    let mut adam = Adam::new(&params, options.lr);
     let mut curve = Vec::with_capacity(options.epochs);
     let mut record = |epoch: usize, eval: Eval| {
         curve.push(eval);
         on_epoch(epoch, eval)
     };
     let start = Instant::now();
+    let mut done = 0;
+    let mut alone_from = None;
     if threads >= 2 {
-        let flow = net.train_on_two_threads(&mut params, options.lr, options.epochs, &mut record);
-        if flow.is_break() {
-            return None;
+        match net.train_on_two_threads(&mut params, &mut adam, options.epochs, &mut record) {
+            Ended::Stopped => return None,
+            Ended::After(epochs) => done = epochs,
         }
-    } else {
-        let mut grads = params.zeros_like();
-        let mut adam = Adam::new(&params, options.lr);
-        for epoch in 1..=options.epochs {
-            let eval = net.forward(&params);
-            net.backward(&params, &mut grads);
-            adam.step(&mut params, &grads);
-            if record(epoch, eval).is_break() {
-                return None;
-            }
+        if done < options.epochs {
+            alone_from = Some(done + 1);
+        }
+    }
+    let mut grads = params.zeros_like();
+    for epoch in done + 1..=options.epochs {
+        let eval = net.forward(&params);
+        net.backward(&params, &mut grads);
+        adam.step(&mut params, &grads);
+        if record(epoch, eval).is_break() {
+            return None;
         }
     }
     let seconds = start.elapsed().as_secs_f64();
@@ -113,6 +120,7 @@ pub fn train_on(
         curve,
         embeddings,
         seconds,
+        alone_from,
     })
 }
 

@@ -9,6 +9,7 @@ use crate::ml::rgcn::params::{Params, SLABS};
 
 /// Adam with PyTorch's defaults (β = 0.9, 0.999, ε = 1e-8, no weight decay), as the
 /// reference run used.
+#[derive(Clone)]
 pub struct Adam {
     lr: f32,
     t: i32,
@@ -49,6 +50,20 @@ impl Adam {
             grads,
             part,
         });
+    }
+
+    /// Takes `other`'s moments for `slabs` of layer 1 and for `W_up`: what the second thread
+    /// of a training stepped (both started from the same state and stepped as often).
+    pub(super) fn take_part(&mut self, other: &Adam, slabs: &[usize]) {
+        let slab = self.m.w1.len() / SLABS;
+        for (mine, theirs) in [(&mut self.m, &other.m), (&mut self.v, &other.v)] {
+            for &s in slabs {
+                let r = s * slab..(s + 1) * slab;
+                mine.w1[r.clone()].copy_from_slice(&theirs.w1[r]);
+            }
+            mine.w_up.copy_from_slice(&theirs.w_up);
+        }
+        debug_assert_eq!(self.t, other.t, "both threads stepped as often");
     }
 
     /// One step of the arrays in `part`. Every update is element by element, so a share's

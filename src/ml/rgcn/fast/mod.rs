@@ -40,6 +40,7 @@ use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 
 pub use adam::Adam;
 use kernels::{Kernels, Pass, ROWS, axpy, on_widest_simd, outer_add, short_row_times};
+pub use two_threads::Ended;
 
 use crate::ml::fastmath::exp_nonpositive;
 use crate::ml::graph::{CP_FEATURES, GraphBatch, NODE_CLASSES, NodeInput};

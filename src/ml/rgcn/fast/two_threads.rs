@@ -19,16 +19,19 @@ use super::{
 use crate::ml::rgcn::params::{Params, SLABS};
 
 impl FastRgcn {
-    /// `epochs` epochs of training from `params` with Adam at `lr`, the second share on a
-    /// thread of its own; the trained weights are left in `params`. `on_epoch` sees each
-    /// epoch (from 1) and may stop the training by returning `Break`, which this returns then.
+    /// `epochs` epochs of training from `params` with `adam`, the second share on a thread of
+    /// its own; the trained weights and the optimiser's state are left in `params` and
+    /// `adam`. `on_epoch` sees each epoch (from 1) and may stop the training by returning
+    /// `Break`. When the meetings keep waiting for a thread that is not running (the machine
+    /// is busy elsewhere), the training hands back early, to go on on one thread: see
+    /// [`Ended::After`].
     pub fn train_on_two_threads(
         &mut self,
         params: &mut Params,
-        lr: f32,
+        adam: &mut Adam,
         epochs: usize,
         on_epoch: &mut dyn FnMut(usize, Eval) -> ControlFlow<()>,
-    ) -> ControlFlow<()> {
+    ) -> Ended {
         let Self {
             inputs,
             shares: [first, second],
@@ -38,7 +41,8 @@ impl FastRgcn {
         let stop = AtomicBool::new(false);
         // Each thread steps its own copy: its slabs, and the small arrays both keep alike.
         let mut second_params = params.clone();
-        let flow = std::thread::scope(|scope| {
+        let mut second_adam = adam.clone();
+        let ended = std::thread::scope(|scope| {
             scope.spawn(|| {
                 let _guard = BreakOnPanic(&barrier);
                 ShareEpochs {
@@ -47,7 +51,7 @@ impl FastRgcn {
                     inputs,
                     handoff,
                     params: &mut second_params,
-                    lr,
+                    adam: &mut second_adam,
                     epochs,
                     barrier: &barrier,
                     stop: &stop,
@@ -62,7 +66,7 @@ impl FastRgcn {
                 inputs,
                 handoff,
                 params,
-                lr,
+                adam,
                 epochs,
                 barrier: &barrier,
                 stop: &stop,
@@ -77,9 +81,26 @@ impl FastRgcn {
         }
         const { assert!(CP_SHARE == 1, "the second thread's share steps W_up") };
         params.w_up.copy_from_slice(&second_params.w_up);
-        flow
+        adam.take_part(&second_adam, &second.slabs);
+        ended
     }
 }
+
+/// How a training on two threads ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    /// `on_epoch` stopped it.
+    Stopped,
+    /// After this many epochs: all of them, or fewer when the second thread kept being waited
+    /// for (the rest is the caller's to run on one thread; the result is the same).
+    After(usize),
+}
+
+/// Epochs between the first thread's looks at how often the meetings slept.
+const ALONE_WINDOW: usize = 100;
+/// Sleeps in one window (of its 200 meetings) after which the training goes on alone. On a
+/// quiet machine a meeting rarely waits the 50 µs it takes to sleep.
+const ALONE_AFTER_SLEEPS: usize = 20;
 
 /// One thread's epochs: its share's phases, with the meetings between them.
 struct ShareEpochs<'a> {
@@ -88,7 +109,7 @@ struct ShareEpochs<'a> {
     inputs: &'a Inputs,
     handoff: &'a [Handoff; 2],
     params: &'a mut Params,
-    lr: f32,
+    adam: &'a mut Adam,
     epochs: usize,
     barrier: &'a SpinBarrier,
     stop: &'a AtomicBool,
@@ -97,16 +118,16 @@ struct ShareEpochs<'a> {
 }
 
 impl ShareEpochs<'_> {
-    fn run(mut self) -> ControlFlow<()> {
+    fn run(mut self) -> Ended {
         let (share, me, inputs, handoff) = (self.share, self.me, self.inputs, self.handoff);
         let mut grads = self.params.zeros_like();
-        let mut adam = Adam::new(self.params, self.lr);
         let slabs = share.slabs.clone();
         let part = Part::Share {
             slabs: &slabs,
             w_up: me == CP_SHARE,
         };
         let inv_n = 1.0 / inputs.n as f32;
+        let mut slept_before = 0;
         for epoch in 1..=self.epochs {
             share.run(PairForward {
                 inputs,
@@ -115,7 +136,7 @@ impl ShareEpochs<'_> {
             });
             self.barrier.wait();
             if self.stop.load(Ordering::Acquire) {
-                return ControlFlow::Break(());
+                return Ended::Stopped;
             }
             {
                 let p = [read(&handoff[0].p), read(&handoff[1].p)];
@@ -146,19 +167,30 @@ impl ShareEpochs<'_> {
                 add_node_sums(&sums, &mut grads);
                 evaluate(inputs.n, &sums)
             };
-            adam.step_part(self.params, &grads, part);
-            if let Some(on_epoch) = self.on_epoch.as_mut()
-                && on_epoch(epoch, eval).is_break()
-            {
-                if epoch < self.epochs {
-                    // The other thread is on its way to the next meeting: meet it there.
-                    self.stop.store(true, Ordering::Release);
-                    self.barrier.wait();
+            self.adam.step_part(self.params, &grads, part);
+            let Some(on_epoch) = self.on_epoch.as_mut() else {
+                continue;
+            };
+            let ended = if on_epoch(epoch, eval).is_break() {
+                Ended::Stopped
+            } else if epoch % ALONE_WINDOW == 0 {
+                let slept = self.barrier.sleeps.load(Ordering::Relaxed);
+                let window = slept - std::mem::replace(&mut slept_before, slept);
+                if window < ALONE_AFTER_SLEEPS {
+                    continue;
                 }
-                return ControlFlow::Break(());
+                Ended::After(epoch)
+            } else {
+                continue;
+            };
+            if epoch < self.epochs {
+                // The other thread is on its way to the next meeting: meet it there.
+                self.stop.store(true, Ordering::Release);
+                self.barrier.wait();
             }
+            return ended;
         }
-        ControlFlow::Continue(())
+        Ended::After(self.epochs)
     }
 }
 
@@ -172,6 +204,8 @@ struct SpinBarrier {
     generation: AtomicUsize,
     broken: AtomicBool,
     sleepers: AtomicUsize,
+    /// Waits that slept, in all.
+    sleeps: AtomicUsize,
     lock: Mutex<()>,
     woken: Condvar,
 }
@@ -207,6 +241,7 @@ impl SpinBarrier {
             }
             let mut lock = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
             self.sleepers.fetch_add(1, Ordering::SeqCst);
+            self.sleeps.fetch_add(1, Ordering::Relaxed);
             while self.generation.load(Ordering::SeqCst) == generation
                 && !self.broken.load(Ordering::SeqCst)
             {
