@@ -114,6 +114,22 @@ impl Params {
         ]
     }
 
+    /// Where weight slab `slab` of layer 1 lies in `w1`.
+    pub(crate) fn w1_slab(&self, slab: usize) -> std::ops::Range<usize> {
+        let len = self.dim * HIDDEN;
+        slab * len..(slab + 1) * len
+    }
+
+    /// Takes `other`'s layer-1 slabs `slabs` and its `W_up`: what the second thread of a
+    /// training stepped, in its copy of the weights or of Adam's moments.
+    pub(crate) fn take_slabs_and_w_up(&mut self, other: &Params, slabs: &[usize]) {
+        for &slab in slabs {
+            let r = self.w1_slab(slab);
+            self.w1[r.clone()].copy_from_slice(&other.w1[r]);
+        }
+        self.w_up.copy_from_slice(&other.w_up);
+    }
+
     pub fn fill_zero(&mut self) {
         for s in self.slices_mut() {
             s.fill(0.0);

@@ -5,7 +5,7 @@
 
 use super::kernels::{Kernels, Pass, on_widest_simd};
 use super::{NEGLIGIBLE_GRADIENT, below_to_zero};
-use crate::ml::rgcn::params::{Params, SLABS};
+use crate::ml::rgcn::params::Params;
 
 /// Adam with PyTorch's defaults (β = 0.9, 0.999, ε = 1e-8, no weight decay), as the
 /// reference run used.
@@ -55,14 +55,8 @@ impl Adam {
     /// Takes `other`'s moments for `slabs` of layer 1 and for `W_up`: what the second thread
     /// of a training stepped (both started from the same state and stepped as often).
     pub(super) fn take_part(&mut self, other: &Adam, slabs: &[usize]) {
-        let slab = self.m.w1.len() / SLABS;
-        for (mine, theirs) in [(&mut self.m, &other.m), (&mut self.v, &other.v)] {
-            for &s in slabs {
-                let r = s * slab..(s + 1) * slab;
-                mine.w1[r.clone()].copy_from_slice(&theirs.w1[r]);
-            }
-            mine.w_up.copy_from_slice(&theirs.w_up);
-        }
+        self.m.take_slabs_and_w_up(&other.m, slabs);
+        self.v.take_slabs_and_w_up(&other.v, slabs);
         debug_assert_eq!(self.t, other.t, "both threads stepped as often");
     }
 
@@ -86,9 +80,8 @@ impl Adam {
             }
             Part::Share { slabs, w_up } => (slabs, w_up),
         };
-        let slab = params.w1.len() / SLABS;
         for &s in slabs {
-            let r = s * slab..(s + 1) * slab;
+            let r = params.w1_slab(s);
             update(
                 &mut params.w1[r.clone()],
                 &grads.w1[r.clone()],

@@ -16,7 +16,7 @@ use super::{
     CP_SHARE, Eval, FastRgcn, Handoff, Inputs, NodeBackward, NodeForward, PairBackward,
     PairForward, Share, add_node_sums, evaluate, read, write,
 };
-use crate::ml::rgcn::params::{Params, SLABS};
+use crate::ml::rgcn::params::Params;
 
 impl FastRgcn {
     /// `epochs` epochs of training from `params` with `adam`, the second share on a thread of
@@ -74,13 +74,8 @@ impl FastRgcn {
             }
             .run()
         });
-        let slab = params.w1.len() / SLABS;
-        for &s in &second.slabs {
-            let r = s * slab..(s + 1) * slab;
-            params.w1[r.clone()].copy_from_slice(&second_params.w1[r]);
-        }
         const { assert!(CP_SHARE == 1, "the second thread's share steps W_up") };
-        params.w_up.copy_from_slice(&second_params.w_up);
+        params.take_slabs_and_w_up(&second_params, &second.slabs);
         adam.take_part(&second_adam, &second.slabs);
         ended
     }
