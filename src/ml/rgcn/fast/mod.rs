@@ -235,7 +235,7 @@ fn write<T>(lock: &RwLock<T>) -> RwLockWriteGuard<'_, T> {
 /// (its text products, forward and gradient), rated from the one-thread phase times: its
 /// Adam step as ~8, and for a cp slab its pass through `W_up` as ~24 and each cp product as
 /// 1/20.
-fn share_out_slabs(pairs: &[Pair]) -> [usize; SLABS] {
+fn share_out_slabs<'a>(pairs: impl IntoIterator<Item = &'a Pair>) -> [usize; SLABS] {
     let mut text = [0usize; SLABS];
     let mut cp = [0usize; SLABS];
     for pair in pairs {
@@ -308,8 +308,7 @@ impl FastRgcn {
                 (order_key(source, slab), Pair { source, slab })
             })
             .collect();
-        let all_pairs: Vec<Pair> = distinct.values().copied().collect();
-        let owner = share_out_slabs(&all_pairs);
+        let owner = share_out_slabs(distinct.values());
         let mut pairs: [Vec<Pair>; 2] = Default::default();
         let mut pair_at = std::collections::HashMap::with_capacity(distinct.len());
         for (key, pair) in distinct {
@@ -369,28 +368,22 @@ impl FastRgcn {
         }
         let labels = batch.labels();
         let mut l1_rows = l1_rows.into_iter();
-        let [pairs0, pairs1] = pairs;
-        let [users0, users1] = users_rows;
-        let [l2_0, l2_1] = l2_keyed;
-        let mut build = |share: usize, pairs: Vec<Pair>, users_rows, l2_keyed| {
+        // In share order, so that each takes its own nodes' rows of layer 1.
+        let shares: [Share; 2] = std::array::from_fn(|share| {
             let range = nodes[share].clone();
             let l1: Vec<Vec<Link>> = l1_rows.by_ref().take(range.len()).collect();
             Share::new(
                 dim,
                 share,
                 (0..SLABS).filter(|&s| owner[s] == share).collect(),
-                pairs,
-                users_rows,
+                std::mem::take(&mut pairs[share]),
+                std::mem::take(&mut users_rows[share]),
                 range.clone(),
                 labels[range].to_vec(),
                 l1,
-                l2_keyed,
+                std::mem::take(&mut l2_keyed[share]),
             )
-        };
-        let shares = [
-            build(0, pairs0, users0, l2_0),
-            build(1, pairs1, users1, l2_1),
-        ];
+        });
         let handoff = std::array::from_fn(|s| Handoff {
             p: RwLock::new(vec![0.0; shares[s].pairs.len() * H]),
             da1: RwLock::new(vec![0.0; shares[s].nodes.len() * H]),
