@@ -64,10 +64,21 @@ struct PoolingConfig {
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result<T, EncoderError> {
-    let path = dir.join(name);
-    let text = fs::read_to_string(&path)
-        .map_err(|e| EncoderError::unavailable(dir, format!("{name}: {e}")))?;
-    serde_json::from_str(&text).map_err(|e| EncoderError::unavailable(dir, format!("{name}: {e}")))
+    parse_json(dir, name, &read_text(dir, name)?)
+}
+
+fn read_text(dir: &Path, name: &str) -> Result<String, EncoderError> {
+    fs::read_to_string(dir.join(name))
+        .map_err(|e| EncoderError::unavailable(dir, format!("{name}: {e}")))
+}
+
+/// `text`, the contents of `name` in `dir`, as a `T`.
+fn parse_json<T: for<'de> Deserialize<'de>>(
+    dir: &Path,
+    name: &str,
+    text: &str,
+) -> Result<T, EncoderError> {
+    serde_json::from_str(text).map_err(|e| EncoderError::unavailable(dir, format!("{name}: {e}")))
 }
 
 /// The pipeline this code implements is Transformer → mean pooling → Normalize; a model dir
@@ -126,9 +137,11 @@ pub(crate) fn check_files(dir: &Path) -> Result<(), EncoderError> {
 pub(crate) fn load(dir: &Path) -> Result<LoadedModel, EncoderError> {
     check_files(dir)?;
     let invalid = |e: String| EncoderError::unavailable(dir, format!("{CONFIG}: {e}"));
-    let architecture = match read_json::<ModelType>(dir, CONFIG)?.model_type.as_deref() {
-        Some("mpnet") => Architecture::Mpnet(read_json(dir, CONFIG)?),
-        Some("bert") | None => Architecture::Bert(read_json(dir, CONFIG)?),
+    let config = read_text(dir, CONFIG)?;
+    let model_type: ModelType = parse_json(dir, CONFIG, &config)?;
+    let architecture = match model_type.model_type.as_deref() {
+        Some("mpnet") => Architecture::Mpnet(parse_json(dir, CONFIG, &config)?),
+        Some("bert") | None => Architecture::Bert(parse_json(dir, CONFIG, &config)?),
         Some(other) => {
             return Err(invalid(format!(
                 "model_type {other:?} is not supported (\"bert\" or \"mpnet\")"
