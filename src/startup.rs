@@ -133,7 +133,7 @@ impl Application {
         let listener = TcpListener::bind(settings.bind)
             .await
             .with_context(|| format!("cannot listen on {}", settings.bind))?;
-        let memory = Arc::new(LiveMemory::default());
+        let memory = Arc::new(LiveMemory::for_store(store.as_ref()));
         // The first load is awaited so the first tick already sees every CP.
         memory
             .refresh(store.as_ref())

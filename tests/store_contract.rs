@@ -548,6 +548,16 @@ async fn the_change_feed_reads_the_same_from_any_point(store: Backend) {
             .collect();
         assert_eq!(seen(&feed), expected, "after {after}");
     }
+    // A stretch of it (the match index reads each stretch again once it has settled).
+    for (after, upto) in [(0, 0), (0, 1), (1, 43), (20, 44), (43, 46), (45, 60)] {
+        let feed = store.changes_between(after, Some(upto)).await.unwrap();
+        assert_eq!(feed.latest, 46, "after {after} up to {upto}");
+        let expected: Vec<_> = seen(&everything)
+            .into_iter()
+            .filter(|(seq, ..)| (after + 1..=upto).contains(seq))
+            .collect();
+        assert_eq!(seen(&feed), expected, "after {after} up to {upto}");
+    }
 }
 
 async fn every_write_lands_in_the_audit_log(store: Backend) {

@@ -2,18 +2,24 @@
 //! counter), the operator's pins and the reward statistics, polled every
 //! [`POLL_INTERVAL`] so a change on any replica reaches this one within a second.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::{Arc, RwLock};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use uuid::Uuid;
 
 use super::index::{MatchIndex, Snapshot};
 use crate::domain::{Episode, Pattern, RewardStat, RewardTable};
-use crate::store::{Store, StoreResult};
+use crate::store::{Change, Store, StoreResult};
 
 /// Well under the one second a disabled CP may keep matching.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(250);
+/// How long a write to a shared store may take to show all of itself. On Cassandra a
+/// JanusGraph commit's rows land one by one: a poll can read the change counter, or a CP's
+/// `listed` edge, before the CP itself, and then moves past it for good. So each stretch of
+/// the feed is read once more when it is this old. One write attempt lands or fails within
+/// the driver's request timeout (15 s, `scripts/cluster/janusgraph-cql.properties.in`).
+pub const SETTLE: Duration = Duration::from_secs(15);
 /// Episodes remembered per replica; the cache starts over when full.
 const EPISODE_CACHE: usize = 10_000;
 /// Deleted CPs remembered, so a robot running one hears it was deleted.
@@ -40,15 +46,76 @@ pub struct LiveMemory {
     episodes: RwLock<HashMap<Uuid, Arc<Episode>>>,
     /// Every CP the refresher knows, disabled ones included, and the ones deleted lately.
     patterns: tokio::sync::Mutex<Known>,
+    /// When each stretch of the feed is read again (see [`SETTLE`]); never when `None`.
+    settle: Option<Duration>,
 }
 
 #[derive(Default)]
 struct Known {
     patterns: HashMap<Uuid, Arc<Pattern>>,
     deleted: HashMap<Uuid, Arc<Pattern>>,
+    /// The change each known CP was last read at, so that reading it again changes nothing.
+    read_at: HashMap<Uuid, u64>,
+    /// Every change up to this one has been read after it settled.
+    settled: u64,
+    /// The counters polls read since, oldest first, with when.
+    unsettled: VecDeque<(Instant, u64)>,
+}
+
+impl Known {
+    /// Whether the index must be rebuilt for this change.
+    fn apply(&mut self, change: Change) -> bool {
+        match change.pattern {
+            Some(p) => {
+                if self.read_at.get(&change.id) >= Some(&change.seq) {
+                    return false;
+                }
+                self.read_at.insert(change.id, change.seq);
+                self.deleted.remove(&change.id);
+                self.patterns.insert(change.id, Arc::new(p));
+                true
+            }
+            None => {
+                self.read_at.remove(&change.id);
+                let Some(gone) = self.patterns.remove(&change.id) else {
+                    return false;
+                };
+                if self.deleted.len() >= DELETED_CACHE {
+                    self.deleted.clear();
+                }
+                self.deleted.insert(change.id, gone);
+                true
+            }
+        }
+    }
+
+    /// The latest counter a poll read at least `settle` ago.
+    fn settled_counter(&self, settle: Duration) -> Option<u64> {
+        self.unsettled
+            .iter()
+            .take_while(|(read, _)| read.elapsed() >= settle)
+            .last()
+            .map(|&(_, counter)| counter)
+    }
 }
 
 impl LiveMemory {
+    /// For `store`: a shared one's feed is read again as it settles.
+    pub fn for_store(store: &dyn Store) -> Self {
+        Self {
+            settle: store.shared().then_some(SETTLE),
+            ..Self::default()
+        }
+    }
+
+    /// One whose feed is read again `settle` after each poll (tests set it short).
+    pub fn settling_after(settle: Duration) -> Self {
+        Self {
+            settle: Some(settle),
+            ..Self::default()
+        }
+    }
+
     pub fn pins(&self) -> Arc<HashSet<Uuid>> {
         read(&self.pins)
     }
@@ -89,36 +156,57 @@ impl LiveMemory {
         let mut known = self.patterns.lock().await;
         let seq = self.index.snapshot().seq;
         let changes = store.changes_since(seq).await?;
-        if changes.latest != seq || !changes.changes.is_empty() {
-            for change in changes.changes {
-                match change.pattern {
-                    Some(p) => {
-                        known.deleted.remove(&change.id);
-                        known.patterns.insert(change.id, Arc::new(p));
-                    }
-                    None => {
-                        if let Some(gone) = known.patterns.remove(&change.id) {
-                            if known.deleted.len() >= DELETED_CACHE {
-                                known.deleted.clear();
-                            }
-                            known.deleted.insert(change.id, gone);
-                        }
-                    }
-                }
-            }
-            let snapshot = Snapshot::build_with_deleted(
-                changes.latest,
-                known.patterns.values(),
-                known.deleted.values(),
-            );
-            self.index.replace(snapshot);
+        let mut changed = changes.latest != seq;
+        for change in changes.changes {
+            changed |= known.apply(change);
+        }
+        let last_read = known.unsettled.back().map_or(known.settled, |&(_, c)| c);
+        if self.settle.is_some() && changes.latest > last_read {
+            known.unsettled.push_back((Instant::now(), changes.latest));
+        }
+        if changed {
+            self.rebuild(&known, changes.latest);
         }
         Ok(())
     }
 
-    /// One poll: applies the CP changes since the last one and reloads pins and rewards.
+    /// Reads the feed again up to the latest counter that has settled (see [`SETTLE`]).
+    async fn reread_settled(&self, store: &dyn Store) -> StoreResult<()> {
+        let Some(settle) = self.settle else {
+            return Ok(());
+        };
+        let mut known = self.patterns.lock().await;
+        let Some(upto) = known.settled_counter(settle) else {
+            return Ok(());
+        };
+        let again = store.changes_between(known.settled, Some(upto)).await?;
+        let mut changed = false;
+        for change in again.changes {
+            changed |= known.apply(change);
+        }
+        known.settled = upto;
+        known.unsettled.retain(|&(_, counter)| counter > upto);
+        if changed {
+            tracing::info!(
+                upto,
+                "a CP change reached the feed after a poll had passed it; indexed now"
+            );
+            self.rebuild(&known, self.index.snapshot().seq);
+        }
+        Ok(())
+    }
+
+    fn rebuild(&self, known: &Known, seq: u64) {
+        let snapshot =
+            Snapshot::build_with_deleted(seq, known.patterns.values(), known.deleted.values());
+        self.index.replace(snapshot);
+    }
+
+    /// One poll: applies the CP changes since the last one, reads again what has settled,
+    /// and reloads pins and rewards.
     pub async fn refresh(&self, store: &dyn Store) -> StoreResult<()> {
         self.catch_up(store).await?;
+        self.reread_settled(store).await?;
         self.set_pins(store.preload_pins().await?);
         write(&self.rewards, Arc::new(store.reward_table().await?));
         Ok(())
@@ -140,5 +228,103 @@ impl LiveMemory {
                 }
             }
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::domain::{Action, Actor, Condition, PatternContent, Step, Text};
+    use crate::store::PatternStore;
+    use crate::store::embedded::EmbeddedStore;
+
+    fn content(object: &str) -> PatternContent {
+        let text = |s: &str| Some(Text::parse(s, "t").unwrap());
+        PatternContent {
+            cp_num: None,
+            name: Text::parse("n", "name").unwrap(),
+            participant: None,
+            round: Some(1),
+            event_time: None,
+            situation: vec![Condition {
+                object: text(object),
+                ..Default::default()
+            }],
+            situation_flat: Condition::default(),
+            end_conditions: vec![],
+            steps: vec![Step {
+                human: None,
+                robot: Some(Action {
+                    action: text("Pick up <object>"),
+                    ..Default::default()
+                }),
+            }],
+            outcome: None,
+        }
+    }
+
+    /// On Cassandra a commit's rows can reach a reader after its change counter, and a poll
+    /// then passes the CP by. The embedded store's commits are atomic, so the test makes one
+    /// land late itself: the CP's change number is moved out of the feed's reach while the
+    /// index polls, and put back after.
+    #[tokio::test]
+    async fn a_change_that_lands_after_a_poll_passed_it_is_indexed_once_settled() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = EmbeddedStore::open(dir.path()).unwrap();
+        let late = store
+            .create_pattern(content("Large rock"), None, &Actor::cli())
+            .await
+            .unwrap();
+        let db = rusqlite::Connection::open(dir.path().join("cpmem.sqlite3")).unwrap();
+        let seq: i64 = db
+            .query_row(
+                "SELECT change_seq FROM patterns WHERE id = ?1",
+                [late.id.to_string()],
+                |r| r.get(0),
+            )
+            .unwrap();
+        let move_change = |to: i64| {
+            db.execute(
+                "UPDATE patterns SET change_seq = ?1 WHERE id = ?2",
+                rusqlite::params![to, late.id.to_string()],
+            )
+            .unwrap()
+        };
+        let settle = Duration::from_millis(100);
+        let memory = LiveMemory::settling_after(settle);
+
+        move_change(-1);
+        memory.catch_up(&store).await.unwrap();
+        assert_eq!(
+            memory.index.snapshot().seq,
+            seq as u64,
+            "the counter was read"
+        );
+        move_change(seq);
+        // `catch_up` alone never reads again: the poll has passed the CP for good.
+        memory.catch_up(&store).await.unwrap();
+        assert!(memory.index.snapshot().get(&late.id).is_none());
+
+        tokio::time::sleep(settle).await;
+        memory.refresh(&store).await.unwrap();
+        assert!(
+            memory.index.snapshot().get(&late.id).is_some(),
+            "the settled stretch of the feed was read again"
+        );
+
+        // A CP a poll saw is read again too, and changes nothing.
+        let seen = store
+            .create_pattern(content("Small stone"), None, &Actor::cli())
+            .await
+            .unwrap();
+        memory.catch_up(&store).await.unwrap();
+        let indexed = memory.index.snapshot();
+        assert!(indexed.get(&seen.id).is_some());
+        tokio::time::sleep(settle).await;
+        memory.refresh(&store).await.unwrap();
+        assert!(
+            Arc::ptr_eq(&indexed, &memory.index.snapshot()),
+            "reading a known change again rebuilt the index"
+        );
     }
 }

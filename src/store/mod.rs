@@ -232,7 +232,13 @@ pub trait PatternStore: Send + Sync {
     async fn delete_pattern(&self, id: Uuid, actor: &Actor) -> StoreResult<()>;
 
     /// The change feed: every CP created, changed or deleted after `after`.
-    async fn changes_since(&self, after: u64) -> StoreResult<ChangeSet>;
+    async fn changes_since(&self, after: u64) -> StoreResult<ChangeSet> {
+        self.changes_between(after, None).await
+    }
+
+    /// The change feed after `after` and up to `upto` (to the latest when `None`); `latest`
+    /// is the counter either way.
+    async fn changes_between(&self, after: u64, upto: Option<u64>) -> StoreResult<ChangeSet>;
 }
 
 /// Every CP the filter matches, oldest first, read page by page (the training run and

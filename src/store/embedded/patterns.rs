@@ -308,9 +308,10 @@ impl PatternStore for EmbeddedStore {
         .await
     }
 
-    async fn changes_since(&self, after: u64) -> StoreResult<ChangeSet> {
+    async fn changes_between(&self, after: u64, upto: Option<u64>) -> StoreResult<ChangeSet> {
         self.read(move |conn| {
             let after = after as i64;
+            let upto = upto.map_or(i64::MAX, |u| u.min(i64::MAX as u64) as i64);
             let latest: i64 = conn.query_row(
                 "SELECT seq FROM change_counter WHERE only_row = 1",
                 [],
@@ -318,10 +319,10 @@ impl PatternStore for EmbeddedStore {
             )?;
             let mut changes = Vec::new();
             let mut stmt = conn.prepare_cached(&format!(
-                "SELECT change_seq, {PATTERN_COLUMNS} FROM patterns WHERE change_seq > ?1"
+                "SELECT change_seq, {PATTERN_COLUMNS} FROM patterns WHERE change_seq > ?1 AND change_seq <= ?2"
             ))?;
             // The pattern columns follow the sequence number.
-            let rows = stmt.query_map([after], |row| {
+            let rows = stmt.query_map([after, upto], |row| {
                 Ok((row.get::<_, i64>(0)?, pattern_row(row, 1)?))
             })?;
             for row in rows {
@@ -334,9 +335,10 @@ impl PatternStore for EmbeddedStore {
                 });
             }
             let mut stmt = conn.prepare_cached(
-                "SELECT change_seq, id FROM pattern_tombstones WHERE change_seq > ?1",
+                "SELECT change_seq, id FROM pattern_tombstones \
+                 WHERE change_seq > ?1 AND change_seq <= ?2",
             )?;
-            let rows = stmt.query_map([after], |row| {
+            let rows = stmt.query_map([after, upto], |row| {
                 Ok((row.get::<_, i64>(0)?, row.get::<_, String>(1)?))
             })?;
             for row in rows {

@@ -463,7 +463,7 @@ impl PatternStore for JanusGraphStore {
         }
     }
 
-    async fn changes_since(&self, after: u64) -> StoreResult<ChangeSet> {
+    async fn changes_between(&self, after: u64, upto: Option<u64>) -> StoreResult<ChangeSet> {
         #[derive(Deserialize)]
         struct Dead {
             cp_id: String,
@@ -475,13 +475,14 @@ impl PatternStore for JanusGraphStore {
             live: Vec<PatternRow>,
             dead: Vec<Dead>,
         }
-        // In pages up to the latest sequence number of the first call: a replica starting
-        // on 100,000 CPs would otherwise ask for all of them in one answer, which outlasts
-        // every time limit. A CP written meanwhile has a number past that one, and the next
-        // poll brings it.
+        // In pages up to `upto`, or to the latest sequence number of the first call: a replica
+        // starting on 100,000 CPs would otherwise ask for all of them in one answer, which
+        // outlasts every time limit. A CP written meanwhile has a number past that one, and
+        // the next poll brings it.
         let mut changes = Vec::new();
         let mut from = after;
-        let mut upto: Option<u64> = None;
+        let mut upto = upto;
+        let mut counter = None;
         let latest = loop {
             let feed: Feed = self
                 .call(
@@ -491,7 +492,7 @@ impl PatternStore for JanusGraphStore {
                         "after": from,
                         "upto": upto,
                         "limit": CHANGES_PAGE,
-                        "tombstones": upto.is_none(),
+                        "tombstones": counter.is_none(),
                     }),
                 )
                 .await?;
@@ -514,8 +515,8 @@ impl PatternStore for JanusGraphStore {
                     pattern: None,
                 });
             }
-            let latest = *upto.get_or_insert(feed.latest);
-            if !full_page || from >= latest {
+            let latest = *counter.get_or_insert(feed.latest);
+            if !full_page || from >= *upto.get_or_insert(latest) {
                 break latest;
             }
         };

@@ -9,9 +9,10 @@ if (latest <= after) { return answer([latest: latest, live: [], dead: []]) }
 upto = d.upto == null ? latest : d.upto as long
 robot = g.V().has('robot', 'ns', ns).tryNext().orElse(null)
 live = robot == null ? [] :
-  // In the index's order (see cp_list.groovy on `order()`). On Cassandra an edge can still be
-  // read while its CP is being deleted: a CP without properties is skipped, and its
-  // tombstone comes with the next poll.
+  // In the index's order (see cp_list.groovy on `order()`). On Cassandra a commit's rows land
+  // one by one, so an edge can be read before its CP's properties (a CP being created) or
+  // after them (one being deleted). A CP without properties is skipped: the match index
+  // reads each range of the feed again once it has settled (src/matching/live.rs).
   g.V(robot).outE('listed').has('change_seq', gt(after)).has('change_seq', lte(upto))
     .limit(d.limit as long).inV().has('cp_id').toList().collect { cpOut(it) }
 dead = !d.tombstones ? [] : g.V().has('tombstone', 'ns', ns).has('change_seq', gt(after)).has('change_seq', lte(upto)).toList().collect {
