@@ -232,7 +232,9 @@ async fn replicas_share_cps_disables_and_the_selection() {
     let facts = cp["situation"].clone();
     // Each replica's index follows the change feed on its own poll, A's included. The first
     // poll after a bulk import reads all 209 CPs at QUORUM: under CI's load that took A more
-    // than the 10 s the two replicas once shared. (The 1 s promise is for a change, below.)
+    // than the 10 s the two replicas once shared. A poll can also pass a CP whose rows were
+    // still landing; the index reads that stretch again 15 s on (`matching::live::SETTLE`).
+    // (The 1 s promise is for a change, below.)
     let imported = Instant::now();
     for (name, replica) in [("B", &b), ("A", &a)] {
         while !matched(replica, &robot, &facts).await.contains(&id) {
