@@ -54,7 +54,8 @@ pub struct LiveMemory {
 struct Known {
     patterns: HashMap<Uuid, Arc<Pattern>>,
     deleted: HashMap<Uuid, Arc<Pattern>>,
-    /// The change each known CP was last read at, so that reading it again changes nothing.
+    /// The change each CP was last read at, deletions included, so that reading a change
+    /// again changes nothing and an older read never brings a deleted CP back.
     read_at: HashMap<Uuid, u64>,
     /// Every change up to this one has been read after it settled.
     settled: u64,
@@ -65,18 +66,17 @@ struct Known {
 impl Known {
     /// Whether the index must be rebuilt for this change.
     fn apply(&mut self, change: Change) -> bool {
+        if self.read_at.get(&change.id) >= Some(&change.seq) {
+            return false;
+        }
+        self.read_at.insert(change.id, change.seq);
         match change.pattern {
             Some(p) => {
-                if self.read_at.get(&change.id) >= Some(&change.seq) {
-                    return false;
-                }
-                self.read_at.insert(change.id, change.seq);
                 self.deleted.remove(&change.id);
                 self.patterns.insert(change.id, Arc::new(p));
                 true
             }
             None => {
-                self.read_at.remove(&change.id);
                 let Some(gone) = self.patterns.remove(&change.id) else {
                     return false;
                 };
@@ -175,11 +175,17 @@ impl LiveMemory {
         let Some(settle) = self.settle else {
             return Ok(());
         };
-        let mut known = self.patterns.lock().await;
-        let Some(upto) = known.settled_counter(settle) else {
-            return Ok(());
+        let (after, upto) = {
+            let known = self.patterns.lock().await;
+            let Some(upto) = known.settled_counter(settle) else {
+                return Ok(());
+            };
+            (known.settled, upto)
         };
-        let again = store.changes_between(known.settled, Some(upto)).await?;
+        // Without the lock: the first stretch holds every CP, and polls and writes must not
+        // wait for it. What a poll applies meanwhile is newer, and `apply` keeps it.
+        let again = store.changes_between(after, Some(upto)).await?;
+        let mut known = self.patterns.lock().await;
         let mut changed = false;
         for change in again.changes {
             changed |= known.apply(change);
@@ -261,6 +267,39 @@ mod tests {
             }],
             outcome: None,
         }
+    }
+
+    /// The re-read runs beside polls, so it can apply a CP's older state after a poll applied
+    /// a newer one, or its deletion.
+    #[test]
+    fn an_older_read_of_a_cp_changes_nothing() {
+        let pattern = |version| Pattern {
+            id: Uuid::nil(),
+            status: crate::domain::Status::Active,
+            status_reason: None,
+            version,
+            created_at: chrono::Utc::now(),
+            updated_at: chrono::Utc::now(),
+            episode_id: None,
+            content: content("Large rock"),
+        };
+        let change = |seq, p: Option<Pattern>| Change {
+            seq,
+            id: Uuid::nil(),
+            pattern: p,
+        };
+        let mut known = Known::default();
+        assert!(known.apply(change(1, Some(pattern(1)))));
+        assert!(known.apply(change(2, Some(pattern(2)))));
+        assert!(
+            !known.apply(change(1, Some(pattern(1)))),
+            "an older version"
+        );
+        assert_eq!(known.patterns[&Uuid::nil()].version, 2);
+        assert!(known.apply(change(3, None)));
+        assert!(!known.apply(change(2, Some(pattern(2)))), "a deleted CP");
+        assert!(known.patterns.is_empty());
+        assert_eq!(known.deleted[&Uuid::nil()].version, 2);
     }
 
     /// On Cassandra a commit's rows can reach a reader after its change counter, and a poll
