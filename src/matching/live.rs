@@ -14,12 +14,13 @@ use crate::store::{Change, Store, StoreResult};
 
 /// Well under the one second a disabled CP may keep matching.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(250);
-/// How long a write to a shared store may take to show all of itself. On Cassandra a
-/// JanusGraph commit's rows land one by one: a poll can read the change counter, or a CP's
-/// `listed` edge, before the CP itself, and then moves past it for good. So each stretch of
-/// the feed is read once more when it is this old. One write attempt lands or fails within
-/// the driver's request timeout (15 s, `scripts/cluster/janusgraph-cql.properties.in`).
-pub const SETTLE: Duration = Duration::from_secs(15);
+/// The ages at which a shared store's feed is read again. On Cassandra a JanusGraph commit's
+/// rows land one by one: a poll can read the change counter, or a CP's `listed` edge, before
+/// the CP itself, and then moves past it for good. So each stretch of the feed is read again
+/// after a second, which keeps a missed change close to the one-second promise, and after
+/// 15 s: one write attempt lands or fails within the driver's request timeout (15 s,
+/// `scripts/cluster/janusgraph-cql.properties.in`).
+pub const REREAD_AFTER: [Duration; 2] = [Duration::from_secs(1), Duration::from_secs(15)];
 /// Episodes remembered per replica; the cache starts over when full.
 const EPISODE_CACHE: usize = 10_000;
 /// Deleted CPs remembered, so a robot running one hears it was deleted.
@@ -46,8 +47,9 @@ pub struct LiveMemory {
     episodes: RwLock<HashMap<Uuid, Arc<Episode>>>,
     /// Every CP the refresher knows, disabled ones included, and the ones deleted lately.
     patterns: tokio::sync::Mutex<Known>,
-    /// When each stretch of the feed is read again (see [`SETTLE`]); never when `None`.
-    settle: Option<Duration>,
+    /// The ages at which each stretch of the feed is read again (see [`REREAD_AFTER`]);
+    /// never when empty.
+    reread_after: Vec<Duration>,
 }
 
 #[derive(Default)]
@@ -57,10 +59,10 @@ struct Known {
     /// The change each CP was last read at, deletions included, so that reading a change
     /// again changes nothing and an older read never brings a deleted CP back.
     read_at: HashMap<Uuid, u64>,
-    /// Every change up to this one has been read after it settled.
-    settled: u64,
-    /// The counters polls read since, oldest first, with when.
-    unsettled: VecDeque<(Instant, u64)>,
+    /// Per age of `reread_after`: every change up to this one has been read again at it.
+    reread_upto: Vec<u64>,
+    /// The counters polls read that some age has not read again yet, oldest first, with when.
+    counters: VecDeque<(Instant, u64)>,
 }
 
 impl Known {
@@ -89,29 +91,35 @@ impl Known {
         }
     }
 
-    /// The latest counter a poll read at least `settle` ago.
-    fn settled_counter(&self, settle: Duration) -> Option<u64> {
-        self.unsettled
+    /// The latest counter a poll read at least `age` ago.
+    fn counter_read_before(&self, age: Duration) -> Option<u64> {
+        self.counters
             .iter()
-            .take_while(|(read, _)| read.elapsed() >= settle)
+            .take_while(|(read, _)| read.elapsed() >= age)
             .last()
             .map(|&(_, counter)| counter)
     }
 }
 
 impl LiveMemory {
-    /// For `store`: a shared one's feed is read again as it settles.
+    /// For `store`: a shared one's feed is read again at [`REREAD_AFTER`].
     pub fn for_store(store: &dyn Store) -> Self {
-        Self {
-            settle: store.shared().then_some(SETTLE),
-            ..Self::default()
-        }
+        let ages = if store.shared() {
+            &REREAD_AFTER[..]
+        } else {
+            &[]
+        };
+        Self::rereading_after(ages)
     }
 
-    /// One whose feed is read again `settle` after each poll (tests set it short).
-    pub fn settling_after(settle: Duration) -> Self {
+    /// One whose feed is read again at each of these ages (tests set them short).
+    pub fn rereading_after(ages: &[Duration]) -> Self {
         Self {
-            settle: Some(settle),
+            reread_after: ages.to_vec(),
+            patterns: tokio::sync::Mutex::new(Known {
+                reread_upto: vec![0; ages.len()],
+                ..Known::default()
+            }),
             ..Self::default()
         }
     }
@@ -160,9 +168,8 @@ impl LiveMemory {
         for change in changes.changes {
             changed |= known.apply(change);
         }
-        let last_read = known.unsettled.back().map_or(known.settled, |&(_, c)| c);
-        if self.settle.is_some() && changes.latest > last_read {
-            known.unsettled.push_back((Instant::now(), changes.latest));
+        if !self.reread_after.is_empty() && changes.latest > seq {
+            known.counters.push_back((Instant::now(), changes.latest));
         }
         if changed {
             self.rebuild(&known, changes.latest);
@@ -170,34 +177,37 @@ impl LiveMemory {
         Ok(())
     }
 
-    /// Reads the feed again up to the latest counter that has settled (see [`SETTLE`]).
+    /// Reads each stretch of the feed again that has reached an age of `reread_after`.
     async fn reread_settled(&self, store: &dyn Store) -> StoreResult<()> {
-        let Some(settle) = self.settle else {
-            return Ok(());
-        };
-        let (after, upto) = {
-            let known = self.patterns.lock().await;
-            let Some(upto) = known.settled_counter(settle) else {
-                return Ok(());
+        for (stage, &age) in self.reread_after.iter().enumerate() {
+            let (after, upto) = {
+                let known = self.patterns.lock().await;
+                match known.counter_read_before(age) {
+                    Some(upto) if upto > known.reread_upto[stage] => {
+                        (known.reread_upto[stage], upto)
+                    }
+                    _ => continue,
+                }
             };
-            (known.settled, upto)
-        };
-        // Without the lock: the first stretch holds every CP, and polls and writes must not
-        // wait for it. What a poll applies meanwhile is newer, and `apply` keeps it.
-        let again = store.changes_between(after, Some(upto)).await?;
-        let mut known = self.patterns.lock().await;
-        let mut changed = false;
-        for change in again.changes {
-            changed |= known.apply(change);
-        }
-        known.settled = upto;
-        known.unsettled.retain(|&(_, counter)| counter > upto);
-        if changed {
-            tracing::info!(
-                upto,
-                "a CP change reached the feed after a poll had passed it; indexed now"
-            );
-            self.rebuild(&known, self.index.snapshot().seq);
+            // Without the lock: the first stretch holds every CP, and polls and writes must
+            // not wait for it. What a poll applies meanwhile is newer, and `apply` keeps it.
+            let again = store.changes_between(after, Some(upto)).await?;
+            let mut known = self.patterns.lock().await;
+            let mut changed = false;
+            for change in again.changes {
+                changed |= known.apply(change);
+            }
+            known.reread_upto[stage] = upto;
+            let done = known.reread_upto.iter().copied().min().unwrap_or(upto);
+            known.counters.retain(|&(_, counter)| counter > done);
+            if changed {
+                tracing::info!(
+                    upto,
+                    after_ms = age.as_millis() as u64,
+                    "a CP change reached the feed after a poll had passed it; indexed now"
+                );
+                self.rebuild(&known, self.index.snapshot().seq);
+            }
         }
         Ok(())
     }
@@ -303,67 +313,79 @@ mod tests {
     }
 
     /// On Cassandra a commit's rows can reach a reader after its change counter, and a poll
-    /// then passes the CP by. The embedded store's commits are atomic, so the test makes one
-    /// land late itself: the CP's change number is moved out of the feed's reach while the
+    /// then passes the CP by. The embedded store's commits are atomic, so the test makes CPs
+    /// land late itself: a CP's change number is moved out of the feed's reach while the
     /// index polls, and put back after.
+    async fn create(store: &EmbeddedStore, object: &str) -> Uuid {
+        let cp = store
+            .create_pattern(content(object), None, &Actor::cli())
+            .await;
+        cp.unwrap().id
+    }
+
     #[tokio::test]
     async fn a_change_that_lands_after_a_poll_passed_it_is_indexed_once_settled() {
         let dir = tempfile::tempdir().unwrap();
         let store = EmbeddedStore::open(dir.path()).unwrap();
-        let late = store
-            .create_pattern(content("Large rock"), None, &Actor::cli())
-            .await
-            .unwrap();
         let db = rusqlite::Connection::open(dir.path().join("cpmem.sqlite3")).unwrap();
-        let seq: i64 = db
-            .query_row(
+        let seq_of = |id: Uuid| -> i64 {
+            db.query_row(
                 "SELECT change_seq FROM patterns WHERE id = ?1",
-                [late.id.to_string()],
+                [id.to_string()],
                 |r| r.get(0),
-            )
-            .unwrap();
-        let move_change = |to: i64| {
-            db.execute(
-                "UPDATE patterns SET change_seq = ?1 WHERE id = ?2",
-                rusqlite::params![to, late.id.to_string()],
             )
             .unwrap()
         };
-        let settle = Duration::from_millis(100);
-        let memory = LiveMemory::settling_after(settle);
+        let move_change = |id: Uuid, to: i64| {
+            db.execute(
+                "UPDATE patterns SET change_seq = ?1 WHERE id = ?2",
+                rusqlite::params![to, id.to_string()],
+            )
+            .unwrap()
+        };
+        let first = Duration::from_millis(100);
+        let memory = LiveMemory::rereading_after(&[first, 20 * first]);
+        let indexed = |id| memory.index.snapshot().get(&id).is_some();
 
-        move_change(-1);
+        let late = create(&store, "Large rock").await;
+        let seq = seq_of(late);
+        move_change(late, -1);
         memory.catch_up(&store).await.unwrap();
         assert_eq!(
             memory.index.snapshot().seq,
             seq as u64,
             "the counter was read"
         );
-        move_change(seq);
+        move_change(late, seq);
         // `catch_up` alone never reads again: the poll has passed the CP for good.
         memory.catch_up(&store).await.unwrap();
-        assert!(memory.index.snapshot().get(&late.id).is_none());
-
-        tokio::time::sleep(settle).await;
+        assert!(!indexed(late));
+        tokio::time::sleep(first).await;
         memory.refresh(&store).await.unwrap();
-        assert!(
-            memory.index.snapshot().get(&late.id).is_some(),
-            "the settled stretch of the feed was read again"
-        );
+        assert!(indexed(late), "the first re-read found it");
 
-        // A CP a poll saw is read again too, and changes nothing.
-        let seen = store
-            .create_pattern(content("Small stone"), None, &Actor::cli())
-            .await
-            .unwrap();
+        // One that lands after the first re-read too: the second finds it.
+        let later = create(&store, "Small stone").await;
+        let seq = seq_of(later);
+        move_change(later, -1);
         memory.catch_up(&store).await.unwrap();
-        let indexed = memory.index.snapshot();
-        assert!(indexed.get(&seen.id).is_some());
-        tokio::time::sleep(settle).await;
+        tokio::time::sleep(first).await;
+        memory.refresh(&store).await.unwrap();
+        assert!(!indexed(later));
+        move_change(later, seq);
+        // A CP a poll saw is read again too, and changes nothing.
+        let seen = create(&store, "Rubble").await;
+        memory.catch_up(&store).await.unwrap();
+        let snapshot = memory.index.snapshot();
+        assert!(indexed(seen) && !indexed(later));
+        tokio::time::sleep(first).await;
         memory.refresh(&store).await.unwrap();
         assert!(
-            Arc::ptr_eq(&indexed, &memory.index.snapshot()),
+            Arc::ptr_eq(&snapshot, &memory.index.snapshot()),
             "reading a known change again rebuilt the index"
         );
+        tokio::time::sleep(20 * first).await;
+        memory.refresh(&store).await.unwrap();
+        assert!(indexed(later), "the second re-read found it");
     }
 }
