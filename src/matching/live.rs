@@ -312,10 +312,6 @@ mod tests {
         assert_eq!(known.deleted[&Uuid::nil()].version, 2);
     }
 
-    /// On Cassandra a commit's rows can reach a reader after its change counter, and a poll
-    /// then passes the CP by. The embedded store's commits are atomic, so the test makes CPs
-    /// land late itself: a CP's change number is moved out of the feed's reach while the
-    /// index polls, and put back after.
     async fn create(store: &EmbeddedStore, object: &str) -> Uuid {
         let cp = store
             .create_pattern(content(object), None, &Actor::cli())
@@ -323,6 +319,10 @@ mod tests {
         cp.unwrap().id
     }
 
+    /// On Cassandra a commit's rows can reach a reader after its change counter, and a poll
+    /// then passes the CP by. The embedded store's commits are atomic, so the test makes CPs
+    /// land late itself: a CP's change number is moved out of the feed's reach while the
+    /// index polls, and put back after.
     #[tokio::test]
     async fn a_change_that_lands_after_a_poll_passed_it_is_indexed_once_settled() {
         let dir = tempfile::tempdir().unwrap();
