@@ -218,18 +218,25 @@ impl LiveMemory {
         self.index.replace(snapshot);
     }
 
-    /// One poll: applies the CP changes since the last one, reads again what has settled,
-    /// and reloads pins and rewards.
+    /// One poll: applies the CP changes since the last one and reloads pins and rewards.
     pub async fn refresh(&self, store: &dyn Store) -> StoreResult<()> {
         self.catch_up(store).await?;
-        self.reread_settled(store).await?;
         self.set_pins(store.preload_pins().await?);
         write(&self.rewards, Arc::new(store.reward_table().await?));
         Ok(())
     }
 
-    /// Polls for the life of the process; a failed poll is logged and retried.
-    pub fn spawn_refresher(self: &Arc<Self>, store: Arc<dyn Store>) -> tokio::task::JoinHandle<()> {
+    /// Polls for the life of the process and, when the feed is read again, re-reads it in a
+    /// loop of its own, so that a long re-read never holds up the polls. A failed round is
+    /// logged and retried.
+    pub fn spawn_refresher(self: &Arc<Self>, store: Arc<dyn Store>) {
+        self.spawn_every_poll(store.clone(), Round::Poll);
+        if !self.reread_after.is_empty() {
+            self.spawn_every_poll(store, Round::Reread);
+        }
+    }
+
+    fn spawn_every_poll(self: &Arc<Self>, store: Arc<dyn Store>, round: Round) {
         let memory = Arc::downgrade(self);
         tokio::spawn(async move {
             let mut ticker = tokio::time::interval(POLL_INTERVAL);
@@ -239,12 +246,23 @@ impl LiveMemory {
                 let Some(memory) = memory.upgrade() else {
                     break;
                 };
-                if let Err(e) = memory.refresh(store.as_ref()).await {
-                    tracing::warn!(error = %e.with_causes(), "refreshing the match index failed; keeping the last one");
+                let done = match round {
+                    Round::Poll => memory.refresh(store.as_ref()).await,
+                    Round::Reread => memory.reread_settled(store.as_ref()).await,
+                };
+                if let Err(e) = done {
+                    tracing::warn!(error = %e.with_causes(), ?round, "refreshing the match index failed; keeping the last one");
                 }
             }
-        })
+        });
     }
+}
+
+/// What a refresher loop does each time.
+#[derive(Debug, Clone, Copy)]
+enum Round {
+    Poll,
+    Reread,
 }
 
 #[cfg(test)]
@@ -361,7 +379,7 @@ mod tests {
         memory.catch_up(&store).await.unwrap();
         assert!(!indexed(late));
         tokio::time::sleep(first).await;
-        memory.refresh(&store).await.unwrap();
+        memory.reread_settled(&store).await.unwrap();
         assert!(indexed(late), "the first re-read found it");
 
         // One that lands after the first re-read too: the second finds it.
@@ -370,7 +388,7 @@ mod tests {
         move_change(later, -1);
         memory.catch_up(&store).await.unwrap();
         tokio::time::sleep(first).await;
-        memory.refresh(&store).await.unwrap();
+        memory.reread_settled(&store).await.unwrap();
         assert!(!indexed(later));
         move_change(later, seq);
         // A CP a poll saw is read again too, and changes nothing.
@@ -379,13 +397,13 @@ mod tests {
         let snapshot = memory.index.snapshot();
         assert!(indexed(seen) && !indexed(later));
         tokio::time::sleep(first).await;
-        memory.refresh(&store).await.unwrap();
+        memory.reread_settled(&store).await.unwrap();
         assert!(
             Arc::ptr_eq(&snapshot, &memory.index.snapshot()),
             "reading a known change again rebuilt the index"
         );
         tokio::time::sleep(20 * first).await;
-        memory.refresh(&store).await.unwrap();
+        memory.reread_settled(&store).await.unwrap();
         assert!(indexed(later), "the second re-read found it");
     }
 }
