@@ -268,33 +268,17 @@ enum Round {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::domain::{Action, Actor, Condition, PatternContent, Step, Text};
+    use crate::domain::{Actor, PatternContent};
     use crate::store::PatternStore;
     use crate::store::embedded::EmbeddedStore;
 
     fn content(object: &str) -> PatternContent {
-        let text = |s: &str| Some(Text::parse(s, "t").unwrap());
-        PatternContent {
-            cp_num: None,
-            name: Text::parse("n", "name").unwrap(),
-            participant: None,
-            round: Some(1),
-            event_time: None,
-            situation: vec![Condition {
-                object: text(object),
-                ..Default::default()
-            }],
-            situation_flat: Condition::default(),
-            end_conditions: vec![],
-            steps: vec![Step {
-                human: None,
-                robot: Some(Action {
-                    action: text("Pick up <object>"),
-                    ..Default::default()
-                }),
-            }],
-            outcome: None,
-        }
+        let cp = serde_json::json!({
+            "name": "name",
+            "situation": [{"object": object}],
+            "steps": [{"robot": {"action": "Pick up <object>"}}],
+        });
+        crate::domain::parse_pattern_json(cp).unwrap()
     }
 
     /// The re-read runs beside polls, so it can apply a CP's older state after a poll applied
