@@ -234,8 +234,7 @@ async fn replicas_share_cps_disables_and_the_selection() {
     // poll after a bulk import reads all 209 CPs at QUORUM: under CI's load that took A more
     // than the 10 s the two replicas once shared. A poll can also pass a CP whose rows were
     // still landing; the index reads that stretch again 1 s and 15 s on
-    // (`matching::live::REREAD_AFTER`).
-    // (The 1 s promise is for a change, below.)
+    // (`matching::live::REREAD_AFTER`). The 1 s promise is for a change, below.
     let imported = Instant::now();
     for (name, replica) in [("B", &b), ("A", &a)] {
         while !matched(replica, &robot, &facts).await.contains(&id) {
