@@ -91,6 +91,13 @@ impl Known {
         }
     }
 
+    /// Whether the index must be rebuilt for these changes.
+    fn apply_all(&mut self, changes: Vec<Change>) -> bool {
+        changes
+            .into_iter()
+            .fold(false, |changed, change| self.apply(change) | changed)
+    }
+
     /// The latest counter a poll read at least `age` ago.
     fn counter_read_before(&self, age: Duration) -> Option<u64> {
         self.counters
@@ -113,7 +120,7 @@ impl LiveMemory {
     }
 
     /// One whose feed is read again at each of these ages (tests set them short).
-    pub fn rereading_after(ages: &[Duration]) -> Self {
+    fn rereading_after(ages: &[Duration]) -> Self {
         Self {
             reread_after: ages.to_vec(),
             patterns: tokio::sync::Mutex::new(Known {
@@ -164,10 +171,7 @@ impl LiveMemory {
         let mut known = self.patterns.lock().await;
         let seq = self.index.snapshot().seq;
         let changes = store.changes_since(seq).await?;
-        let mut changed = changes.latest != seq;
-        for change in changes.changes {
-            changed |= known.apply(change);
-        }
+        let changed = known.apply_all(changes.changes) | (changes.latest != seq);
         if !self.reread_after.is_empty() && changes.latest > seq {
             known.counters.push_back((Instant::now(), changes.latest));
         }
@@ -193,10 +197,7 @@ impl LiveMemory {
             // not wait for it. What a poll applies meanwhile is newer, and `apply` keeps it.
             let again = store.changes_between(after, Some(upto)).await?;
             let mut known = self.patterns.lock().await;
-            let mut changed = false;
-            for change in again.changes {
-                changed |= known.apply(change);
-            }
+            let changed = known.apply_all(again.changes);
             known.reread_upto[stage] = upto;
             let done = known.reread_upto.iter().copied().min().unwrap_or(upto);
             known.counters.retain(|&(_, counter)| counter > done);
