@@ -46,9 +46,9 @@ pub(super) trait Kernels: Copy {
     fn row_times(self, x: &[f32], w: &[f32]) -> [f32; H];
     /// [`Self::row_times`] of [`ROWS`] rows of one length against the same `W`.
     fn rows_times(self, xs: [&[f32]; ROWS], w: &[f32]) -> [[f32; H]; ROWS];
-    /// `G += Σ_j t_jᵀ g_j` for `G` `[dim][8]`, `t_j` row `sentences[j]` of `text` (`[_][dim]`)
+    /// `G = Σ_j t_jᵀ g_j` for `G` `[dim][8]`, `t_j` row `sentences[j]` of `text` (`[_][dim]`)
     /// and `g_j` row j of `g` (`[len(sentences)][8]`): a text block's weight gradient.
-    fn add_outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]);
+    fn outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]);
     /// `a · b + c`, in one fused instruction where the CPU has one (the small products of
     /// layer 2 and the classifier are bound by instruction count, not memory).
     fn mul_add(self, a: f32, b: f32, c: f32) -> f32;
@@ -69,8 +69,9 @@ impl Kernels for Portable {
     }
 
     #[inline(always)]
-    fn add_outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]) {
+    fn outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]) {
         let dim = gw.len() / H;
+        gw.fill(0.0);
         for (&s, g) in sentences.iter().zip(g.chunks_exact(H)) {
             outer_add(
                 self,
@@ -156,7 +157,7 @@ impl Kernels for Fma {
     /// from a transposed copy per block: those were nearly five times the text, and more than
     /// a core's L2).
     #[inline(always)]
-    fn add_outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]) {
+    fn outer_products(self, gw: &mut [f32], text: &[f32], sentences: &[usize], g: &[f32]) {
         use pulp::bytemuck::cast;
         let simd = self.0;
         let dim = gw.len() / H;
@@ -174,10 +175,11 @@ impl Kernels for Fma {
                 }
             }
             for (row, a) in tile.iter_mut().zip(acc) {
-                *row = cast(simd.add_f32x8(cast(*row), a));
+                *row = cast(a);
             }
         }
         let done = tiles.len() * 8;
+        rest.as_flattened_mut().fill(0.0);
         for (&s, g) in sentences.iter().zip(g_rows) {
             let x = &text[s * dim + done..(s + 1) * dim];
             outer_add(self, rest.as_flattened_mut(), x, g);
@@ -313,21 +315,19 @@ mod tests {
             let text: Vec<f32> = (0..5 * dim).map(|_| next()).collect();
             for sentences in [vec![2], vec![0, 4, 1], vec![3, 3, 0, 1, 2, 4, 4, 0, 2]] {
                 let g: Vec<f32> = (0..sentences.len() * H).map(|_| next()).collect();
-                let start: Vec<f32> = (0..dim * H).map(|_| next()).collect();
-                let mut portable = start.clone();
-                Portable.add_outer_products(&mut portable, &text, &sentences, &g);
-                let mut fused = start.clone();
-                avx2.vectorize(|| Fma(avx2).add_outer_products(&mut fused, &text, &sentences, &g));
+                // Whatever the output held before is overwritten.
+                let before: Vec<f32> = (0..dim * H).map(|_| next()).collect();
+                let mut portable = before.clone();
+                Portable.outer_products(&mut portable, &text, &sentences, &g);
+                let mut fused = before.clone();
+                avx2.vectorize(|| Fma(avx2).outer_products(&mut fused, &text, &sentences, &g));
                 for i in 0..dim {
                     for c in 0..H {
-                        let exact: f64 = f64::from(start[i * H + c])
-                            + sentences
-                                .iter()
-                                .enumerate()
-                                .map(|(j, &s)| {
-                                    f64::from(text[s * dim + i]) * f64::from(g[j * H + c])
-                                })
-                                .sum::<f64>();
+                        let exact: f64 = sentences
+                            .iter()
+                            .enumerate()
+                            .map(|(j, &s)| f64::from(text[s * dim + i]) * f64::from(g[j * H + c]))
+                            .sum::<f64>();
                         for (kernel, got) in
                             [("portable", portable[i * H + c]), ("fma", fused[i * H + c])]
                         {

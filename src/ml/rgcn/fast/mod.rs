@@ -178,8 +178,6 @@ struct Buffers {
     dh2: Vec<f32>,
     dp: Vec<f32>,
     dm_cp: Vec<f32>,
-    up_t: Vec<f32>,  // [dim][6]: W_upᵀ
-    dup_t: Vec<f32>, // [dim][8]: dW_upᵀ, the features padded to a register
 }
 
 /// Some weight slabs and a run of whole graphs: the slabs' pair products, gradient and Adam
@@ -193,6 +191,8 @@ struct Share {
     /// Slabs that cp sources use, and each cp pair's index into them.
     cp_slabs: Vec<usize>,
     cp_slab_of_pair: Vec<usize>,
+    /// Whether `W_up`'s gradient and step are this share's ([`CP_SHARE`]).
+    owns_w_up: bool,
     /// The nodes (of either share) each pair's product goes to, in node order.
     users_start: Vec<usize>,
     users: Vec<Link>,
@@ -373,7 +373,6 @@ impl FastRgcn {
             let range = nodes[share].clone();
             let l1: Vec<Vec<Link>> = l1_rows.by_ref().take(range.len()).collect();
             Share::new(
-                dim,
                 share,
                 (0..SLABS).filter(|&s| owner[s] == share).collect(),
                 std::mem::take(&mut pairs[share]),
@@ -529,7 +528,6 @@ impl NodeSums {
 impl Share {
     #[allow(clippy::too_many_arguments)]
     fn new(
-        dim: usize,
         share: usize,
         slabs: Vec<usize>,
         pairs: Vec<Pair>,
@@ -566,13 +564,13 @@ impl Share {
         let (l1_start, l1) = csr(l1_rows);
         let (users_start, users) = csr(users_rows);
         let (n, npairs, ncs) = (nodes.len(), pairs.len(), cp_slabs.len());
-        let up = if share == CP_SHARE { dim } else { 0 };
         Self {
             slabs,
             pairs,
             text_blocks,
             cp_slabs,
             cp_slab_of_pair,
+            owns_w_up: share == CP_SHARE,
             users_start,
             users,
             nodes,
@@ -590,8 +588,6 @@ impl Share {
                 dh2: vec![0.0; n * H],
                 dp: vec![0.0; npairs * H],
                 dm_cp: vec![0.0; ncs * CP_FEATURES * H],
-                up_t: vec![0.0; up * CP_FEATURES],
-                dup_t: vec![0.0; up * H],
             },
         }
     }
@@ -936,19 +932,22 @@ impl Phase for PairBackward<'_> {
             }
             dp.copy_from_slice(&acc);
         }
-        for &slab in &share.slabs {
-            grads.w1[slab * d * H..(slab + 1) * d * H].fill(0.0);
-        }
-        // dW_slab = Tᵀ · dP.
+        // dW_slab = Tᵀ · dP, written over the last epoch's gradient (a slab's text pairs are one
+        // block, being sorted by slab); slabs without text start from zero.
         for block in &share.text_blocks {
-            kernels.add_outer_products(
+            kernels.outer_products(
                 &mut grads.w1[block.slab * d * H..(block.slab + 1) * d * H],
                 &inputs.text,
                 &block.sentences,
                 &b.dp[block.pairs.start * H..block.pairs.end * H],
             );
         }
-        if b.up_t.is_empty() {
+        for &slab in &share.slabs {
+            if !share.text_blocks.iter().any(|block| block.slab == slab) {
+                grads.w1[slab * d * H..(slab + 1) * d * H].fill(0.0);
+            }
+        }
+        if !share.owns_w_up {
             return;
         }
         b.dm_cp.fill(0.0);
@@ -964,49 +963,34 @@ impl Phase for PairBackward<'_> {
                 );
             }
         }
-        // Through M_r = W_up · W_r: dW_r += W_upᵀ dM_r, dW_up += dM_r W_rᵀ. One pass over
-        // each slab's rows does both: row i of dW_r gains W_upᵀ[i] · dM_r, and row i of
-        // dW_upᵀ gains W_r[i] · dM_rᵀ, both 8-lane row products (dW_up by columns would be
-        // a horizontal sum per entry). dW_upᵀ is transposed into place once at the end.
-        for (i, row) in b.up_t.chunks_exact_mut(CP_FEATURES).enumerate() {
-            for (f, u) in row.iter_mut().enumerate() {
-                *u = params.w_up[f * d + i];
-            }
-        }
-        b.dup_t.fill(0.0);
-        for (k, &slab) in share.cp_slabs.iter().enumerate() {
-            let dm = &b.dm_cp[k * CP_FEATURES * H..(k + 1) * CP_FEATURES * H];
-            // dM_rᵀ, `[8][8]` with the features padded to a register.
-            let mut dm_t = [0f32; H * H];
-            for f in 0..CP_FEATURES {
-                for j in 0..H {
-                    dm_t[j * H + f] = dm[f * H + j];
-                }
-            }
-            let w = &params.w1[slab * d * H..(slab + 1) * d * H];
-            let gw = &mut grads.w1[slab * d * H..(slab + 1) * d * H];
-            let rows = gw
-                .chunks_exact_mut(H)
-                .zip(w.chunks_exact(H))
-                .zip(b.up_t.chunks_exact(CP_FEATURES))
-                .zip(b.dup_t.chunks_exact_mut(H));
-            for (((gw_row, w_row), up_row), dup_row) in rows {
-                let gw_row: &mut [f32; H] = gw_row.try_into().expect("rows of 8");
-                let dup_row: &mut [f32; H] = dup_row.try_into().expect("rows of 8");
-                for (g, v) in gw_row.iter_mut().zip(short_row_times(kernels, up_row, dm)) {
+        // Through M_r = W_up · W_r: dW_r += W_upᵀ dM_r and dW_up += dM_r W_rᵀ, one row i of
+        // the slabs at a time. Row i of each dW_r gains W_upᵀ[i] · dM_r (an 8-lane row
+        // product); column i of dW_up gains Σ_r dM_r · W_r[i], summed lane by lane over the
+        // slabs in registers and across the lanes once per feature, and written straight into
+        // place: no transposed copies of W_up and dW_up, and dW_up's entries stored once.
+        let dm = &b.dm_cp;
+        for i in 0..d {
+            let up: [f32; CP_FEATURES] = std::array::from_fn(|f| params.w_up[f * d + i]);
+            let mut dup = [[0f32; H]; CP_FEATURES];
+            for (k, &slab) in share.cp_slabs.iter().enumerate() {
+                let dm: &[f32; CP_FEATURES * H] = dm[k * CP_FEATURES * H..][..CP_FEATURES * H]
+                    .try_into()
+                    .expect("6 rows of 8");
+                let row = (slab * d + i) * H;
+                let w: &[f32; H] = params.w1[row..row + H].try_into().expect("rows of 8");
+                let gw: &mut [f32; H] =
+                    (&mut grads.w1[row..row + H]).try_into().expect("rows of 8");
+                for (g, v) in gw.iter_mut().zip(short_row_times(kernels, &up, dm)) {
                     *g += v;
                 }
-                for (g, v) in dup_row
-                    .iter_mut()
-                    .zip(short_row_times(kernels, w_row, &dm_t))
-                {
-                    *g += v;
+                for (f, lanes) in dup.iter_mut().enumerate() {
+                    for j in 0..H {
+                        lanes[j] = kernels.mul_add(w[j], dm[f * H + j], lanes[j]);
+                    }
                 }
             }
-        }
-        for (i, row) in b.dup_t.chunks_exact(H).enumerate() {
-            for (f, &g) in row[..CP_FEATURES].iter().enumerate() {
-                grads.w_up[f * d + i] = g;
+            for (f, lanes) in dup.iter().enumerate() {
+                grads.w_up[f * d + i] = lanes.iter().sum();
             }
         }
     }
