@@ -733,8 +733,8 @@ impl Phase for NodeForward<'_> {
                 }
             }
             // The max as a tree over the lanes, then the first class at it: what a fold
-            // keeping the first strictly greater gives, in a third of the time (the fold was
-            // a chain of ten dependent steps a node).
+            // keeping the first strictly greater gives. The fold, ten dependent steps a node,
+            // made this loop 22 µs an epoch on the study CPs; with the tree it takes 14.
             let max = lane_max(&z);
             let arg = z[..C].iter().position(|&v| v == max).unwrap_or(0);
             let label = share.labels[i];
@@ -997,8 +997,8 @@ impl Phase for PairBackward<'_> {
 }
 
 /// The max of 16 lanes as a tree of lane-wise maxima (the same value as a fold: max is
-/// exact). A comparison rather than `f32::max`, whose NaN rule costs two more instructions
-/// a lane and kept LLVM from using whole registers.
+/// exact). A comparison rather than `f32::max`, whose NaN rule LLVM compiled to a compare
+/// and a blend besides each max: with it, the tree was no faster than the fold.
 #[inline(always)]
 fn lane_max(z: &[f32; C_PADDED]) -> f32 {
     let mut lanes = *z;
