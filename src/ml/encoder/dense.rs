@@ -5,9 +5,8 @@
 //! it again before the bias pass, and gemm packs the weights anew whenever the batch has more
 //! than a few rows. Here the weights are packed once, at load, into panels of [`NR`] output
 //! columns in the order the kernel reads them; the input rows are packed once per product;
-//! each product goes
-//! straight to its place in the output with the bias (and, for the inner feed-forward
-//! layer, the GELU) applied on the way. `gemm::gemm` itself is out of reach: it is
+//! each tile of the product starts from the bias and goes straight to its place in the
+//! output, the inner feed-forward layer's GELU applied on the way. `gemm::gemm` itself is out of reach: it is
 //! `unsafe`, and the crate forbids unsafe code.
 //!
 //! The kernel is [`MR`] rows by [`NR`] columns, held in 12 of AVX2's 16 vector registers;
@@ -83,7 +82,6 @@ impl Dense {
         let (d_in, d_out) = (self.d_in, self.d_out());
         assert_eq!(x.len() % d_in, 0, "whole rows");
         let rows = x.len() / d_in;
-        let n_panels = self.panels.len() / d_in;
         // The rows packed `MR` at a time, `k` major (`[micro block][k][MR]`, zero past the
         // last row), so the kernel reads them in order: once here, not once per task.
         let mut packed = vec![[0f32; MR]; rows.div_ceil(MR) * d_in];
@@ -97,59 +95,33 @@ impl Dense {
                     }
                 }
             });
-        // The product block by block: `[row block][panel][MB rows][NR]`, so each task's
-        // share (one row block, a run of panels) is one contiguous slice.
-        let mut blocked = vec![Lanes([0.0; NR]); rows.div_ceil(MB) * n_panels * MB];
-        let mut tasks = Vec::new();
-        for (b, block) in blocked.chunks_mut(n_panels * MB).enumerate() {
-            for (g, out) in block.chunks_mut(PANELS_PER_TASK * MB).enumerate() {
-                let micro = (b * MB / MR)..((b + 1) * MB).min(rows).div_ceil(MR);
+        // Each task owns its columns of its rows of `y`, one slice per row, and writes them
+        // whole: the bias starts the sums and the GELU is applied to each finished tile while
+        // it is in L1, so `y` is never zeroed, re-read or unblocked.
+        let mut y = vec![0f32; rows * d_out];
+        let columns = PANELS_PER_TASK * NR;
+        let mut tasks = Vec::with_capacity(rows.div_ceil(MB) * d_out.div_ceil(columns));
+        for (b, block) in y.chunks_mut(MB * d_out).enumerate() {
+            let micro = (b * MB / MR)..((b + 1) * MB).min(rows).div_ceil(MR);
+            let first = tasks.len();
+            for (g, bias) in self.bias.chunks(columns).enumerate() {
                 tasks.push(Task {
                     a: &packed[micro.start * d_in..micro.end * d_in],
-                    panels: &self.panels[g * PANELS_PER_TASK * d_in..][..out.len() / MB * d_in],
+                    panels: &self.panels[g * PANELS_PER_TASK * d_in..][..bias.len().div_ceil(NR) * d_in],
+                    bias,
                     d_in,
-                    out,
+                    act,
+                    out: Vec::with_capacity(MB),
                 });
+            }
+            for row in block.chunks_mut(d_out) {
+                for (task, part) in tasks[first..].iter_mut().zip(row.chunks_mut(columns)) {
+                    task.out.push(part);
+                }
             }
         }
         tasks.into_par_iter().for_each(Task::run);
-
-        let mut y = vec![0f32; rows * d_out];
-        y.par_chunks_mut(MB * d_out)
-            .zip(blocked.par_chunks(n_panels * MB))
-            .for_each(|(y, block)| {
-                let bias = &self.bias;
-                pulp::Arch::new().dispatch(Unblock { y, block, bias });
-                if act == Activation::Gelu {
-                    super::kernels::gelu(y);
-                }
-            });
         y
-    }
-}
-
-/// One row block of the product back to row-major with the bias added, compiled for the
-/// widest vectors the CPU has (a closure would stay a function of its own, compiled without
-/// them).
-struct Unblock<'a> {
-    y: &'a mut [f32],   // [rows ≤ MB][d_out]
-    block: &'a [Lanes], // [panels][MB]
-    bias: &'a [f32],    // [d_out]
-}
-
-impl pulp::WithSimd for Unblock<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _: S) {
-        let d_out = self.bias.len();
-        for (i, row) in self.y.chunks_exact_mut(d_out).enumerate() {
-            for (p, (cols, bias)) in row.chunks_mut(NR).zip(self.bias.chunks(NR)).enumerate() {
-                let got = &self.block[p * MB + i].0;
-                for ((v, g), b) in cols.iter_mut().zip(got).zip(bias) {
-                    *v = g + b;
-                }
-            }
-        }
     }
 }
 
@@ -158,8 +130,11 @@ impl pulp::WithSimd for Unblock<'_> {
 struct Task<'a> {
     a: &'a [[f32; MR]],  // the rows, packed: [micro blocks ≤ MB / MR][d_in][MR]
     panels: &'a [Lanes], // [panels][d_in]
+    bias: &'a [f32],     // [the task's columns]
     d_in: usize,
-    out: &'a mut [Lanes], // [panels][MB]
+    act: Activation,
+    /// The task's columns of each of its rows of `y`.
+    out: Vec<&'a mut [f32]>,
 }
 
 impl Task<'_> {
@@ -171,26 +146,69 @@ impl Task<'_> {
         self.run_with(Portable);
     }
 
-    /// Every panel against every micro block of rows, [`KC`] steps of `k` at a time.
+    /// Every panel against every micro block of rows, [`KC`] steps of `k` at a time, each
+    /// [`MR`] × [`NR`] tile of `y` staged through registers: it starts as the bias, adds one
+    /// run of `k` per visit, and takes the activation on the last.
     #[inline(always)]
     fn run_with<K: Kernel>(self, kernel: K) {
         let Self {
             a,
             panels,
+            bias,
             d_in,
-            out,
+            act,
+            mut out,
         } = self;
         for k0 in (0..d_in).step_by(KC) {
             let k = k0..(k0 + KC).min(d_in);
-            for (w, out) in panels.chunks_exact(d_in).zip(out.chunks_exact_mut(MB)) {
+            let last = k.end == d_in;
+            for (p, (w, bias)) in panels.chunks_exact(d_in).zip(bias.chunks(NR)).enumerate() {
                 let w = &w[k.clone()];
-                for (a, out) in a.chunks_exact(d_in).zip(out.chunks_exact_mut(MR)) {
-                    let out: &mut [Lanes; MR] = out.try_into().expect("MR rows");
-                    kernel.block(&a[k.clone()], w, out);
+                let cols = p * NR..p * NR + bias.len();
+                for (a, rows) in a.chunks_exact(d_in).zip(out.chunks_mut(MR)) {
+                    let mut tile = [[0f32; NR]; MR];
+                    for (t, row) in tile.iter_mut().zip(rows.iter()) {
+                        stage_in(t, if k0 == 0 { bias } else { &row[cols.clone()] });
+                    }
+                    kernel.block(&a[k.clone()], w, &mut tile);
+                    if last && act == Activation::Gelu {
+                        super::kernels::gelu(tile.as_flattened_mut());
+                    }
+                    for (t, row) in tile.iter().zip(rows.iter_mut()) {
+                        stage_out(&mut row[cols.clone()], t);
+                    }
                 }
             }
         }
     }
+}
+
+/// One row of a tile from `y` (or the bias): a whole panel's width as one fixed-size copy,
+/// which compiles to two vector moves.
+#[inline(always)]
+fn stage_in(tile_row: &mut [f32; NR], from: &[f32]) {
+    match <&[f32; NR]>::try_from(from) {
+        Ok(whole) => *tile_row = *whole,
+        Err(_) => copy_edge(&mut tile_row[..from.len()], from),
+    }
+}
+
+/// One row of a tile back to `y`, as [`stage_in`] reads it.
+#[inline(always)]
+fn stage_out(to: &mut [f32], tile_row: &[f32; NR]) {
+    let n = to.len();
+    match <&mut [f32; NR]>::try_from(&mut *to) {
+        Ok(whole) => *whole = *tile_row,
+        Err(_) => copy_edge(to, &tile_row[..n]),
+    }
+}
+
+/// The last panel's columns when `d_out` is no multiple of [`NR`]. Out of line: inlined, LLVM
+/// merged it with the whole-panel copy into one `memcpy` call of variable length.
+#[cold]
+#[inline(never)]
+fn copy_edge(to: &mut [f32], from: &[f32]) {
+    to.copy_from_slice(from);
 }
 
 struct WithKernel<'a, K>(Task<'a>, K);
@@ -205,7 +223,7 @@ impl<K: Kernel> pulp::NullaryFnOnce for WithKernel<'_, K> {
 
 /// `out += a · w` for [`MR`] packed rows and one panel.
 trait Kernel: Copy {
-    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [Lanes; MR]);
+    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [[f32; NR]; MR]);
 }
 
 /// Plain arithmetic, for CPUs without AVX2 and FMA (LLVM vectorises it as it can).
@@ -214,8 +232,8 @@ struct Portable;
 
 impl Kernel for Portable {
     #[inline(always)]
-    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [Lanes; MR]) {
-        let mut acc = out.map(|o| o.0);
+    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [[f32; NR]; MR]) {
+        let mut acc = *out;
         for (a, w) in a.iter().zip(w) {
             for (acc, &a) in acc.iter_mut().zip(a) {
                 for (c, &w) in acc.iter_mut().zip(&w.0) {
@@ -223,9 +241,7 @@ impl Kernel for Portable {
                 }
             }
         }
-        for (o, acc) in out.iter_mut().zip(acc) {
-            o.0 = acc;
-        }
+        *out = acc;
     }
 }
 
@@ -237,11 +253,16 @@ struct Fma(pulp::x86::V3);
 #[cfg(target_arch = "x86_64")]
 impl Kernel for Fma {
     #[inline(always)]
-    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [Lanes; MR]) {
+    fn block(self, a: &[[f32; MR]], w: &[Lanes], out: &mut [[f32; NR]; MR]) {
         use pulp::bytemuck::cast;
         use pulp::f32x8;
         let simd = self.0;
-        let mut acc: [[f32x8; 2]; MR] = out.map(|o| cast(o.0));
+        // Element by element: `out.map(cast)` went through an out-of-line `try_map` and a
+        // `memcpy` of the whole tile.
+        let mut acc = [[simd.splat_f32x8(0.0); 2]; MR];
+        for (acc, o) in acc.iter_mut().zip(out.iter()) {
+            *acc = cast(*o);
+        }
         for (a, w) in a.iter().zip(w) {
             let [w0, w1]: [f32x8; 2] = cast(w.0);
             for (acc, &a) in acc.iter_mut().zip(a) {
@@ -251,7 +272,7 @@ impl Kernel for Fma {
             }
         }
         for (o, acc) in out.iter_mut().zip(acc) {
-            o.0 = cast(acc);
+            *o = cast(acc);
         }
     }
 }
@@ -330,12 +351,12 @@ mod tests {
             .chunks_exact(NR)
             .map(|c| Lanes(c.try_into().unwrap()))
             .collect();
-        let mut portable = [Lanes([0.0; NR]); MR];
-        let mut fused = [Lanes([0.0; NR]); MR];
+        let mut portable = [[0.0; NR]; MR];
+        let mut fused = [[0.0; NR]; MR];
         Portable.block(&a, &w, &mut portable);
         simd.vectorize(|| Fma(simd).block(&a, &w, &mut fused));
         for (p, f) in portable.iter().zip(&fused) {
-            for (p, f) in p.0.iter().zip(&f.0) {
+            for (p, f) in p.iter().zip(f) {
                 assert!((p - f).abs() < 1e-4, "{p} vs {f}");
             }
         }

@@ -70,7 +70,9 @@ impl Norm {
     }
 }
 
-/// LayerNorm over some rows, compiled for the widest vectors the CPU has (as [`GeluPass`]).
+/// LayerNorm over some rows, compiled for the widest vectors the CPU has (AVX-512 or AVX2,
+/// chosen at run time; a closure would stay a function of its own, compiled without those
+/// features).
 struct NormRows<'a> {
     norm: &'a Norm,
     rows: &'a mut [f32],
@@ -142,24 +144,12 @@ const LANES: usize = 32;
 /// The exact (erf) GELU, `x · Φ(x)`, in place: within 1e-6 of the double-precision value
 /// (`gelu_is_within_a_millionth_of_the_exact_one`). Past `|x| = 4√2` erf is 1 to within 2e-8
 /// and the argument is clamped there.
-/// One thread's share: the dense layer applies it to each block of rows it has written.
+///
+/// Always inlined, so it runs with its caller's vectors: the dense layer's tasks, compiled for
+/// AVX2 and FMA, apply it to each tile they finish.
+#[inline(always)]
 pub(crate) fn gelu(x: &mut [f32]) {
-    pulp::Arch::new().dispatch(GeluPass { x, c: &ERF_SERIES });
-}
-
-/// The GELU loop compiled for the widest vectors the CPU has (AVX-512 or AVX2, chosen at run
-/// time; a closure would stay a function of its own, compiled without those features).
-struct GeluPass<'a> {
-    x: &'a mut [f32],
-    c: &'a [f32; ERF_TERMS],
-}
-
-impl pulp::WithSimd for GeluPass<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _: S) {
-        gelu_chunk(self.x, self.c);
-    }
+    gelu_chunk(x, &ERF_SERIES);
 }
 
 #[inline(always)]
@@ -246,7 +236,7 @@ where
     out
 }
 
-/// One sentence's attention, compiled for the widest vectors the CPU has (as [`GeluPass`]).
+/// One sentence's attention, compiled for the widest vectors the CPU has (as [`NormRows`]).
 struct SentenceAttention<'a, B> {
     rows: &'a [f32],    // [len][3 · width]
     out: &'a mut [f32], // [len][width]
