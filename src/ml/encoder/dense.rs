@@ -78,27 +78,47 @@ impl Dense {
     /// # Shapes
     /// - x: `[rows][d_in]`
     /// - output: `[rows][d_out]`
+    #[cfg(test)]
     pub fn forward(&self, x: &[f32], act: Activation) -> Vec<f32> {
+        let mut y = Vec::new();
+        self.forward_into(x, act, &mut PackedRows::default(), &mut y);
+        y
+    }
+
+    /// `y = act(x · W + b)`, `y` resized to `[rows][d_out]`. `packed` and `y` are the
+    /// caller's so one pass allocates (and zeroes) each buffer once, not once a product.
+    pub fn forward_into(
+        &self,
+        x: &[f32],
+        act: Activation,
+        packed: &mut PackedRows,
+        y: &mut Vec<f32>,
+    ) {
         let (d_in, d_out) = (self.d_in, self.d_out());
         assert_eq!(x.len() % d_in, 0, "whole rows");
         let rows = x.len() / d_in;
         // The rows packed `MR` at a time, `k` major (`[micro block][k][MR]`, zero past the
         // last row), so the kernel reads them in order: once here, not once per task.
-        let mut packed = vec![[0f32; MR]; rows.div_ceil(MR) * d_in];
+        let packed = &mut packed.0;
+        packed.resize(rows.div_ceil(MR) * d_in, [0.0; MR]);
         packed
             .par_chunks_mut(d_in)
             .zip(x.par_chunks(MR * d_in))
             .for_each(|(packed, x)| {
+                let filled = x.len() / d_in;
                 for (i, row) in x.chunks_exact(d_in).enumerate() {
                     for (p, &v) in packed.iter_mut().zip(row) {
                         p[i] = v;
                     }
                 }
+                if filled < MR {
+                    packed.iter_mut().for_each(|p| p[filled..].fill(0.0));
+                }
             });
         // Each task owns its columns of its rows of `y`, one slice per row, and writes them
         // whole: the bias starts the sums and the GELU is applied to each finished tile while
-        // it is in L1, so `y` is never zeroed, re-read or unblocked.
-        let mut y = vec![0f32; rows * d_out];
+        // it is in L1, so `y` is never cleared, re-read or unblocked.
+        y.resize(rows * d_out, 0.0);
         let columns = PANELS_PER_TASK * NR;
         let mut tasks = Vec::with_capacity(rows.div_ceil(MB) * d_out.div_ceil(columns));
         for (b, block) in y.chunks_mut(MB * d_out).enumerate() {
@@ -107,7 +127,8 @@ impl Dense {
             for (g, bias) in self.bias.chunks(columns).enumerate() {
                 tasks.push(Task {
                     a: &packed[micro.start * d_in..micro.end * d_in],
-                    panels: &self.panels[g * PANELS_PER_TASK * d_in..][..bias.len().div_ceil(NR) * d_in],
+                    panels: &self.panels[g * PANELS_PER_TASK * d_in..]
+                        [..bias.len().div_ceil(NR) * d_in],
                     bias,
                     d_in,
                     act,
@@ -121,9 +142,12 @@ impl Dense {
             }
         }
         tasks.into_par_iter().for_each(Task::run);
-        y
     }
 }
+
+/// A product's input rows as the kernel reads them; see [`Dense::forward_into`].
+#[derive(Default)]
+pub(crate) struct PackedRows(Vec<[f32; MR]>);
 
 /// One task's share of a product: a block of at most [`MB`] input rows times a run of
 /// weight panels.

@@ -17,7 +17,7 @@
 use std::ops::Range;
 
 use super::EncoderError;
-use super::dense::{Activation, Dense};
+use super::dense::{Activation, Dense, PackedRows};
 use super::kernels::{self, Norm};
 use super::model::BertConfig;
 use super::mpnet::{MpnetConfig, relative_bucket};
@@ -285,17 +285,28 @@ impl FastEncoder {
             }
         }
         self.norm.forward(&mut x);
+        // Every layer's buffers are the same size: allocated by the first, reused after.
+        let mut packed = PackedRows::default();
+        let (mut qkv, mut attended, mut inner) = (Vec::new(), Vec::new(), Vec::new());
         for layer in &self.layers {
-            let qkv = layer.qkv.forward(&x, Activation::None);
+            layer
+                .qkv
+                .forward_into(&x, Activation::None, &mut packed, &mut qkv);
             // Two instances of the kernel, so BERT's pass keeps a bias that compiles away.
             let context = match &self.relative {
                 None => kernels::attention(&qkv, &spans, self.heads, |_, _| 0.0),
                 Some(r) => kernels::attention(&qkv, &spans, self.heads, |h, rel| r.get(h, rel)),
             };
-            let mut attended = layer.output.forward(&context, Activation::None);
+            let output = &layer.output;
+            output.forward_into(&context, Activation::None, &mut packed, &mut attended);
             layer.norm_1.add_forward(&mut attended, &x);
-            let inner = layer.inner.forward(&attended, Activation::Gelu);
-            x = layer.outer.forward(&inner, Activation::None);
+            let gelu = Activation::Gelu;
+            layer
+                .inner
+                .forward_into(&attended, gelu, &mut packed, &mut inner);
+            layer
+                .outer
+                .forward_into(&inner, Activation::None, &mut packed, &mut x);
             layer.norm_2.add_forward(&mut x, &attended);
         }
         debug_assert_eq!(x.len(), spans.last().map_or(0, |s| s.end) * d);
