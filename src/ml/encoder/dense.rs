@@ -6,8 +6,8 @@
 //! than a few rows. Here the weights are packed once, at load, into panels of [`NR`] output
 //! columns in the order the kernel reads them; the input rows are packed once per product;
 //! each tile of the product starts from the bias and goes straight to its place in the
-//! output, the inner feed-forward layer's GELU applied on the way. `gemm::gemm` itself is out of reach: it is
-//! `unsafe`, and the crate forbids unsafe code.
+//! output, the inner feed-forward layer's GELU applied on the way. `gemm::gemm` itself is out
+//! of reach: it is `unsafe`, and the crate forbids unsafe code.
 //!
 //! The kernel is [`MR`] rows by [`NR`] columns, held in 12 of AVX2's 16 vector registers;
 //! with FMA one step of `k` is two loads of weights, six broadcasts of inputs and twelve
@@ -115,9 +115,9 @@ impl Dense {
                     packed.iter_mut().for_each(|p| p[filled..].fill(0.0));
                 }
             });
-        // Each task owns its columns of its rows of `y`, one slice per row, and writes them
-        // whole: the bias starts the sums and the GELU is applied to each finished tile while
-        // it is in L1, so `y` is never cleared, re-read or unblocked.
+        // Each task owns its columns of its rows of `y`, one slice per row: the bias starts
+        // its sums and the GELU is applied to each finished tile while it is in L1, so no
+        // product needs a zeroed or blocked buffer, nor a pass of its own to unblock it.
         y.resize(rows * d_out, 0.0);
         let columns = PANELS_PER_TASK * NR;
         let mut tasks = Vec::with_capacity(rows.div_ceil(MB) * d_out.div_ceil(columns));
@@ -318,9 +318,11 @@ mod tests {
     }
 
     /// Every shape the blocking has an edge at: rows around `MR` and `MB`, columns around
-    /// `NR` and a task's panels, and a `d_in` that is no multiple of anything.
+    /// `NR` and a task's panels, and a `d_in` that is no multiple of anything; the last shape
+    /// is smaller than the ones before, so the reused buffers hold their leftovers.
     #[test]
     fn the_packed_product_is_the_plain_one() {
+        let (mut packed, mut y) = (PackedRows::default(), Vec::new());
         for (rows, d_in, d_out) in [
             (1, 3, 1),
             (5, 8, 24),
@@ -329,6 +331,7 @@ mod tests {
             (48, 5, 64),
             (49, 384, 130),
             (100, 9, 65),
+            (7, 384, 20),
         ] {
             let x = numbers(rows * d_in, 3);
             let w = numbers(d_out * d_in, 5);
@@ -336,6 +339,12 @@ mod tests {
             let dense = Dense::from_out_rows(&w, d_in, bias.clone());
             for act in [Activation::None, Activation::Gelu] {
                 let got = dense.forward(&x, act);
+                // The same through buffers the shapes before left larger and dirty.
+                dense.forward_into(&x, act, &mut packed, &mut y);
+                assert_eq!(
+                    y, got,
+                    "{rows}x{d_in}x{d_out} {act:?} through reused buffers"
+                );
                 assert_eq!(got.len(), rows * d_out);
                 for i in 0..rows {
                     for j in 0..d_out {
