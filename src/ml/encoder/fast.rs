@@ -288,26 +288,27 @@ impl FastEncoder {
         // Every layer's buffers are the same size: allocated by the first, reused after.
         let mut packed = PackedRows::default();
         let (mut qkv, mut attended, mut inner) = (Vec::new(), Vec::new(), Vec::new());
+        let plain = Activation::None;
         for layer in &self.layers {
-            layer
-                .qkv
-                .forward_into(&x, Activation::None, &mut packed, &mut qkv);
+            let Layer {
+                qkv: to_qkv,
+                output,
+                norm_1,
+                inner: to_inner,
+                outer,
+                norm_2,
+            } = layer;
+            to_qkv.forward_into(&x, plain, &mut packed, &mut qkv);
             // Two instances of the kernel, so BERT's pass keeps a bias that compiles away.
             let context = match &self.relative {
                 None => kernels::attention(&qkv, &spans, self.heads, |_, _| 0.0),
                 Some(r) => kernels::attention(&qkv, &spans, self.heads, |h, rel| r.get(h, rel)),
             };
-            let output = &layer.output;
-            output.forward_into(&context, Activation::None, &mut packed, &mut attended);
-            layer.norm_1.add_forward(&mut attended, &x);
-            let gelu = Activation::Gelu;
-            layer
-                .inner
-                .forward_into(&attended, gelu, &mut packed, &mut inner);
-            layer
-                .outer
-                .forward_into(&inner, Activation::None, &mut packed, &mut x);
-            layer.norm_2.add_forward(&mut x, &attended);
+            output.forward_into(&context, plain, &mut packed, &mut attended);
+            norm_1.add_forward(&mut attended, &x);
+            to_inner.forward_into(&attended, Activation::Gelu, &mut packed, &mut inner);
+            outer.forward_into(&inner, plain, &mut packed, &mut x);
+            norm_2.add_forward(&mut x, &attended);
         }
         debug_assert_eq!(x.len(), spans.last().map_or(0, |s| s.end) * d);
         debug_assert!(self.layers.iter().all(|l| l.qkv.d_out() == 3 * d));
