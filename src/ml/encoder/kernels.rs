@@ -249,7 +249,7 @@ struct SentenceAttention<'a, B> {
 impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
     type Output = ();
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, simd: S) {
+    fn with_simd<S: pulp::Simd>(self, _: S) {
         let Self {
             rows,
             out,
@@ -263,59 +263,48 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
         // The keys as columns (`[width][padded]`, head h's in rows h · head_dim ..), so one
         // query's scores come out as whole vectors of keys, not as one dot product per key,
         // each ending in a horizontal sum.
-        let padded = len.next_multiple_of(S::F32_LANES);
+        let padded = len.next_multiple_of(KEY_LANES);
         let mut keys = vec![0f32; width * padded];
         for (j, row) in rows.chunks_exact(3 * width).enumerate() {
             for (column, &k) in keys.chunks_exact_mut(padded).zip(&row[width..2 * width]) {
                 column[j] = k;
             }
         }
-        let mut scores = vec![0f32; 2 * padded];
+        let mut scores = vec![0f32; padded];
         for h in 0..heads {
             let (q0, v0) = (h * head_dim, 2 * width + h * head_dim);
             let keys = &keys[h * head_dim * padded..][..head_dim * padded];
-            let query = |i: usize| &rows[i * 3 * width + q0..][..head_dim];
-            // Two queries at a time, so each vector of keys serves both and four sums are in
-            // flight; an odd last query is paired with itself.
-            for i in (0..len).step_by(2) {
-                let (first, second) = scores.split_at_mut(padded);
-                let next = (i + 1).min(len - 1);
-                pair_scores(
-                    simd,
-                    [query(i), query(next)],
-                    keys,
-                    [&mut *first, &mut *second],
-                );
-                for (i, scores) in [(i, first), (next, second)].into_iter().take(next - i + 1) {
-                    let scores = &mut scores[..len];
-                    for (j, score) in scores.iter_mut().enumerate() {
-                        *score = *score * scale + bias(h, j as isize - i as isize);
+            for i in 0..len {
+                let q = &rows[i * 3 * width + q0..][..head_dim];
+                key_scores(q, keys, &mut scores);
+                let scores = &mut scores[..len];
+                let mut max = f32::NEG_INFINITY;
+                for (j, score) in scores.iter_mut().enumerate() {
+                    *score = *score * scale + bias(h, j as isize - i as isize);
+                    max = max.max(*score);
+                }
+                for score in scores.iter_mut() {
+                    *score = exp_nonpositive(*score - max);
+                }
+                let inv_sum = 1.0 / scores.iter().sum::<f32>();
+                let ctx = &mut out[i * width + h * head_dim..][..head_dim];
+                let value = |j: usize| &rows[j * 3 * width + v0..][..head_dim];
+                // Four values a pass over the context: one load and store of it per four keys.
+                let (quads, rest) = scores.as_chunks::<4>();
+                for (t, p) in quads.iter().enumerate() {
+                    let p = p.map(|p| p * inv_sum);
+                    let v: [&[f32]; 4] = std::array::from_fn(|u| value(4 * t + u));
+                    for (c, ((a, b), (e, f))) in ctx
+                        .iter_mut()
+                        .zip(v[0].iter().zip(v[1]).zip(v[2].iter().zip(v[3])))
+                    {
+                        *c += (p[0] * a + p[1] * b) + (p[2] * e + p[3] * f);
                     }
-                    let max = lane_max(scores);
-                    for score in scores.iter_mut() {
-                        *score = exp_nonpositive(*score - max);
-                    }
-                    let inv_sum = 1.0 / scores.iter().sum::<f32>();
-                    let ctx = &mut out[i * width + h * head_dim..][..head_dim];
-                    let value = |j: usize| &rows[j * 3 * width + v0..][..head_dim];
-                    // Four values a pass over the context: one load and store of it per four
-                    // keys.
-                    let (quads, rest) = scores.as_chunks::<4>();
-                    for (t, p) in quads.iter().enumerate() {
-                        let p = p.map(|p| p * inv_sum);
-                        let v: [&[f32]; 4] = std::array::from_fn(|u| value(4 * t + u));
-                        for (c, ((a, b), (e, f))) in ctx
-                            .iter_mut()
-                            .zip(v[0].iter().zip(v[1]).zip(v[2].iter().zip(v[3])))
-                        {
-                            *c += (p[0] * a + p[1] * b) + (p[2] * e + p[3] * f);
-                        }
-                    }
-                    for (j, &p) in rest.iter().enumerate() {
-                        let p = p * inv_sum;
-                        for (c, v) in ctx.iter_mut().zip(value(4 * quads.len() + j)) {
-                            *c += p * v;
-                        }
+                }
+                for (j, &p) in rest.iter().enumerate() {
+                    let p = p * inv_sum;
+                    for (c, v) in ctx.iter_mut().zip(value(4 * quads.len() + j)) {
+                        *c += p * v;
                     }
                 }
             }
@@ -323,56 +312,41 @@ impl<B: Fn(usize, isize) -> f32> pulp::WithSimd for SentenceAttention<'_, B> {
     }
 }
 
-/// `scores[s][j] = q[s] · k_j` for two queries and the keys held as columns of `keys`
-/// (`[head_dim][padded]`, `padded` a whole number of vectors), a vector of keys at a time
-/// with fused multiply-adds: each vector of keys is loaded once for both queries, and even
-/// and odd components sum apart, so four sums are in flight per vector.
-#[inline(always)]
-fn pair_scores<S: pulp::Simd>(simd: S, q: [&[f32]; 2], keys: &[f32], scores: [&mut [f32]; 2]) {
-    let [first, second] = scores;
-    let (first, _) = S::as_mut_simd_f32s(first);
-    let (second, _) = S::as_mut_simd_f32s(second);
-    let (keys, _) = S::as_simd_f32s(keys);
-    let blocks = first.len();
-    let ((a2, a_rest), (b2, b_rest)) = (q[0].as_chunks::<2>(), q[1].as_chunks::<2>());
-    let splat = |v: f32| simd.splat_f32s(v);
-    for (block, (first, second)) in first.iter_mut().zip(second.iter_mut()).enumerate() {
-        let column = |d: usize| keys[d * blocks + block];
-        let zero = splat(0.0);
-        let (mut a_even, mut a_odd, mut b_even, mut b_odd) = (zero, zero, zero, zero);
-        for (t, (&[a0, a1], &[b0, b1])) in a2.iter().zip(b2).enumerate() {
-            let (even, odd) = (column(2 * t), column(2 * t + 1));
-            a_even = simd.mul_add_f32s(splat(a0), even, a_even);
-            a_odd = simd.mul_add_f32s(splat(a1), odd, a_odd);
-            b_even = simd.mul_add_f32s(splat(b0), even, b_even);
-            b_odd = simd.mul_add_f32s(splat(b1), odd, b_odd);
-        }
-        if let ([a0], [b0]) = (a_rest, b_rest) {
-            let last = column(q[0].len() - 1);
-            a_even = simd.mul_add_f32s(splat(*a0), last, a_even);
-            b_even = simd.mul_add_f32s(splat(*b0), last, b_even);
-        }
-        *first = simd.add_f32s(a_even, a_odd);
-        *second = simd.add_f32s(b_even, b_odd);
-    }
-}
+/// Keys one vector of scores covers.
+const KEY_LANES: usize = 8;
 
-/// The largest of `x`, in eight running maxima: `if a > b` is what the vector units' max
-/// does, where `f32::max`'s rule for NaN kept the loop scalar.
+/// `scores[j] = q · k_j` for the keys held as columns of `keys` (`[q.len()][scores.len()]`),
+/// [`KEY_LANES`] keys at a time; even and odd components sum apart, so two additions are in
+/// flight per vector of keys.
 #[allow(clippy::needless_range_loop)] // lane loops become vector operations, as in `gelu_block`
 #[inline(always)]
-fn lane_max(x: &[f32]) -> f32 {
-    let (x8, rest) = x.as_chunks::<8>();
-    let mut acc = [f32::NEG_INFINITY; 8];
-    for x in x8 {
-        for l in 0..8 {
-            acc[l] = if x[l] > acc[l] { x[l] } else { acc[l] };
+fn key_scores(q: &[f32], keys: &[f32], scores: &mut [f32]) {
+    let padded = scores.len();
+    for (block, out) in scores.chunks_exact_mut(KEY_LANES).enumerate() {
+        let column = |d: usize| -> &[f32; KEY_LANES] {
+            keys[d * padded + block * KEY_LANES..][..KEY_LANES]
+                .try_into()
+                .expect("KEY_LANES wide")
+        };
+        let (mut even, mut odd) = ([0f32; KEY_LANES], [0f32; KEY_LANES]);
+        let (pairs, rest) = q.as_chunks::<2>();
+        for (t, &[qa, qb]) in pairs.iter().enumerate() {
+            let (a, b) = (column(2 * t), column(2 * t + 1));
+            for l in 0..KEY_LANES {
+                even[l] += qa * a[l];
+                odd[l] += qb * b[l];
+            }
+        }
+        if let [qa] = rest {
+            let a = column(q.len() - 1);
+            for l in 0..KEY_LANES {
+                even[l] += qa * a[l];
+            }
+        }
+        for l in 0..KEY_LANES {
+            out[l] = even[l] + odd[l];
         }
     }
-    let larger = |m: f32, v: f32| if v > m { v } else { m };
-    acc.into_iter()
-        .chain(rest.iter().copied())
-        .fold(f32::NEG_INFINITY, larger)
 }
 
 /// Mean of each sentence's token rows, L2-normalised (sentence-transformers' mean `Pooling`
