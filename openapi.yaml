@@ -3968,7 +3968,11 @@ components:
           $ref: '#/components/schemas/RunStatus'
         timings:
           type: object
-          description: Phase timings in seconds.
+          description: |-
+            Phase timings in seconds: `total_seconds`; when succeeded `prepare_seconds` (the
+            graphs and their sentence vectors) and `train_seconds_per_training`; and
+            `encoder_load_seconds` only if the run itself loaded the encoder (the service loads
+            the configured one at start unless `training.preload_encoder` is false).
         trigger:
           $ref: '#/components/schemas/Trigger'
     Trigger:

@@ -49,6 +49,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CPMEM_TRAINING_EPOCHS", "training.epochs"),
     ("CPMEM_TRAINING_RUNS", "training.runs"),
     ("CPMEM_TRAINING_LEASE_SECS", "training.lease_secs"),
+    ("CPMEM_TRAINING_PRELOAD_ENCODER", "training.preload_encoder"),
     ("CPMEM_TRAINING_CRON", "training.schedule.cron"),
     (
         "CPMEM_TRAINING_INTERVAL_SECS",
@@ -147,6 +148,8 @@ pub struct TrainingSettings {
     #[serde(default = "recipe_runs")]
     pub runs: u32,
     pub encoder: crate::domain::Encoder,
+    /// Whether the training thread loads `encoder` at start, before any run asks for it.
+    pub preload_encoder: bool,
     /// Seconds the replica executing a run holds the training lease without renewing it.
     pub lease_secs: u64,
     pub schedule: ScheduleSettings,

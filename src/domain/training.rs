@@ -218,7 +218,10 @@ pub struct TrainingRun {
     pub change_seq: Option<u64>,
     /// How many active CPs it trained on.
     pub cps: Option<u32>,
-    /// Phase timings in seconds.
+    /// Phase timings in seconds: `total_seconds`; when succeeded `prepare_seconds` (the
+    /// graphs and their sentence vectors) and `train_seconds_per_training`; and
+    /// `encoder_load_seconds` only if the run itself loaded the encoder (the service loads
+    /// the configured one at start unless `training.preload_encoder` is false).
     #[schema(value_type = Object)]
     pub timings: serde_json::Map<String, serde_json::Value>,
     /// When succeeded: the same document as `cpmem train --json` (clusters, per-seed picks,

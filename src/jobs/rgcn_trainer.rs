@@ -1,9 +1,11 @@
-//! The service's trainer: [`train_and_select`] with each sentence encoder loaded once, on first
-//! use, and its cache kept across runs (the same node sentences recur run after run).
+//! The service's trainer: [`train_and_select`] with each sentence encoder loaded once (the
+//! configured one at start, others on first use), and its cache kept across runs (the same
+//! node sentences recur run after run).
 
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use super::trainer::{TrainError, Trainer, TrainingJob, TrainingOutput};
 use crate::domain::{CpEmbedding, Encoder, RunPhase, RunProgress};
@@ -31,19 +33,24 @@ impl RgcnTrainer {
         }
     }
 
-    /// The encoder, loaded on first use; a missing model is retried on the next call, so
-    /// fetching it fixes a running service without a restart.
-    fn encoder(&self, kind: Encoder) -> Result<Arc<CachedEncoder>, EncoderError> {
+    /// The encoder, loaded on first use, and how long loading it took if this call did; a
+    /// missing model is retried on the next call, so fetching it fixes a running service
+    /// without a restart.
+    fn encoder(
+        &self,
+        kind: Encoder,
+    ) -> Result<(Arc<CachedEncoder>, Option<Duration>), EncoderError> {
         let mut loaded = self.encoders.lock().expect("encoder lock");
         if let Some(encoder) = loaded.get(&kind) {
-            return Ok(encoder.clone());
+            return Ok((encoder.clone(), None));
         }
+        let start = Instant::now();
         let encoder = Arc::new(CachedEncoder::new(SentenceEncoder::load_encoder(
             &self.model_dir,
             kind,
         )?));
         loaded.insert(kind, encoder.clone());
-        Ok(encoder)
+        Ok((encoder, Some(start.elapsed())))
     }
 }
 
@@ -56,7 +63,7 @@ fn phase(phase: RunPhase) -> RunProgress {
 
 impl Trainer for RgcnTrainer {
     /// The model's files, not the model: this runs in a request, and loading reads the whole
-    /// model file (the first run loads it on the training thread).
+    /// model file (the training thread loads it: at start, or for the first run that needs it).
     fn check(&self, encoder: Encoder) -> Result<(), String> {
         if self
             .encoders
@@ -69,8 +76,23 @@ impl Trainer for RgcnTrainer {
         SentenceEncoder::check_encoder(&self.model_dir, encoder).map_err(|e| e.to_string())
     }
 
+    fn prepare(&self, encoder: Encoder) {
+        match self.encoder(encoder) {
+            Ok((_, load)) => tracing::info!(
+                encoder = encoder.as_str(),
+                seconds = load.unwrap_or_default().as_secs_f64(),
+                "sentence encoder loaded"
+            ),
+            // The runs that need it say so, with what to do.
+            Err(e) => tracing::warn!(
+                encoder = encoder.as_str(),
+                "sentence encoder not loaded at start: {e}"
+            ),
+        }
+    }
+
     fn train(&self, job: TrainingJob<'_>) -> Result<TrainingOutput, TrainError> {
-        let encoder = self
+        let (encoder, load) = self
             .encoder(job.encoder)
             .map_err(|e| TrainError::Failed(e.to_string()))?;
         let config = TrainConfig {
@@ -132,13 +154,19 @@ impl Trainer for RgcnTrainer {
             })
             .collect();
         let RunOutcome { report, plots, .. } = outcome;
-        let timings = vec![
-            ("prepare_seconds".to_owned(), report.prepare_seconds),
-            (
-                "train_seconds_per_training".to_owned(),
-                report.train_seconds,
-            ),
-        ];
+        // A run lists loading the encoder only if it did: not when the service loaded it at
+        // start, or an earlier run did.
+        let load = load.map(|d| ("encoder_load_seconds".to_owned(), d.as_secs_f64()));
+        let timings = load
+            .into_iter()
+            .chain([
+                ("prepare_seconds".to_owned(), report.prepare_seconds),
+                (
+                    "train_seconds_per_training".to_owned(),
+                    report.train_seconds,
+                ),
+            ])
+            .collect();
         Ok(TrainingOutput {
             selected_cps: vec![report.selected.cp.id],
             report,

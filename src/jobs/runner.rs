@@ -100,10 +100,14 @@ impl Jobs {
         // ends when the queue (the sender's only owner) has gone.
         let (training, assignments) = mpsc::channel::<Assignment>();
         let computing = trainer.clone();
+        let preload = settings.preload_encoder.then_some(settings.encoder);
         std::thread::Builder::new()
             .name("cpmem-training".into())
             .spawn(move || {
                 yield_cpu_to_requests();
+                if let Some(encoder) = preload {
+                    computing.prepare(encoder);
+                }
                 for assignment in assignments {
                     train_one(computing.as_ref(), assignment);
                 }

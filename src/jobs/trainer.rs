@@ -57,5 +57,10 @@ pub trait Trainer: Send + Sync {
         Ok(())
     }
 
+    /// Readies what a run with `encoder` needs (the RGCN trainer loads the encoder), so the
+    /// first run does not wait for it. Called on the training thread before its first run; a
+    /// failure is the run's to report, when it tries again.
+    fn prepare(&self, _encoder: Encoder) {}
+
     fn train(&self, job: TrainingJob<'_>) -> Result<TrainingOutput, TrainError>;
 }

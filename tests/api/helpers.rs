@@ -68,6 +68,10 @@ pub fn test_settings_with(data_dir: &std::path::Path, extra: &[(&str, &str)]) ->
             "log",
             std::env::var("TEST_LOG").unwrap_or_else(|_| "off".into()),
         ),
+        // Each test app has a trainer of its own; loading the encoder in every one of them,
+        // run or no run, would cost the suite a model's load and memory per test. The test
+        // of the preload asks for it.
+        ("training.preload_encoder", "false".into()),
     ];
     for (var, key) in [
         ("CPMEM_STORE", "store"),

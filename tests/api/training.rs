@@ -199,6 +199,28 @@ async fn a_run_asked_for_two_trainings_trains_two_seeds() {
         "one pick per seeded training, not the settings' five"
     );
     assert_ne!(seeds[0], seeds[1]);
+    assert!(
+        run["timings"]["encoder_load_seconds"].is_number(),
+        "without the preload, the first run loads the encoder: {}",
+        run["timings"]
+    );
+}
+
+#[tokio::test]
+async fn the_service_loads_its_encoder_at_start_so_no_run_loads_it() {
+    let app = spawn_app_with(&[("training.preload_encoder", "true")]).await;
+    app.import_study().await;
+    for _ in 0..2 {
+        let run = start_run(&app, &json!({"epochs": 5, "runs": 1})).await;
+        let run = wait_for_run(&app, id_of(&run), Duration::from_secs(600)).await;
+        assert_eq!(run["status"], "succeeded", "{run}");
+        let timings = run["timings"].as_object().expect("timings");
+        assert!(timings["prepare_seconds"].is_number(), "{run}");
+        assert!(
+            !timings.contains_key("encoder_load_seconds"),
+            "the training thread loaded the encoder before this run: {run}"
+        );
+    }
 }
 
 #[tokio::test]
