@@ -94,7 +94,7 @@ pub enum Ended {
 /// Epochs between the first thread's looks at how often the meetings slept.
 const ALONE_WINDOW: usize = 100;
 /// Sleeps in one window (of its 200 meetings) after which the training goes on alone. On a
-/// quiet machine a meeting rarely waits the 50 µs it takes to sleep.
+/// quiet machine a meeting rarely waits the [`SPIN`] it takes to sleep.
 const ALONE_AFTER_SLEEPS: usize = 20;
 
 /// One thread's epochs: its share's phases, with the meetings between them.
@@ -122,7 +122,6 @@ impl ShareEpochs<'_> {
             w_up: me == CP_SHARE,
         };
         let inv_n = 1.0 / inputs.n as f32;
-        let mut slept_before = 0;
         for epoch in 1..=self.epochs {
             share.run(PairForward {
                 inputs,
@@ -169,9 +168,7 @@ impl ShareEpochs<'_> {
             let ended = if on_epoch(epoch, eval).is_break() {
                 Ended::Stopped
             } else if epoch % ALONE_WINDOW == 0 {
-                let slept = self.barrier.sleeps.load(Ordering::Relaxed);
-                let window = slept - std::mem::replace(&mut slept_before, slept);
-                if window < ALONE_AFTER_SLEEPS {
+                if self.barrier.take_sleeps() < ALONE_AFTER_SLEEPS {
                     continue;
                 }
                 Ended::After(epoch)
@@ -189,25 +186,32 @@ impl ShareEpochs<'_> {
     }
 }
 
-/// Two threads meeting. A waiting thread spins for up to [`SPIN`]: a phase takes tens of
-/// microseconds, about what a sleeping thread takes to be woken. Then it sleeps until the
-/// other arrives, so that a thread whose partner is not running gives its core up (yielding
-/// instead made a training ten times slower with both cores busy elsewhere).
+/// Two threads meeting. A waiting thread spins for up to [`SPIN`], then sleeps until the other
+/// arrives, so that a thread whose partner is not running gives its core up (yielding instead
+/// made a training ten times slower with both cores busy elsewhere). The spin outlasts what
+/// usually takes a thread's core for a moment: in the service, a request's handling or the
+/// kernel's own work, which preempt the training's idle priority. With 50 µs, a training
+/// there went on alone within 100 epochs in most runs (README, "One training on two cores").
 #[derive(Default)]
 struct SpinBarrier {
     arrived: AtomicUsize,
     generation: AtomicUsize,
     broken: AtomicBool,
     sleepers: AtomicUsize,
-    /// Waits that slept, in all.
-    sleeps: AtomicUsize,
+    /// Waits that slept since the first thread last took the count ([`Self::take_sleeps`]).
+    window_sleeps: AtomicUsize,
     lock: Mutex<()>,
     woken: Condvar,
 }
 
-const SPIN: Duration = Duration::from_micros(50);
+const SPIN: Duration = Duration::from_micros(500);
 
 impl SpinBarrier {
+    /// The waits that slept since the last call.
+    fn take_sleeps(&self) -> usize {
+        self.window_sleeps.swap(0, Ordering::Relaxed)
+    }
+
     fn wait(&self) {
         let generation = self.generation.load(Ordering::SeqCst);
         if self.arrived.fetch_add(1, Ordering::AcqRel) == 1 {
@@ -236,7 +240,7 @@ impl SpinBarrier {
             }
             let mut lock = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
             self.sleepers.fetch_add(1, Ordering::SeqCst);
-            self.sleeps.fetch_add(1, Ordering::Relaxed);
+            self.window_sleeps.fetch_add(1, Ordering::Relaxed);
             while self.generation.load(Ordering::SeqCst) == generation
                 && !self.broken.load(Ordering::SeqCst)
             {
