@@ -50,8 +50,10 @@ at = lambda s: datetime.fromisoformat(s.replace("Z", "+00:00"))
 server = (at(run["finished_at"]) - at(run["started_at"])).total_seconds()
 result = run["result"]
 trainings = [round(t["train_seconds"], 3) for t in result.get("trainings", [])]
+# The epoch from which each training ran on two cores ("-": one throughout).
+two = [f'{t.get("two_threads_from") or "-"}{"/alone " + str(t["alone_from"]) if t.get("alone_from") else ""}' for t in result.get("trainings", [])]
 print(f"run {os.environ['RUN']}: {wall:.3f} s wall, {server:.3f} s on the server "
       f"(encode {result.get('prepare_seconds', float('nan')):.3f} s, "
-      f"{len(trainings)} trainings {trainings} s)")
+      f"{len(trainings)} trainings {trainings} s, on two cores from epoch {two})")
 PY
 done

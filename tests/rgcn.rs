@@ -13,7 +13,8 @@ use cpmem::domain::{Action, Condition, Outcome, PatternContent, Step, Text};
 use cpmem::ml::cpu_device;
 use cpmem::ml::graph::{Edge, GraphBatch, NodeInput, Wiring};
 use cpmem::ml::rgcn::{
-    BatchTensors, FastRgcn, Params, RgcnModule, TrainOptions, parameter_count, train, train_on,
+    BatchTensors, FastRgcn, Params, RgcnModule, SpareCores, TrainOptions, parameter_count, train,
+    train_on, train_taking_cores,
 };
 use cps::{HashEmbedder, encoder, study_patterns};
 
@@ -291,6 +292,10 @@ fn two_threads_train_to_the_same_bits_as_one() {
             .expect("not stopped")
         };
         let (one, two) = (run(1), run(2));
+        assert_eq!(
+            (one.two_threads_from, two.two_threads_from),
+            (None, Some(1))
+        );
         assert_eq!(one.curve, two.curve, "batch {i}: the losses");
         assert_eq!(one.params, two.params, "batch {i}: the weights");
         assert_eq!(one.embeddings, two.embeddings, "batch {i}: the embeddings");
@@ -331,6 +336,23 @@ fn two_threads_train_to_the_same_bits_as_one() {
         assert_eq!(
             one.embeddings, dawdled.embeddings,
             "batch {i}, alone: the embeddings"
+        );
+        // A core that comes free mid-training (a run's worker with no training left) is taken
+        // at the next epoch.
+        let spare = SpareCores::default();
+        let grown = train_taking_cores(&batch, &options, &spare, &mut |epoch, _| {
+            if epoch == 100 {
+                spare.add(1);
+            }
+            ControlFlow::Continue(())
+        })
+        .expect("not stopped");
+        assert_eq!(grown.two_threads_from, Some(101), "batch {i}");
+        assert_eq!(one.curve, grown.curve, "batch {i}, grown: the losses");
+        assert_eq!(one.params, grown.params, "batch {i}, grown: the weights");
+        assert_eq!(
+            one.embeddings, grown.embeddings,
+            "batch {i}, grown: the embeddings"
         );
     }
 }

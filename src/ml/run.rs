@@ -7,7 +7,7 @@
 //! *seed*, and the consensus rule combines the trainings' clusterings.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::mpsc::{self, RecvTimeoutError, TryRecvError};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
@@ -17,7 +17,9 @@ use crate::domain::{Encoder, Pattern, PatternContent, recipe};
 use crate::ml::encoder::EncoderError;
 use crate::ml::graph::{GraphBatch, TextEmbedder, Wiring, action_sentence, situation_sentence};
 use crate::ml::plot;
-use crate::ml::rgcn::{Eval, TrainOptions, Trained, parameter_count, train_on};
+use crate::ml::rgcn::{
+    Eval, SpareCores, TrainOptions, Trained, parameter_count, train_taking_cores,
+};
 use crate::ml::selection::{
     ClusterSummary, CpFacts, consensus_pick, kmeans, paper_pick, summarize, tsne,
 };
@@ -51,8 +53,8 @@ impl Default for TrainConfig {
 }
 
 /// The seeded trainings, on as many threads as there are cores (they share nothing but the
-/// batch), in seed order; with at least twice as many cores as trainings, each training
-/// takes two (the same result, sooner). Progress reaches `progress` on the calling thread,
+/// batch), in seed order; a training takes a second core when one is free, from the start
+/// or once a worker has no training left (the same result, sooner). Progress reaches `progress` on the calling thread,
 /// so the trainings of one run interleave there. Each training stops at its next epoch once
 /// `cancel` is set, and a cancel set by then, even after the last epoch, cancels the run.
 /// The threads, and a training's second thread, inherit the caller's scheduling policy (the
@@ -74,7 +76,8 @@ fn train_in_parallel(
     let trainings = seeds.len();
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = cores.min(trainings);
-    let threads_per_training = if cores >= 2 * threads { 2 } else { 1 };
+    // Cores no worker takes, then those of the workers with no training left.
+    let spare = SpareCores::new(cores - threads);
     let next = AtomicUsize::new(0);
     let (sender, events) = mpsc::channel();
     let mut layout = None;
@@ -82,13 +85,14 @@ fn train_in_parallel(
         let workers: Vec<_> = (0..threads)
             .map(|_| {
                 let sender = sender.clone();
-                let next = &next;
+                let (next, spare) = (&next, &spare);
                 scope.spawn(move || {
                     let mut mine = Vec::new();
                     let mut layout = None;
                     loop {
                         let training = next.fetch_add(1, Ordering::Relaxed);
                         let Some(&seed) = seeds.get(training) else {
+                            spare.add(1);
                             return (mine, layout);
                         };
                         let options = TrainOptions {
@@ -98,7 +102,7 @@ fn train_in_parallel(
                         };
                         let epochs = config.epochs;
                         let result =
-                            train_on(batch, &options, threads_per_training, &mut |epoch, eval| {
+                            train_taking_cores(batch, &options, spare, &mut |epoch, eval| {
                                 // The receiver lives until every worker has ended.
                                 let _ = sender.send(Progress::Epoch {
                                     training,
@@ -152,8 +156,18 @@ fn train_in_parallel(
             })
             .collect();
         drop(sender);
-        for event in events {
-            progress(event);
+        // Drained every few milliseconds, not woken by each event: a wake per epoch took a
+        // core from the trainings so often that one on two threads kept waiting for its second
+        // and went on alone (the README, "One training on two cores").
+        'drain: loop {
+            std::thread::sleep(PROGRESS_DRAIN);
+            loop {
+                match events.try_recv() {
+                    Ok(event) => progress(event),
+                    Err(TryRecvError::Empty) => break,
+                    Err(TryRecvError::Disconnected) => break 'drain,
+                }
+            }
         }
         let mut done = Vec::new();
         for worker in workers {
@@ -179,6 +193,9 @@ fn train_in_parallel(
         .collect::<Result<_, _>>()?;
     Ok((trained, layout.ok_or(RunError::Cancelled)?))
 }
+
+/// How often the trainings' progress is passed on.
+const PROGRESS_DRAIN: Duration = Duration::from_millis(5);
 
 /// A t-SNE layout: one point per CP.
 type Layout = Vec<[f32; 2]>;
@@ -256,6 +273,10 @@ pub struct TrainingSummary {
     pub final_loss: f32,
     pub final_accuracy: f32,
     pub train_seconds: f64,
+    /// The epoch from which it ran on two cores (none: on one throughout), and the one from
+    /// which it went back to one because the machine was busy elsewhere.
+    pub two_threads_from: Option<usize>,
+    pub alone_from: Option<usize>,
     pub clusters: Vec<ClusterSummary>,
     pub pick: SeedPick,
 }
@@ -405,6 +426,8 @@ pub fn train_and_select(
             final_loss: t.last().loss,
             final_accuracy: t.last().accuracy,
             train_seconds: t.seconds,
+            two_threads_from: t.two_threads_from,
+            alone_from: t.alone_from,
             clusters: table,
             pick: SeedPick {
                 seed: t.seed,

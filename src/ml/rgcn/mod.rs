@@ -10,6 +10,7 @@ mod params;
 mod reference;
 
 use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -50,9 +51,35 @@ pub struct Trained {
     pub embeddings: Vec<[f32; HIDDEN]>,
     /// Wall time of the epochs alone.
     pub seconds: f64,
-    /// The epoch from which a training begun on two threads went on on one, because its
-    /// second thread kept not running (the machine was busy elsewhere).
+    /// The epoch from which it ran on two threads: 1 if it began so, later if it took a core
+    /// that came free ([`SpareCores`]).
+    pub two_threads_from: Option<usize>,
+    /// The epoch from which a training on two threads went on on one, because its second
+    /// thread kept not running (the machine was busy elsewhere).
     pub alone_from: Option<usize>,
+}
+
+/// Cores that trainings may take as they come free: a training on one thread looks before
+/// each epoch, and takes one to go on on two. (A run's last trainings would otherwise leave
+/// the cores of the workers that have no training left idle.)
+#[derive(Debug, Default)]
+pub struct SpareCores(AtomicUsize);
+
+impl SpareCores {
+    pub fn new(cores: usize) -> Self {
+        Self(AtomicUsize::new(cores))
+    }
+
+    /// `cores` more are free (a worker has no training left).
+    pub fn add(&self, cores: usize) {
+        self.0.fetch_add(cores, Ordering::AcqRel);
+    }
+
+    fn take(&self) -> bool {
+        self.0
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| n.checked_sub(1))
+            .is_ok()
+    }
 }
 
 impl Trained {
@@ -82,6 +109,19 @@ pub fn train_on(
     threads: usize,
     on_epoch: &mut dyn FnMut(usize, Eval) -> ControlFlow<()>,
 ) -> Option<Trained> {
+    let spare = SpareCores::new(usize::from(threads >= 2));
+    train_taking_cores(batch, options, &spare, on_epoch)
+}
+
+/// [`train`] on one thread, taking a second from `spare` as soon as there is one (at the
+/// first epoch, if there is one then): the same result, sooner. A training that had to go on
+/// alone (see [`Trained::alone_from`]) takes none again: the machine is busy elsewhere.
+pub fn train_taking_cores(
+    batch: &GraphBatch,
+    options: &TrainOptions,
+    spare: &SpareCores,
+    on_epoch: &mut dyn FnMut(usize, Eval) -> ControlFlow<()>,
+) -> Option<Trained> {
     let mut net = FastRgcn::new(batch);
     let mut params = Params::init(batch.dim, options.seed);
     let mut adam = Adam::new(&params, options.lr);
@@ -92,22 +132,28 @@ pub fn train_on(
     };
     let start = Instant::now();
     let mut done = 0;
-    let mut alone_from = None;
-    if threads >= 2 {
-        match net.train_on_two_threads(&mut params, &mut adam, options.epochs, &mut record) {
-            Ended::Stopped => return None,
-            Ended::After(epochs) => done = epochs,
-        }
-        if done < options.epochs {
-            alone_from = Some(done + 1);
-        }
-    }
+    let (mut two_threads_from, mut alone_from) = (None, None);
     let mut grads = params.zeros_like();
-    for epoch in done + 1..=options.epochs {
+    while done < options.epochs {
+        if two_threads_from.is_none() && spare.take() {
+            two_threads_from = Some(done + 1);
+            let before = done;
+            let rest = options.epochs - done;
+            let mut record_after = |epoch: usize, eval: Eval| record(before + epoch, eval);
+            match net.train_on_two_threads(&mut params, &mut adam, rest, &mut record_after) {
+                Ended::Stopped => return None,
+                Ended::After(epochs) => done += epochs,
+            }
+            if done < options.epochs {
+                alone_from = Some(done + 1);
+            }
+            continue;
+        }
         let eval = net.forward(&params);
         net.backward(&params, &mut grads);
         adam.step(&mut params, &grads);
-        if record(epoch, eval).is_break() {
+        done += 1;
+        if record(done, eval).is_break() {
             return None;
         }
     }
@@ -120,6 +166,7 @@ pub fn train_on(
         curve,
         embeddings,
         seconds,
+        two_threads_from,
         alone_from,
     })
 }
