@@ -8,7 +8,8 @@
 #   scripts/bench-training-run.sh [runs=3]
 #
 # CPMEM_BIN names a cpmem binary to run instead of building this tree's release build (to
-# run two builds side by side).
+# run two builds side by side); CPMEM_BENCH_RUN_BODY the run's request body (default `{}`, the
+# recipe; e.g. `{"runs": 1}` for one training).
 # The first run encodes the study's sentences cold (the text cache is empty); later runs find
 # them in the cache, as a retraining does. Needs curl and python3.
 set -euo pipefail
@@ -24,7 +25,7 @@ curl -fs -H "authorization: Bearer $admin" -H 'content-type: application/json' \
     --data-binary @"${CPMEM_STUDY_DATA:-../shared/data/co-learning}/raw-data.json" "$base/v1/import" >/dev/null
 
 for i in $(seq "$runs"); do
-    BASE="$base" KEY="$admin" RUN="$i" python3 - <<'PY'
+    BODY="${CPMEM_BENCH_RUN_BODY:-{\}}" BASE="$base" KEY="$admin" RUN="$i" python3 - <<'PY'
 import json, os, time, urllib.request
 from datetime import datetime
 
@@ -39,7 +40,7 @@ def call(method, path, body=None):
         return json.load(r)
 
 start = time.perf_counter()
-run = call("POST", "/v1/training-runs", {})
+run = call("POST", "/v1/training-runs", json.loads(os.environ["BODY"]))
 while run["status"] in ("queued", "running"):
     time.sleep(0.02)
     run = call("GET", f"/v1/training-runs/{run['id']}")
