@@ -7,7 +7,7 @@
 //! *seed*, and the consensus rule combines the trainings' clusterings.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc::{self, RecvTimeoutError, TryRecvError};
+use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
@@ -156,18 +156,8 @@ fn train_in_parallel(
             })
             .collect();
         drop(sender);
-        // Drained every few milliseconds, not woken by each event: a wake per epoch took a
-        // core from the trainings so often that one on two threads kept waiting for its second
-        // and went on alone (the README, "One training on two cores").
-        'drain: loop {
-            std::thread::sleep(PROGRESS_DRAIN);
-            loop {
-                match events.try_recv() {
-                    Ok(event) => progress(event),
-                    Err(TryRecvError::Empty) => break,
-                    Err(TryRecvError::Disconnected) => break 'drain,
-                }
-            }
+        for event in events {
+            progress(event);
         }
         let mut done = Vec::new();
         for worker in workers {
@@ -193,9 +183,6 @@ fn train_in_parallel(
         .collect::<Result<_, _>>()?;
     Ok((trained, layout.ok_or(RunError::Cancelled)?))
 }
-
-/// How often the trainings' progress is passed on.
-const PROGRESS_DRAIN: Duration = Duration::from_millis(5);
 
 /// A t-SNE layout: one point per CP.
 type Layout = Vec<[f32; 2]>;
