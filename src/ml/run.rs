@@ -54,9 +54,9 @@ impl Default for TrainConfig {
 
 /// The seeded trainings, on as many threads as there are cores (they share nothing but the
 /// batch), in seed order; a training takes a second core when one is free, from the start
-/// or once a worker has no training left (the same result, sooner). Progress reaches `progress` on the calling thread,
-/// so the trainings of one run interleave there. Each training stops at its next epoch once
-/// `cancel` is set, and a cancel set by then, even after the last epoch, cancels the run.
+/// or once a worker has no training left (the same result, sooner). Progress reaches
+/// `progress` on the calling thread, so the trainings of one run interleave there. Each
+/// training stops at its next epoch once `cancel` is set, and a cancel set by then, even after the last epoch, cancels the run.
 /// The threads, and a training's second thread, inherit the caller's scheduling policy (the
 /// service's idle priority).
 ///
