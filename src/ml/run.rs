@@ -56,9 +56,9 @@ impl Default for TrainConfig {
 /// batch), in seed order; a training takes a second core when one is free, from the start
 /// or once a worker has no training left (the same result, sooner). Progress reaches
 /// `progress` on the calling thread, so the trainings of one run interleave there. Each
-/// training stops at its next epoch once `cancel` is set, and a cancel set by then, even after the last epoch, cancels the run.
-/// The threads, and a training's second thread, inherit the caller's scheduling policy (the
-/// service's idle priority).
+/// training stops at its next epoch once `cancel` is set, and a cancel set by then, even
+/// after the last epoch, cancels the run. The threads, and a training's second thread,
+/// inherit the caller's scheduling policy (the service's idle priority).
 ///
 /// The worker that ends training 0 also lays out its embeddings for the t-SNE plot (~0.3 s
 /// on the study CPs) before it takes the next training: with more trainings than cores the
