@@ -91,9 +91,9 @@ pub enum Ended {
     After(usize),
 }
 
-/// Epochs between the first thread's looks at how often the meetings slept.
+/// Epochs in a window of meetings: the sleeps are counted from its start.
 const ALONE_WINDOW: usize = 100;
-/// Sleeps in one window (of its 200 meetings) after which the training goes on alone. On a
+/// Sleeps in one window (of its 200 meetings) at which the training goes on alone. On a
 /// quiet machine a meeting rarely waits the [`SPIN`] it takes to sleep.
 const ALONE_AFTER_SLEEPS: usize = 20;
 
@@ -167,12 +167,14 @@ impl ShareEpochs<'_> {
             };
             let ended = if on_epoch(epoch, eval).is_break() {
                 Ended::Stopped
-            } else if epoch % ALONE_WINDOW == 0 {
-                if self.barrier.take_sleeps() < ALONE_AFTER_SLEEPS {
-                    continue;
-                }
+            } else if self.barrier.window_sleeps() >= ALONE_AFTER_SLEEPS {
+                // At once, not at the window's end: on a machine busy elsewhere nearly every
+                // meeting sleeps, each after a whole spin.
                 Ended::After(epoch)
             } else {
+                if epoch % ALONE_WINDOW == 0 {
+                    self.barrier.start_window();
+                }
                 continue;
             };
             if epoch < self.epochs {
@@ -198,7 +200,7 @@ struct SpinBarrier {
     generation: AtomicUsize,
     broken: AtomicBool,
     sleepers: AtomicUsize,
-    /// Waits that slept since the first thread last took the count ([`Self::take_sleeps`]).
+    /// Waits that slept since the first thread began the window ([`Self::start_window`]).
     window_sleeps: AtomicUsize,
     lock: Mutex<()>,
     woken: Condvar,
@@ -207,9 +209,13 @@ struct SpinBarrier {
 const SPIN: Duration = Duration::from_micros(500);
 
 impl SpinBarrier {
-    /// The waits that slept since the last call.
-    fn take_sleeps(&self) -> usize {
-        self.window_sleeps.swap(0, Ordering::Relaxed)
+    /// The waits that slept since [`Self::start_window`].
+    fn window_sleeps(&self) -> usize {
+        self.window_sleeps.load(Ordering::Relaxed)
+    }
+
+    fn start_window(&self) {
+        self.window_sleeps.store(0, Ordering::Relaxed);
     }
 
     fn wait(&self) {
